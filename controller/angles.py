@@ -1,0 +1,17 @@
+"""Angle helpers [rad]: wrapping to [-pi, pi) and differences."""
+
+from __future__ import annotations
+
+import math
+
+TWO_PI = 2.0 * math.pi
+
+
+def wrap_angle(a_rad: float) -> float:
+    """Wrap an angle [rad] to [-pi, pi)."""
+    return (a_rad + math.pi) % TWO_PI - math.pi
+
+
+def angle_diff(a_rad: float, b_rad: float) -> float:
+    """Smallest signed difference a - b [rad], wrapped to [-pi, pi)."""
+    return wrap_angle(a_rad - b_rad)
