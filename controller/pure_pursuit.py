@@ -1,0 +1,301 @@
+"""Pure pursuit path tracking on the rear-axle bicycle (THEORY 5.7.6, eqs. 5.19-5.21).
+
+The pursued point is the REAR AXLE (it moves tangent to the heading, no slip), and the caller
+must integrate that same point (controller.kinematics.rear_axle_step):
+
+                         target (on the path, |target - B| = l_d)
+                        .*
+                   .  '  |            kappa = 1/R = 2 sin(alpha) / l_d        (5.19)
+              .  '       |            tan(delta) = L kappa                    (5.20)
+     B  o - - - - - - - -+---->  direction of travel (heading, or heading + pi in reverse)
+        rear axle   alpha = angle from the direction of travel to the target, + left
+
+- Lookahead l_d = K_dd |v| clamped to [l_d_min, l_d_max] (5.21 divides by zero at v = 0). If
+  the vehicle is farther than 0.8 l_d from the path, l_d grows to 1.25 |cross-track| so the
+  circle still cuts the path ahead.
+- The target is where the path leaves the circle of radius l_d around the rear axle, solved
+  exactly on the segment (interpolated, not snapped to a vertex), so a circular path is pursued
+  with curvature exactly 1/R. The search runs forward from the previous target: the target's
+  arc length never decreases, so a self-crossing path is never jumped back on. The closest-point
+  projection likewise only searches forward from its previous segment.
+- Reverse: a negative speed reference drives backwards along the path (still start -> end);
+  alpha is measured from heading + pi and delta = -atan(L kappa).
+- Speed: |v| <= sqrt(a_lat_max / |kappa_path|) over the lookahead window, and near the end
+  |v| <= sqrt(2 a_decel * remaining) (floored at v_min until the end is reached).
+- End: when the rest of the path lies inside the lookahead circle the target is the end point;
+  within lookahead_min/2 of it the steering is held (5.19 gets stiff as the distance -> 0).
+  Once the remaining arc length is within goal_tolerance_m (or the rear axle is past the end),
+  `at_end` latches and the speed command is 0 (steering held).
+
+Cross-track error is signed with respect to the path direction: + when the rear axle is left
+of the path. Units: m, s, rad, m/s, 1/m.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+from controller.angles import wrap_angle
+from controller.path import Path, Projection
+from controller.types import AckermannSetpoint, Pose2D
+
+_FAR_FACTOR = 1.25
+"""Lookahead used when far off the path: _FAR_FACTOR * |cross-track| (if larger than l_d)."""
+
+
+@dataclass(frozen=True, slots=True)
+class PurePursuitParams:
+    """Pure pursuit tuning (defaults: the `dockpilot track` car, wheelbase 2.9 m, 45 deg).
+
+    wheelbase_m: L [m]; k_dd_s: lookahead gain K_dd [s]; lookahead_min_m / lookahead_max_m:
+    clamp of l_d [m]; steer_limit_rad: |delta| limit [rad]; lat_accel_max_mps2: curvature speed
+    limit [m/s^2]; decel_mps2: end-of-path approach deceleration [m/s^2]; speed_min_mps: floor
+    of the regulated speed before the end [m/s]; goal_tolerance_m: end reached when the remaining
+    arc length is below this [m]; search_window_m: how far ahead of the projection the target
+    search and the projection look [m] (None: 2 lookahead_max_m + 2).
+    """
+
+    wheelbase_m: float = 2.9
+    k_dd_s: float = 1.0
+    lookahead_min_m: float = 1.5
+    lookahead_max_m: float = 8.0
+    steer_limit_rad: float = math.radians(45.0)
+    lat_accel_max_mps2: float = 1.5
+    decel_mps2: float = 1.0
+    speed_min_mps: float = 0.1
+    goal_tolerance_m: float = 0.05
+    search_window_m: float | None = None
+
+    def __post_init__(self) -> None:
+        """Validate every field; errors name the field, its value and what is expected."""
+        positive = ("wheelbase_m", "lookahead_min_m", "lookahead_max_m", "lat_accel_max_mps2",
+                    "decel_mps2", "goal_tolerance_m")
+        for name in positive:
+            value = getattr(self, name)
+            if not (math.isfinite(value) and value > 0.0):
+                raise ValueError(f"{name}={value!r}: expected a finite number > 0")
+        for name in ("k_dd_s", "speed_min_mps"):
+            value = getattr(self, name)
+            if not (math.isfinite(value) and value >= 0.0):
+                raise ValueError(f"{name}={value!r}: expected a finite number >= 0")
+        if self.lookahead_max_m < self.lookahead_min_m:
+            raise ValueError(
+                f"lookahead_max_m={self.lookahead_max_m!r}: expected >= lookahead_min_m="
+                f"{self.lookahead_min_m!r}"
+            )
+        if not (0.0 < self.steer_limit_rad < 0.5 * math.pi):
+            raise ValueError(
+                f"steer_limit_rad={self.steer_limit_rad!r}: expected in (0, pi/2)"
+            )
+        if self.search_window_m is not None and not (
+            math.isfinite(self.search_window_m) and self.search_window_m > 0.0
+        ):
+            raise ValueError(
+                f"search_window_m={self.search_window_m!r}: expected None or a finite number > 0"
+            )
+
+    @property
+    def window_m(self) -> float:
+        """Effective search window [m] ahead of the projection."""
+        if self.search_window_m is not None:
+            return self.search_window_m
+        return 2.0 * self.lookahead_max_m + 2.0
+
+    def lookahead(self, speed_mps: float) -> float:
+        """l_d = K_dd |v| clamped to [lookahead_min_m, lookahead_max_m] [m] (5.21)."""
+        return min(max(self.k_dd_s * abs(speed_mps), self.lookahead_min_m), self.lookahead_max_m)
+
+
+@dataclass(frozen=True, slots=True)
+class PursuitStatus:
+    """What one pure pursuit step saw and decided.
+
+    cross_track_m: signed offset of the rear axle from the path, + left of the path [m];
+    target_index: segment index of the target point; lookahead_m: l_d used [m]; saturated:
+    steering hit steer_limit_rad; at_end: end of path reached (latched, speed command 0);
+    target_x_m / target_y_m: the target [m]; alpha_rad: angle travel direction -> target [rad];
+    curvature_1pm: commanded curvature of the travel direction [1/m, + left]; progress_m: arc
+    length of the projection [m]; remaining_m: arc length left to the end [m]; speed_limited:
+    curvature, end approach or at_end cut the speed below the reference; reverse: driving
+    backwards.
+    """
+
+    cross_track_m: float
+    target_index: int
+    lookahead_m: float
+    saturated: bool
+    at_end: bool
+    target_x_m: float
+    target_y_m: float
+    alpha_rad: float
+    curvature_1pm: float
+    progress_m: float
+    remaining_m: float
+    speed_limited: bool
+    reverse: bool
+
+
+class PurePursuit:
+    """Stateful pure pursuit on a Path: `step(pose_rear, speed, speed_ref)` once per tick."""
+
+    def __init__(self, path: Path, params: PurePursuitParams | None = None) -> None:
+        """Track `path` with `params` (defaults: PurePursuitParams())."""
+        self.path = path
+        self.params = params if params is not None else PurePursuitParams()
+        self.reset()
+
+    def reset(self) -> None:
+        """Forget progress: the next step projects onto the whole path (earliest part wins)."""
+        self._proj_index: int | None = None
+        self._target: tuple[int, float, float, float] | None = None  # (index, t, x, y)
+        self._at_end = False
+        self._steer_rad = 0.0
+        self._final_hold = False
+        self._held_steer_rad = 0.0
+
+    @property
+    def at_end(self) -> bool:
+        """True once the end of the path has been reached (until reset)."""
+        return self._at_end
+
+    def step(self, pose_rear: Pose2D, speed_mps: float,
+             speed_ref_mps: float) -> tuple[AckermannSetpoint, PursuitStatus]:
+        """One tick from the rear-axle pose, its measured speed [m/s] and the speed reference
+        [m/s, negative = reverse]; returns (speed + steering setpoint, status)."""
+        for name, value in (("pose_rear.x_m", pose_rear.x_m), ("pose_rear.y_m", pose_rear.y_m),
+                            ("pose_rear.yaw_rad", pose_rear.yaw_rad), ("speed_mps", speed_mps),
+                            ("speed_ref_mps", speed_ref_mps)):
+            if not math.isfinite(value):
+                raise ValueError(f"{name}={value!r}: expected a finite number")
+        p = self.params
+        path = self.path
+        x, y = pose_rear.x_m, pose_rear.y_m
+        reverse = speed_ref_mps < 0.0
+        proj = self._project(x, y)
+        ct = proj.cross_track_m
+        remaining = path.length_m - proj.s_m - proj.along_m
+        if remaining <= p.goal_tolerance_m:
+            self._at_end = True
+
+        look = p.lookahead(speed_mps)
+        if abs(ct) > 0.8 * look:
+            look = _FAR_FACTOR * abs(ct)
+        t_index, tx, ty = self._find_target(x, y, look, proj)
+
+        travel_yaw = pose_rear.yaw_rad + (math.pi if reverse else 0.0)
+        dx, dy = tx - x, ty - y
+        dist = math.hypot(dx, dy)
+        if dist > 1e-9:
+            alpha = wrap_angle(math.atan2(dy, dx) - travel_yaw)
+            kappa = 2.0 * math.sin(alpha) / dist
+        else:
+            alpha = 0.0
+            kappa = 0.0
+        steer = math.atan(kappa * p.wheelbase_m)
+        if reverse:
+            steer = -steer
+        saturated = abs(steer) > p.steer_limit_rad
+        if saturated:
+            steer = math.copysign(p.steer_limit_rad, steer)
+        if self._final_hold or (
+            self._target is not None and self._target[1] >= 1.0
+            and self._target[0] == path.n_segments - 1 and dist < 0.5 * p.lookahead_min_m
+        ):
+            # Last half-lookahead to the end point: (5.19) gets stiff as dist -> 0, so the
+            # steering is held at its value when this began.
+            if not self._final_hold:
+                self._final_hold = True
+                self._held_steer_rad = steer
+            steer = self._held_steer_rad
+            saturated = abs(steer) >= p.steer_limit_rad
+
+        v_ref = abs(speed_ref_mps)
+        if self._at_end:
+            v_cmd = 0.0
+            steer = self._steer_rad
+        else:
+            k_path = path.max_abs_curvature(proj.s_m, proj.s_m + look)
+            v_curv = math.sqrt(p.lat_accel_max_mps2 / k_path) if k_path > 0.0 else math.inf
+            v_end = math.sqrt(2.0 * p.decel_mps2 * max(remaining - 0.5 * p.goal_tolerance_m, 0.0))
+            v_cmd = min(v_ref, max(min(v_curv, v_end), p.speed_min_mps))
+        self._steer_rad = steer
+        status = PursuitStatus(
+            cross_track_m=ct,
+            target_index=t_index,
+            lookahead_m=look,
+            saturated=saturated,
+            at_end=self._at_end,
+            target_x_m=tx,
+            target_y_m=ty,
+            alpha_rad=alpha,
+            curvature_1pm=kappa,
+            progress_m=proj.s_m,
+            remaining_m=remaining,
+            speed_limited=v_cmd < v_ref,
+            reverse=reverse,
+        )
+        return AckermannSetpoint(-v_cmd if reverse else v_cmd, steer, is_speed=True), status
+
+    # ----------------------------------------------------------------------- internals
+    def _project(self, x: float, y: float) -> Projection:
+        """Closest point, searched forward from the previous projection segment only."""
+        path = self.path
+        if self._proj_index is None:
+            proj = path.project(x, y)
+        else:
+            s_from = float(path.s_m[self._proj_index])
+            end = path.segment_at(s_from + self.params.window_m)[0]
+            proj = path.project(x, y, start_index=self._proj_index, end_index=end)
+        self._proj_index = proj.index
+        return proj
+
+    def _find_target(self, x: float, y: float, look: float,
+                     proj: Projection) -> tuple[int, float, float]:
+        """Target (segment index, x_m, y_m): first exit of the path from the lookahead circle
+        at or after the previous target; the previous target is held while it is >= look away."""
+        path = self.path
+        prev = self._target
+        if prev is not None and math.hypot(prev[2] - x, prev[3] - y) >= look:
+            return prev[0], prev[2], prev[3]
+        j = proj.index
+        t_min = proj.t
+        if prev is not None and (prev[0], prev[1]) > (j, t_min):
+            j, t_min = prev[0], prev[1]
+        last = path.n_segments - 1
+        s_limit = proj.s_m + self.params.window_m
+        look2 = look * look
+        while True:
+            x0, y0 = path.vertex(j)
+            ddx = float(path.dx_m[j])
+            ddy = float(path.dy_m[j])
+            a = ddx * ddx + ddy * ddy
+            fx, fy = x0 - x, y0 - y
+            b = 2.0 * (fx * ddx + fy * ddy)
+            c = fx * fx + fy * fy - look2
+            disc = b * b - 4.0 * a * c
+            if disc >= 0.0:
+                t_exit = (-b + math.sqrt(disc)) / (2.0 * a)
+                if t_min <= t_exit <= 1.0:
+                    return self._set_target(j, t_exit, x0 + t_exit * ddx, y0 + t_exit * ddy)
+            if j == last:
+                # The whole rest of the path is inside the circle: aim at the end point. An arc
+                # tangent to the heading through it follows a path that ends on a curve exactly.
+                ex, ey = path.vertex(last + 1)
+                return self._set_target(last, 1.0, ex, ey)
+            if float(path.s_m[j + 1]) > s_limit:
+                break
+            j += 1
+            t_min = 0.0
+        # No exit within the window: aim at the point l_d ahead in arc length (never backwards).
+        s_goal = min(proj.s_m + look, path.length_m)
+        i, t = path.segment_at(s_goal)
+        if prev is not None and (i, t) < (prev[0], prev[1]):
+            return prev[0], prev[2], prev[3]
+        gx, gy = path.point_at(s_goal)
+        return self._set_target(i, t, gx, gy)
+
+    def _set_target(self, index: int, t: float, x: float, y: float) -> tuple[int, float, float]:
+        """Store and return the new target."""
+        self._target = (index, t, x, y)
+        return index, x, y
