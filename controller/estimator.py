@@ -1,0 +1,731 @@
+"""Dock-frame pose estimator: an extended Kalman filter (filterpy ExtendedKalmanFilter).
+
+Why the EKF and not the UKF: the process model (kinematic unicycle, THEORY 5.16) is only mildly
+non-linear over one tick and is propagated here with the *exact* arc and its analytic Jacobian;
+every measurement (odometry v/omega, gyro omega + bias, dock pose, steering pseudo-measurement)
+is linear or nearly linear in the state. A UKF would cost 13 sigma-point propagations per
+predict for no accuracy gain, and the whole tick has to fit a 1 kHz loop.
+
+State (dock frame, see controller/types.py; x into the dock, a docked vehicle is at (0, 0, 0)):
+
+    X = [x_m, y_m, psi_rad, v_mps, omega_radps, gyro_bias_radps]
+
+Predict (exact arc of constant v, omega over dt; h = omega*dt/2, chord s = v*dt*sin(h)/h):
+
+    x += s*cos(psi + h)    y += s*sin(psi + h)    psi += omega*dt    (v, omega, bias: random walk)
+
+Updates, each gated by its Mahalanobis distance (NIS = y' S^-1 y) against a chi-square bound:
+
+- wheel odometry: raw uint16 tick deltas (signed, modulo 65536) over vehicle-timestamp deltas
+  give v = (d_r + d_l) / (2 dt) and omega = (d_r - d_l) / (track * dt) with the nominal wheel
+  radius, track width and ticks/rev; R includes the tick quantisation (q^2/6 per delta).
+- gyro: z = omega + bias (this is what makes the bias observable).
+- dock pose (latency compensated): a sample describes the pose at t_s - latency_s. The filter
+  keeps a short ring buffer of a *dead-reckoning track* (the same arcs as predict, without any
+  correction). The motion D from the track at t_s - latency_s to the track now, expressed in the
+  body frame at the earlier time, turns the current state into the predicted measurement:
+
+      pose(t - latency) = pose(t) (-) D:    psi_m = psi - dpsi,
+                                            [x_m, y_m] = [x, y] - Rot(psi - dpsi) [dx, dy]
+
+  (an odometry-delta / delayed-state update: O(1), no re-filtering of the history).
+- steering (Ackermann, when wheelbase_m > 0): pseudo-measurement 0 = omega - v tan(delta) / L.
+
+The first valid, good-quality dock pose initialises x, y, psi (before that `initialised` is
+False and the pose is unknown), unless `initialise_pose` gave a prior. A long run of rejected
+dock poses (the filter has diverged from what the camera sees) re-initialises from the camera.
+Staleness: each stream has a maximum age; `stale` lists the streams older than that.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, fields
+
+import numpy as np
+from filterpy.kalman import ExtendedKalmanFilter
+
+from controller.angles import wrap_angle
+from controller.types import (
+    DockPoseSample,
+    ImuSample,
+    Measurements,
+    Pose2D,
+    SteeringFeedback,
+    WheelOdometry,
+)
+
+# Chi-square quantiles by (probability, degrees of freedom); no scipy in controller/.
+CHI2_QUANTILES: dict[float, tuple[float, float, float]] = {
+    0.99: (6.635, 9.210, 11.345),
+    0.995: (7.879, 10.597, 12.838),
+    0.999: (10.828, 13.816, 16.266),
+    0.9999: (15.137, 18.421, 21.108),
+}
+
+TICK_MODULO = 65536
+STREAM_NAMES = ("odometry", "imu", "dock_pose", "steering")
+IX, IY, IPSI, IV, IW, IB = range(6)
+
+
+@dataclass(frozen=True, slots=True)
+class EstimatorParams:
+    """Estimator parameters in SI units: nominal geometry, noise, gates, ages, buffers.
+
+    Process noise are densities of white noise driving a random walk:
+    accel_noise_mps2_rthz [m/s^2/sqrt(Hz)], yaw_accel_noise_radps2_rthz [rad/s^2/sqrt(Hz)],
+    gyro_bias_walk_radps_rths [rad/s/sqrt(s)], pos_noise_m_rths / yaw_noise_rad_rths (slip).
+    Measurement noise are per-sample standard deviations.
+    """
+
+    # vehicle nominal geometry
+    wheel_radius_m: float = 0.1
+    track_width_m: float = 0.5
+    ticks_per_rev: int = 4096
+    wheelbase_m: float = 0.0
+    """> 0 enables the Ackermann steering pseudo-measurement omega = v tan(delta) / L."""
+    # process noise densities
+    accel_noise_mps2_rthz: float = 0.5
+    yaw_accel_noise_radps2_rthz: float = 2.0
+    gyro_bias_walk_radps_rths: float = 2e-4
+    pos_noise_m_rths: float = 0.002
+    yaw_noise_rad_rths: float = 0.002
+    # measurement noise (per sample)
+    wheel_speed_std_mps: float = 0.005
+    gyro_std_radps: float = 0.003
+    dock_xy_std_m: float = 0.003
+    dock_yaw_std_rad: float = math.radians(0.3)
+    dock_quality_var_factor: float = 1.0
+    """Variance multiplier per quality step below 7 (1.0 = quality ignored)."""
+    dock_min_quality: int = 0
+    steer_std_rad: float = 0.005
+    steer_model_std_radps: float = 0.02
+    # initial uncertainty of the non-pose states
+    init_v_std_mps: float = 0.5
+    init_omega_std_radps: float = 0.5
+    init_bias_std_radps: float = 0.02
+    # gating
+    gate_probability: float = 0.999
+    reinit_after_rejections: int = 5
+    """Consecutive rejected dock poses that make the filter re-initialise from the camera."""
+    fault_after_rejections: int = 10
+    """Consecutive rejected odometry / gyro samples that raise an estimator fault."""
+    fault_hold_s: float = 2.0
+    """How long a dock-pose re-initialisation is reported as a fault [s]."""
+    max_position_std_m: float = 1.0
+    """Position std above which (once initialised) the estimate is reported as a fault [m]."""
+    # staleness: maximum age per input stream [s]
+    max_age_odometry_s: float = 0.1
+    max_age_imu_s: float = 0.1
+    max_age_dock_pose_s: float = 0.5
+    max_age_steering_s: float = 0.1
+    # latency compensation and odometry gaps
+    compensate_latency: bool = True
+    max_latency_s: float = 0.3
+    history_capacity: int = 1024
+    max_odom_gap_s: float = 0.5
+
+    def __post_init__(self) -> None:
+        """Validate every field; errors name the field, the value and the allowed range."""
+        for f in fields(self):
+            name = f.name
+            value = getattr(self, name)
+            if name == "compensate_latency":
+                if not isinstance(value, bool):
+                    raise ValueError(f"{name}={value!r}: expected True or False")
+                continue
+            if name == "gate_probability":
+                if value not in CHI2_QUANTILES:
+                    raise ValueError(f"{name}={value!r}: expected one of "
+                                     f"{sorted(CHI2_QUANTILES)}")
+                continue
+            lo, hi, integer = _RANGES[name]
+            if integer:
+                ok = isinstance(value, int) and not isinstance(value, bool) and lo <= value <= hi
+            else:
+                ok = (isinstance(value, int | float) and not isinstance(value, bool)
+                      and math.isfinite(value) and lo <= value <= hi)
+            if not ok:
+                kind = "an integer" if integer else "a number"
+                raise ValueError(f"{name}={value!r}: expected {kind} in [{lo:g}, {hi:g}]")
+
+    def chi2(self, dof: int) -> float:
+        """Gate bound for a dof-dimensional innovation (1..3) at gate_probability."""
+        return CHI2_QUANTILES[self.gate_probability][dof - 1]
+
+
+# (min, max, integer) for every numeric field of EstimatorParams.
+_RANGES: dict[str, tuple[float, float, bool]] = {
+    "wheel_radius_m": (0.005, 5.0, False),
+    "track_width_m": (0.01, 10.0, False),
+    "ticks_per_rev": (1, 10_000_000, True),
+    "wheelbase_m": (0.0, 20.0, False),
+    "accel_noise_mps2_rthz": (1e-6, 100.0, False),
+    "yaw_accel_noise_radps2_rthz": (1e-6, 100.0, False),
+    "gyro_bias_walk_radps_rths": (0.0, 1.0, False),
+    "pos_noise_m_rths": (0.0, 1.0, False),
+    "yaw_noise_rad_rths": (0.0, 1.0, False),
+    "wheel_speed_std_mps": (1e-6, 10.0, False),
+    "gyro_std_radps": (1e-6, 10.0, False),
+    "dock_xy_std_m": (1e-6, 10.0, False),
+    "dock_yaw_std_rad": (1e-6, 3.0, False),
+    "dock_quality_var_factor": (1.0, 100.0, False),
+    "dock_min_quality": (0, 7, True),
+    "steer_std_rad": (1e-6, 1.0, False),
+    "steer_model_std_radps": (1e-6, 10.0, False),
+    "init_v_std_mps": (1e-6, 100.0, False),
+    "init_omega_std_radps": (1e-6, 100.0, False),
+    "init_bias_std_radps": (1e-6, 10.0, False),
+    "reinit_after_rejections": (1, 1_000_000, True),
+    "fault_after_rejections": (1, 1_000_000, True),
+    "fault_hold_s": (0.0, 3600.0, False),
+    "max_position_std_m": (1e-6, 1e6, False),
+    "max_age_odometry_s": (1e-4, 3600.0, False),
+    "max_age_imu_s": (1e-4, 3600.0, False),
+    "max_age_dock_pose_s": (1e-4, 3600.0, False),
+    "max_age_steering_s": (1e-4, 3600.0, False),
+    "max_latency_s": (0.0, 2.0, False),
+    "history_capacity": (8, 1_000_000, True),
+    "max_odom_gap_s": (1e-4, 60.0, False),
+}
+
+
+@dataclass(frozen=True, slots=True)
+class PoseEstimate:
+    """Estimator output at t_s [s]: dock-frame pose, body velocity, bias, 1-sigma std, health.
+
+    stale: names of streams older than their max age; outliers_rejected: gated dock poses;
+    nis_last: NIS of the newest dock pose evaluated; nis_mean: mean NIS of accepted dock poses
+    (about 3 when the filter is consistent); faults: human-readable estimator faults.
+    """
+
+    t_s: float
+    pose_dock: Pose2D
+    v_mps: float
+    omega_radps: float
+    gyro_bias_radps: float
+    std_x_m: float
+    std_y_m: float
+    std_yaw_rad: float
+    initialised: bool
+    stale: tuple[str, ...]
+    outliers_rejected: int
+    nis_last: float
+    nis_mean: float
+    dock_updates: int = 0
+    dock_streak: int = 0
+    """Consecutive valid dock poses accepted (reset by an invalid sample or a long gap)."""
+    dock_age_s: float = math.inf
+    """Age of the newest accepted dock pose [s] (inf if none)."""
+    odometry_rejected: int = 0
+    imu_rejected: int = 0
+    steering_rejected: int = 0
+    reinitialisations: int = 0
+    faults: tuple[str, ...] = ()
+
+
+def tick_delta(new_ticks: int, old_ticks: int) -> int:
+    """Signed difference of two wrapping uint16 counters (modulo 65536, in [-32768, 32767])."""
+    return ((int(new_ticks) - int(old_ticks) + TICK_MODULO // 2) % TICK_MODULO) - TICK_MODULO // 2
+
+
+def _pose_residual(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Residual a - b of two (x, y, yaw) column vectors with the yaw wrapped."""
+    y = a - b
+    y[2, 0] = wrap_angle(float(y[2, 0]))
+    return y
+
+
+class _UnicycleEKF(ExtendedKalmanFilter):
+    """filterpy EKF whose state propagation is the exact unicycle arc (set dx before predict)."""
+
+    def __init__(self) -> None:
+        super().__init__(dim_x=6, dim_z=3)
+        self.dx = np.zeros((6, 1))
+        self._H = np.zeros((3, 6))
+        self._hx = np.zeros((3, 1))
+
+    def predict_x(self, u: object = 0) -> None:
+        """Apply the precomputed arc increment dx (filterpy calls this from predict())."""
+        self.x += self.dx
+        self.x[IPSI, 0] = wrap_angle(float(self.x[IPSI, 0]))
+
+    def h_jacobian(self, _x: np.ndarray) -> np.ndarray:
+        """Measurement Jacobian set up by the caller for the current update."""
+        return self._H
+
+    def h_x(self, _x: np.ndarray) -> np.ndarray:
+        """Predicted measurement set up by the caller for the current update."""
+        return self._hx
+
+
+class DockEstimator:
+    """EKF over [x, y, psi, v, omega, gyro_bias] in the dock frame; feed it Measurements.
+
+    Use `step(measurements, t_s)` once per control tick, or the add_* methods and `predict_to`.
+    """
+
+    def __init__(self, params: EstimatorParams | None = None) -> None:
+        self.params = params if params is not None else EstimatorParams()
+        p = self.params
+        self._m_per_tick = 2.0 * math.pi * p.wheel_radius_m / p.ticks_per_rev
+        self._chi2_1 = p.chi2(1)
+        self._chi2_2 = p.chi2(2)
+        self._chi2_3 = p.chi2(3)
+        self._expected = STREAM_NAMES if p.wheelbase_m > 0.0 else STREAM_NAMES[:3]
+        self._max_age = {
+            "odometry": p.max_age_odometry_s,
+            "imu": p.max_age_imu_s,
+            "dock_pose": p.max_age_dock_pose_s,
+            "steering": p.max_age_steering_s,
+        }
+        # constant matrices
+        self._H_odo = np.zeros((2, 6))
+        self._H_odo[0, IV] = 1.0
+        self._H_odo[1, IW] = 1.0
+        self._H_gyro = np.zeros((1, 6))
+        self._H_gyro[0, IW] = 1.0
+        self._H_gyro[0, IB] = 1.0
+        self._R_gyro = np.array([[p.gyro_std_radps**2]])
+        self._H_steer = np.zeros((1, 6))
+        self._H_steer[0, IW] = 1.0
+        self._H_dock = np.zeros((3, 6))
+        self._H_dock[0, IX] = self._H_dock[1, IY] = self._H_dock[2, IPSI] = 1.0
+        self._z_odo = np.zeros((2, 1))
+        self._z1 = np.zeros((1, 1))
+        self._z_dock = np.zeros((3, 1))
+        self._R_odo = np.zeros((2, 2))
+        self._R_dock = np.zeros((3, 3))
+        self._q_diag = np.array([p.pos_noise_m_rths**2, p.pos_noise_m_rths**2,
+                                 p.yaw_noise_rad_rths**2, p.accel_noise_mps2_rthz**2,
+                                 p.yaw_accel_noise_radps2_rthz**2, p.gyro_bias_walk_radps_rths**2])
+        cap = p.history_capacity
+        self._hist_t = [0.0] * cap
+        self._hist_x = [0.0] * cap
+        self._hist_y = [0.0] * cap
+        self._hist_psi = [0.0] * cap
+        self.reset()
+
+    # ------------------------------------------------------------------ lifecycle
+    def reset(self) -> None:
+        """Forget everything: pose unknown, counters zero, history empty."""
+        p = self.params
+        kf = _UnicycleEKF()
+        kf.P = np.diag([100.0, 100.0, math.pi**2, p.init_v_std_mps**2,
+                        p.init_omega_std_radps**2, p.init_bias_std_radps**2])
+        kf.Q = np.zeros((6, 6))
+        self._kf = kf
+        self._t: float | None = None
+        self._initialised = False
+        self._odo_x = self._odo_y = self._odo_psi = 0.0
+        self._hist_n = 0
+        self._hist_head = 0
+        self._last_t = dict.fromkeys(STREAM_NAMES, -math.inf)
+        self._prev_odo: WheelOdometry | None = None
+        self.outliers_rejected = 0
+        self.odometry_rejected = 0
+        self.imu_rejected = 0
+        self.steering_rejected = 0
+        self.dock_updates = 0
+        self.dock_invalid = 0
+        self.dock_low_quality = 0
+        self.dock_too_old = 0
+        self.reinitialisations = 0
+        self._last_reinit_t = -math.inf
+        self._dock_reject_run = 0
+        self._odo_reject_run = 0
+        self._imu_reject_run = 0
+        self._dock_streak = 0
+        self._last_dock_accept_t = -math.inf
+        self._nis_last = math.nan
+        self._nis_sum = 0.0
+        self._nis_count = 0
+        self._diverged = False
+
+    def initialise_pose(self, pose_dock: Pose2D, std_xy_m: float, std_yaw_rad: float) -> None:
+        """Set a prior pose (e.g. from a map) with 1-sigma std [m], [rad]; marks initialised."""
+        for name, val in (("std_xy_m", std_xy_m), ("std_yaw_rad", std_yaw_rad)):
+            if not (math.isfinite(val) and val > 0.0):
+                raise ValueError(f"{name}={val!r}: expected a finite std > 0")
+        for name, val in (("pose_dock.x_m", pose_dock.x_m), ("pose_dock.y_m", pose_dock.y_m),
+                          ("pose_dock.yaw_rad", pose_dock.yaw_rad)):
+            if not math.isfinite(val):
+                raise ValueError(f"{name}={val!r}: expected a finite number")
+        self._set_pose(pose_dock.x_m, pose_dock.y_m, pose_dock.yaw_rad,
+                       np.diag([std_xy_m**2, std_xy_m**2, std_yaw_rad**2]))
+
+    def _set_pose(self, x: float, y: float, yaw: float, cov: np.ndarray) -> None:
+        kf = self._kf
+        kf.x[IX, 0] = x
+        kf.x[IY, 0] = y
+        kf.x[IPSI, 0] = wrap_angle(yaw)
+        kf.P[0:3, :] = 0.0
+        kf.P[:, 0:3] = 0.0
+        kf.P[0:3, 0:3] = cov
+        self._initialised = True
+        self._dock_reject_run = 0
+
+    @property
+    def initialised(self) -> bool:
+        """True once the pose is known (first dock pose or initialise_pose)."""
+        return self._initialised
+
+    @property
+    def state(self) -> np.ndarray:
+        """Copy of the state vector [x, y, psi, v, omega, bias] (6,)."""
+        return self._kf.x[:, 0].copy()
+
+    @property
+    def covariance(self) -> np.ndarray:
+        """Copy of the 6x6 state covariance."""
+        return self._kf.P.copy()
+
+    # ------------------------------------------------------------------ predict
+    def predict_to(self, t_s: float) -> None:
+        """Propagate the state to t_s [s] with the exact unicycle arc (never backwards)."""
+        if self._t is None:
+            self._t = t_s
+            self._record(t_s)
+            return
+        dt = t_s - self._t
+        if not dt > 0.0:
+            return
+        kf = self._kf
+        x = kf.x
+        psi = float(x[IPSI, 0])
+        v = float(x[IV, 0])
+        w = float(x[IW, 0])
+        h = 0.5 * w * dt
+        if abs(h) < 1e-4:
+            sinc = 1.0 - h * h / 6.0
+            dsinc = -h / 3.0
+        else:
+            sh = math.sin(h)
+            sinc = sh / h
+            dsinc = (h * math.cos(h) - sh) / (h * h)
+        s = v * dt * sinc
+        ds_dv = dt * sinc
+        ds_dw = v * dt * dsinc * 0.5 * dt
+        phi = psi + h
+        c = math.cos(phi)
+        sn = math.sin(phi)
+        F = kf.F
+        F[0, 2] = -s * sn
+        F[0, 3] = c * ds_dv
+        F[0, 4] = c * ds_dw - s * sn * 0.5 * dt
+        F[1, 2] = s * c
+        F[1, 3] = sn * ds_dv
+        F[1, 4] = sn * ds_dw + s * c * 0.5 * dt
+        F[2, 4] = dt
+        dx = kf.dx
+        dx[0, 0] = s * c
+        dx[1, 0] = s * sn
+        dx[2, 0] = w * dt
+        np.fill_diagonal(kf.Q, self._q_diag * dt)
+        kf.predict()
+        # dead-reckoning track for the latency compensation (same arc, no corrections)
+        phi_o = self._odo_psi + h
+        self._odo_x += s * math.cos(phi_o)
+        self._odo_y += s * math.sin(phi_o)
+        self._odo_psi += w * dt
+        self._t = t_s
+        self._record(t_s)
+
+    def _record(self, t_s: float) -> None:
+        i = self._hist_head
+        self._hist_t[i] = t_s
+        self._hist_x[i] = self._odo_x
+        self._hist_y[i] = self._odo_y
+        self._hist_psi[i] = self._odo_psi
+        cap = self.params.history_capacity
+        self._hist_head = (i + 1) % cap
+        if self._hist_n < cap:
+            self._hist_n += 1
+
+    def _track_at(self, t_s: float) -> tuple[float, float, float] | None:
+        """Dead-reckoning track pose at t_s [s] (linear interpolation) or None if too old."""
+        cap = self.params.history_capacity
+        n = self._hist_n
+        i = (self._hist_head - 1) % cap
+        if n == 0:
+            return None
+        if t_s >= self._hist_t[i]:
+            return self._hist_x[i], self._hist_y[i], self._hist_psi[i]
+        for _ in range(n - 1):
+            j = (i - 1) % cap
+            tj = self._hist_t[j]
+            if tj <= t_s:
+                ti = self._hist_t[i]
+                a = (t_s - tj) / (ti - tj) if ti > tj else 1.0
+                return (self._hist_x[j] + a * (self._hist_x[i] - self._hist_x[j]),
+                        self._hist_y[j] + a * (self._hist_y[i] - self._hist_y[j]),
+                        self._hist_psi[j] + a * (self._hist_psi[i] - self._hist_psi[j]))
+            i = j
+        return None
+
+    # ------------------------------------------------------------------ gated update
+    def _gated_update(self, z: np.ndarray, H: np.ndarray, hx: np.ndarray, R: np.ndarray,
+                      chi2: float, angular: bool) -> tuple[bool, float]:
+        """NIS gate then the filterpy EKF update; returns (accepted, nis)."""
+        kf = self._kf
+        y = _pose_residual(z, hx) if angular else z - hx
+        S = H @ kf.P @ H.T + R
+        nis = (y.T @ np.linalg.solve(S, y)).item()
+        if not nis <= chi2:  # also rejects NaN
+            return False, nis
+        kf._H = H
+        kf._hx = hx
+        kf.update(z, kf.h_jacobian, kf.h_x, R=R,
+                  residual=_pose_residual if angular else np.subtract)
+        kf.x[IPSI, 0] = wrap_angle(float(kf.x[IPSI, 0]))
+        if not (np.isfinite(kf.x).all() and np.isfinite(kf.P).all()):
+            self._diverged = True
+        return True, nis
+
+    # ------------------------------------------------------------------ measurements
+    def add_odometry(self, sample: WheelOdometry) -> bool:
+        """Wheel tick deltas since the previous sample -> (v, omega) update; True if applied."""
+        self.predict_to(sample.t_s)
+        self._last_t["odometry"] = sample.t_s
+        prev = self._prev_odo
+        self._prev_odo = sample
+        if prev is None:
+            return False
+        dt = sample.t_vehicle_s - prev.t_vehicle_s
+        if not (0.0 < dt <= self.params.max_odom_gap_s):
+            return False  # restart the delta reference after a gap or a clock step
+        p = self.params
+        dl = tick_delta(sample.left_ticks, prev.left_ticks) * self._m_per_tick
+        dr = tick_delta(sample.right_ticks, prev.right_ticks) * self._m_per_tick
+        b = p.track_width_m
+        z = self._z_odo
+        z[0, 0] = (dl + dr) / (2.0 * dt)
+        z[1, 0] = (dr - dl) / (b * dt)
+        var_wheel = self._m_per_tick**2 / 6.0 / (dt * dt) + p.wheel_speed_std_mps**2
+        R = self._R_odo
+        R[0, 0] = 0.5 * var_wheel
+        R[1, 1] = 2.0 * var_wheel / (b * b)
+        hx = self._kf.x[IV:IW + 1].copy()
+        ok, _ = self._gated_update(z, self._H_odo, hx, R, self._chi2_2, False)
+        if ok:
+            self._odo_reject_run = 0
+        else:
+            self.odometry_rejected += 1
+            self._odo_reject_run += 1
+        return ok
+
+    def add_imu(self, sample: ImuSample) -> bool:
+        """Gyro update z = omega + bias [rad/s]; True if applied."""
+        self.predict_to(sample.t_s)
+        self._last_t["imu"] = sample.t_s
+        z = self._z1
+        z[0, 0] = sample.yaw_rate_radps
+        x = self._kf.x
+        hx = np.array([[x[IW, 0] + x[IB, 0]]])
+        ok, _ = self._gated_update(z, self._H_gyro, hx, self._R_gyro, self._chi2_1, False)
+        if ok:
+            self._imu_reject_run = 0
+        else:
+            self.imu_rejected += 1
+            self._imu_reject_run += 1
+        return ok
+
+    def add_steering(self, sample: SteeringFeedback) -> bool:
+        """Ackermann pseudo-measurement 0 = omega - v tan(delta)/L; True if applied."""
+        self.predict_to(sample.t_s)
+        self._last_t["steering"] = sample.t_s
+        L = self.params.wheelbase_m
+        if L <= 0.0:
+            return False
+        delta = sample.steer_rad
+        if not (math.isfinite(delta) and abs(delta) < 1.4):
+            self.steering_rejected += 1
+            return False
+        x = self._kf.x
+        v = float(x[IV, 0])
+        tan_d = math.tan(delta)
+        H = self._H_steer
+        H[0, IV] = -tan_d / L
+        hx = np.array([[float(x[IW, 0]) - v * tan_d / L]])
+        sec2 = 1.0 + tan_d * tan_d
+        p = self.params
+        R = np.array([[(v * sec2 / L * p.steer_std_rad) ** 2 + p.steer_model_std_radps**2]])
+        self._z1[0, 0] = 0.0
+        ok, _ = self._gated_update(self._z1, H, hx, R, self._chi2_1, False)
+        if not ok:
+            self.steering_rejected += 1
+        return ok
+
+    def add_dock_pose(self, sample: DockPoseSample) -> bool:
+        """Latency-compensated dock pose update (or initialisation); True if applied."""
+        self.predict_to(sample.t_s)
+        p = self.params
+        if not sample.valid:
+            self.dock_invalid += 1
+            self._dock_streak = 0
+            return False
+        pose = sample.pose_dock
+        if not (math.isfinite(pose.x_m) and math.isfinite(pose.y_m)
+                and math.isfinite(pose.yaw_rad) and math.isfinite(sample.latency_s)):
+            self.dock_invalid += 1
+            self._dock_streak = 0
+            return False
+        if sample.quality < p.dock_min_quality:
+            self.dock_low_quality += 1
+            return False
+        latency = min(max(sample.latency_s, 0.0), p.max_latency_s) if p.compensate_latency else 0.0
+        t_now = self._t if self._t is not None else sample.t_s
+        past = self._track_at(t_now - latency)
+        if past is None:
+            self.dock_too_old += 1
+            return False
+        self._last_t["dock_pose"] = sample.t_s
+        if sample.t_s - self._last_dock_accept_t > p.max_age_dock_pose_s:
+            self._dock_streak = 0
+        # motion D from the track at t - latency to the track now, in the earlier body frame
+        ex = self._odo_x - past[0]
+        ey = self._odo_y - past[1]
+        cp = math.cos(past[2])
+        sp = math.sin(past[2])
+        ddx = cp * ex + sp * ey
+        ddy = -sp * ex + cp * ey
+        dpsi = self._odo_psi - past[2]
+        inflation = p.dock_quality_var_factor ** (7 - min(max(sample.quality, 0), 7))
+        R = self._R_dock
+        R[0, 0] = R[1, 1] = p.dock_xy_std_m**2 * inflation + p.pos_noise_m_rths**2 * latency
+        R[2, 2] = p.dock_yaw_std_rad**2 * inflation + p.yaw_noise_rad_rths**2 * latency
+        if not self._initialised:
+            self._init_from_dock(pose, ddx, ddy, dpsi, R)
+            return True
+        x = self._kf.x
+        a = float(x[IPSI, 0]) - dpsi  # heading at t - latency
+        ca = math.cos(a)
+        sa = math.sin(a)
+        hx = np.empty((3, 1))
+        hx[0, 0] = float(x[IX, 0]) - (ca * ddx - sa * ddy)
+        hx[1, 0] = float(x[IY, 0]) - (sa * ddx + ca * ddy)
+        hx[2, 0] = wrap_angle(a)
+        H = self._H_dock
+        H[0, IPSI] = sa * ddx + ca * ddy
+        H[1, IPSI] = -(ca * ddx - sa * ddy)
+        z = self._z_dock
+        z[0, 0] = pose.x_m
+        z[1, 0] = pose.y_m
+        z[2, 0] = pose.yaw_rad
+        ok, nis = self._gated_update(z, H, hx, R, self._chi2_3, True)
+        self._nis_last = nis
+        if ok:
+            self._accept_dock(sample.t_s, nis)
+            return True
+        self.outliers_rejected += 1
+        self._dock_reject_run += 1
+        if self._dock_reject_run >= p.reinit_after_rejections:
+            self.reinitialisations += 1
+            self._last_reinit_t = sample.t_s
+            self._init_from_dock(pose, ddx, ddy, dpsi, R)
+        return False
+
+    def _init_from_dock(self, pose: Pose2D, ddx: float, ddy: float, dpsi: float,
+                        R: np.ndarray) -> None:
+        """Initialise x, y, psi from a dock pose at t - latency composed with the motion D."""
+        c = math.cos(pose.yaw_rad)
+        s = math.sin(pose.yaw_rad)
+        self._set_pose(pose.x_m + c * ddx - s * ddy, pose.y_m + s * ddx + c * ddy,
+                       pose.yaw_rad + dpsi, R.copy())
+        self._accept_dock(self._t if self._t is not None else 0.0, math.nan)
+
+    def _accept_dock(self, t_s: float, nis: float) -> None:
+        self.dock_updates += 1
+        self._dock_streak += 1
+        self._dock_reject_run = 0
+        self._last_dock_accept_t = t_s
+        if math.isfinite(nis):
+            self._nis_sum += nis
+            self._nis_count += 1
+
+    # ------------------------------------------------------------------ per tick
+    def process(self, meas: Measurements) -> None:
+        """Apply every sample of meas in receive-time order, then predict to meas.t_s."""
+        events: list[tuple[float, int, object]] = []
+        for s in meas.odometry:
+            events.append((s.t_s, 0, s))
+        for s in meas.imu:
+            events.append((s.t_s, 1, s))
+        for s in meas.steering:
+            events.append((s.t_s, 2, s))
+        for s in meas.dock_pose:
+            events.append((s.t_s, 3, s))
+        if len(events) > 1:
+            events.sort(key=_event_key)
+        handlers = (self.add_odometry, self.add_imu, self.add_steering, self.add_dock_pose)
+        for _, kind, s in events:
+            handlers[kind](s)  # type: ignore[operator]
+        self.predict_to(meas.t_s)
+
+    def step(self, meas: Measurements, t_s: float | None = None) -> PoseEstimate:
+        """One control tick: process(meas), predict to t_s (default meas.t_s), return estimate."""
+        self.process(meas)
+        t = meas.t_s if t_s is None else t_s
+        self.predict_to(t)
+        return self.estimate(t)
+
+    def stale_streams(self, t_s: float) -> tuple[str, ...]:
+        """Names of the expected streams whose newest sample is older than its max age at t_s."""
+        return tuple(n for n in self._expected if t_s - self._last_t[n] > self._max_age[n])
+
+    def faults(self, t_s: float) -> tuple[str, ...]:
+        """Human-readable estimator faults at t_s [s] (empty when healthy)."""
+        p = self.params
+        out: list[str] = []
+        if self._diverged:
+            out.append("estimator diverged: non-finite state or covariance")
+        if self._odo_reject_run >= p.fault_after_rejections:
+            out.append(f"odometry rejected {self._odo_reject_run} consecutive samples "
+                       "(inconsistent with gyro / model: encoder fault?)")
+        if self._imu_reject_run >= p.fault_after_rejections:
+            out.append(f"gyro rejected {self._imu_reject_run} consecutive samples "
+                       "(inconsistent with odometry: IMU fault?)")
+        if t_s - self._last_reinit_t <= p.fault_hold_s:
+            out.append(f"dock pose rejected {p.reinit_after_rejections} consecutive samples: "
+                       "re-initialised from the dock sensor (odometry inconsistent?)")
+        if self._initialised:
+            P = self._kf.P
+            std_pos = math.sqrt(max(P[0, 0], 0.0) + max(P[1, 1], 0.0))
+            if std_pos > p.max_position_std_m:
+                out.append(f"position std {std_pos:.3f} m exceeds max_position_std_m="
+                           f"{p.max_position_std_m:g} m")
+        return tuple(out)
+
+    def estimate(self, t_s: float | None = None) -> PoseEstimate:
+        """Current estimate as a frozen PoseEstimate (stale/faults evaluated at t_s)."""
+        t = (self._t if self._t is not None else 0.0) if t_s is None else t_s
+        x = self._kf.x
+        P = self._kf.P
+        n = self._nis_count
+        return PoseEstimate(
+            t_s=t,
+            pose_dock=Pose2D(float(x[IX, 0]), float(x[IY, 0]), float(x[IPSI, 0])),
+            v_mps=float(x[IV, 0]),
+            omega_radps=float(x[IW, 0]),
+            gyro_bias_radps=float(x[IB, 0]),
+            std_x_m=math.sqrt(max(float(P[0, 0]), 0.0)),
+            std_y_m=math.sqrt(max(float(P[1, 1]), 0.0)),
+            std_yaw_rad=math.sqrt(max(float(P[2, 2]), 0.0)),
+            initialised=self._initialised,
+            stale=self.stale_streams(t),
+            outliers_rejected=self.outliers_rejected,
+            nis_last=self._nis_last,
+            nis_mean=self._nis_sum / n if n else math.nan,
+            dock_updates=self.dock_updates,
+            dock_streak=self._dock_streak,
+            dock_age_s=t - self._last_dock_accept_t,
+            odometry_rejected=self.odometry_rejected,
+            imu_rejected=self.imu_rejected,
+            steering_rejected=self.steering_rejected,
+            reinitialisations=self.reinitialisations,
+            faults=self.faults(t),
+        )
+
+
+def _event_key(e: tuple[float, int, object]) -> tuple[float, int]:
+    return e[0], e[1]
