@@ -1,0 +1,230 @@
+"""End-to-end protection of CAN frames, in the spirit of AUTOSAR E2E Profile 1.
+
+Frame layout (every dockpilot frame, DLC 8)::
+
+    byte 0      CRC-8 (see below)
+    byte 1      bits 0..3: alive counter 0..15, bits 4..7: payload
+    bytes 2..7  payload
+
+CRC: CRC-8 SAE J1850 -- polynomial 0x1D (x^8 + x^4 + x^3 + x^2 + 1), init 0xFF,
+xor-out 0xFF, no reflection (check value of b"123456789" is 0x4B). This is the
+plain J1850 parameterisation of the AUTOSAR CRC library's Crc_CalculateCRC8.
+(AUTOSAR E2E Profile 1 itself feeds that routine so that the effective start
+and xor values are 0x00; we keep the standard J1850 values, which in addition
+make an all-zero frame invalid.) The CRC covers the 2-byte data ID -- the
+11-bit CAN ID, low byte first then high byte (Profile 1 "DATAID_BOTH") --
+followed by bytes 1..7 of the frame, i.e. everything but the CRC byte itself.
+
+Detection power (measured exhaustively in tests/bridge/test_e2e.py): every
+1-bit and 2-bit error in the 64 frame bits is detected; 0x1D is a primitive
+polynomial, so the code has Hamming distance 3 and 198 of the 41,664 3-bit
+error patterns (0.48 %) pass the CRC. CRC-8H2F (poly 0x2F, AUTOSAR Profile 2)
+would detect all 1..3-bit errors at this length; pass `poly=0x2F` to both
+ends if that matters more than J1850 compatibility.
+
+Alive counter: 4 bits, 0..15, +1 per frame and message, 15 wraps to 0 (unlike
+Profile 1 we use the value 15 too). The receiver compares each frame's counter
+with the last accepted one, delta = (received - last) mod 16:
+
+    delta == 0                         REPEATED        (duplicate / stuck sender)
+    delta == 1                         OK
+    2 <= delta <= MAX_DELTA_COUNTER    OK_SOME_LOST    (up to MAX_DELTA_COUNTER - 1 lost)
+    otherwise                          WRONG_SEQUENCE  (burst loss, reordering, replay)
+
+MAX_DELTA_COUNTER = 3, so up to 2 consecutive lost frames are accepted as
+OK_SOME_LOST. The first frame of a message after start or reset is OK. After a
+WRONG_SEQUENCE the receiver resynchronises on that frame's counter (so a
+sender restart costs one frame, and a single replayed old frame costs at most
+two). Only OK and OK_SOME_LOST frames carry data to the application (ACCEPTED).
+A 4-bit counter cannot tell a frame 14 positions old from 2 lost frames; E2E is
+protection against faults, not against an attacker.
+
+No controller import: firmware_sim uses this module too.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterable, Mapping
+from enum import IntEnum
+
+CRC_POLY = 0x1D
+"""CRC-8 SAE J1850 generator polynomial (without the x^8 term)."""
+CRC_INIT = 0xFF
+"""CRC start value (SAE J1850)."""
+CRC_XOR_OUT = 0xFF
+"""Final xor value (SAE J1850)."""
+COUNTER_MODULO = 16
+"""Alive counter range: 0..15, wraps to 0."""
+MAX_DELTA_COUNTER = 3
+"""Largest counter step still accepted (as OK_SOME_LOST): up to 2 frames lost."""
+CRC_BYTE = 0
+"""Index of the CRC byte in the frame."""
+COUNTER_BYTE = 1
+"""Index of the byte whose low nibble holds the alive counter."""
+
+
+class E2EStatus(IntEnum):
+    """Classification of one received frame by E2EReceiver."""
+
+    OK = 0
+    REPEATED = 1
+    WRONG_SEQUENCE = 2
+    OK_SOME_LOST = 3
+    CRC_ERROR = 4
+    WRONG_LENGTH = 5
+    UNKNOWN_ID = 6
+
+
+ACCEPTED = frozenset({E2EStatus.OK, E2EStatus.OK_SOME_LOST})
+"""Statuses whose frames may be delivered to the application."""
+
+
+def _make_table(poly: int) -> tuple[int, ...]:
+    table = []
+    for byte in range(256):
+        crc = byte
+        for _ in range(8):
+            crc = ((crc << 1) ^ poly) & 0xFF if crc & 0x80 else (crc << 1) & 0xFF
+        table.append(crc)
+    return tuple(table)
+
+
+_TABLES: dict[int, tuple[int, ...]] = {CRC_POLY: _make_table(CRC_POLY)}
+
+
+def _table(poly: int) -> tuple[int, ...]:
+    table = _TABLES.get(poly)
+    if table is None:
+        if not 0 < poly < 256:
+            raise ValueError(f"poly = {poly!r}: expected an 8-bit polynomial 1..255")
+        table = _TABLES[poly] = _make_table(poly)
+    return table
+
+
+def crc8(data: bytes | bytearray | Iterable[int], poly: int = CRC_POLY,
+         init: int = CRC_INIT, xor_out: int = CRC_XOR_OUT) -> int:
+    """CRC-8 of `data` (default SAE J1850: poly 0x1D, init 0xFF, xor-out 0xFF); 0..255."""
+    table = _table(poly)
+    crc = init
+    for b in data:
+        crc = table[crc ^ b]
+    return crc ^ xor_out
+
+
+def compute_crc(data_id: int, frame: bytes | bytearray, poly: int = CRC_POLY) -> int:
+    """CRC byte of an 8-byte frame: CRC-8 over data ID (low, high byte) + frame[1:]."""
+    table = _table(poly)
+    crc = table[CRC_INIT ^ (data_id & 0xFF)]
+    crc = table[crc ^ ((data_id >> 8) & 0xFF)]
+    for b in frame[1:]:
+        crc = table[crc ^ b]
+    return crc ^ CRC_XOR_OUT
+
+
+def read_counter(frame: bytes | bytearray) -> int:
+    """Alive counter (0..15) of a frame: low nibble of byte 1."""
+    return frame[COUNTER_BYTE] & 0x0F
+
+
+def protect(data_id: int, frame: bytes | bytearray, counter: int,
+            poly: int = CRC_POLY) -> bytes:
+    """Return `frame` with the alive counter (0..15) written and the CRC byte filled in."""
+    if not isinstance(counter, int) or not 0 <= counter < COUNTER_MODULO:
+        raise ValueError(f"counter = {counter!r}: expected an int 0..{COUNTER_MODULO - 1}")
+    if len(frame) < 2:
+        raise ValueError(f"frame length = {len(frame)}: expected at least 2 bytes (CRC, counter)")
+    if not 0 <= data_id <= 0xFFFF:
+        raise ValueError(f"data_id = {data_id!r}: expected 0..0xFFFF (the CAN ID)")
+    buf = bytearray(frame)
+    buf[COUNTER_BYTE] = (buf[COUNTER_BYTE] & 0xF0) | counter
+    buf[CRC_BYTE] = compute_crc(data_id, buf, poly)
+    return bytes(buf)
+
+
+class E2ESender:
+    """Per-data-ID alive counters of a transmitter: 0, 1, ..., 15, 0, ... for each message."""
+
+    def __init__(self, poly: int = CRC_POLY) -> None:
+        """Start every counter at 0; `poly` must match the receiver's."""
+        self._next: dict[int, int] = {}
+        self._poly = poly
+
+    def next_counter(self, data_id: int) -> int:
+        """Counter (0..15) for the next frame of `data_id`, advancing it."""
+        c = self._next.get(data_id, 0)
+        self._next[data_id] = (c + 1) % COUNTER_MODULO
+        return c
+
+    def protect(self, data_id: int, frame: bytes | bytearray) -> bytes:
+        """Fill in the next counter and the CRC of `frame` for `data_id`."""
+        return protect(data_id, frame, self.next_counter(data_id), self._poly)
+
+
+class E2EReceiver:
+    """Classifies received frames (E2EStatus) per data ID and counts every class.
+
+    `expected_lengths` maps each known data ID (CAN ID) to its frame length [bytes];
+    any other ID is UNKNOWN_ID. State is per data ID; see the module docstring.
+    """
+
+    def __init__(self, expected_lengths: Mapping[int, int],
+                 max_delta_counter: int = MAX_DELTA_COUNTER, poly: int = CRC_POLY) -> None:
+        """Configure known IDs/lengths and the largest accepted counter step (1..15)."""
+        if not 1 <= max_delta_counter < COUNTER_MODULO:
+            raise ValueError(f"max_delta_counter = {max_delta_counter!r}: "
+                             f"expected 1..{COUNTER_MODULO - 1}")
+        for data_id, length in expected_lengths.items():
+            if not 2 <= length <= 8:
+                raise ValueError(f"expected_lengths[{data_id:#x}] = {length!r}: expected 2..8")
+        self._lengths = dict(expected_lengths)
+        self._max_delta = max_delta_counter
+        self._poly = poly
+        self._last: dict[int, int] = {}
+        self.counts: dict[E2EStatus, int] = {s: 0 for s in E2EStatus}
+        """Frames seen per status since construction."""
+        self.counts_by_id: dict[int, dict[E2EStatus, int]] = {
+            i: {s: 0 for s in E2EStatus} for i in self._lengths}
+        """Frames seen per known data ID and status (UNKNOWN_ID frames only in `counts`)."""
+
+    @property
+    def known_ids(self) -> frozenset[int]:
+        """The data IDs this receiver accepts."""
+        return frozenset(self._lengths)
+
+    def reset(self, data_id: int | None = None) -> None:
+        """Forget the last counter of `data_id` (or of all IDs): the next frame is OK."""
+        if data_id is None:
+            self._last.clear()
+        else:
+            self._last.pop(data_id, None)
+
+    def check(self, data_id: int, frame: bytes | bytearray) -> E2EStatus:
+        """Classify one frame, update the counter state and the counts; never raises."""
+        status = self._classify(data_id, frame)
+        self.counts[status] += 1
+        per_id = self.counts_by_id.get(data_id)
+        if per_id is not None:
+            per_id[status] += 1
+        return status
+
+    def _classify(self, data_id: int, frame: bytes | bytearray) -> E2EStatus:
+        length = self._lengths.get(data_id)
+        if length is None:
+            return E2EStatus.UNKNOWN_ID
+        if len(frame) != length:
+            return E2EStatus.WRONG_LENGTH
+        if frame[CRC_BYTE] != compute_crc(data_id, frame, self._poly):
+            return E2EStatus.CRC_ERROR
+        counter = frame[COUNTER_BYTE] & 0x0F
+        last = self._last.get(data_id)
+        self._last[data_id] = counter
+        if last is None:
+            return E2EStatus.OK
+        delta = (counter - last) % COUNTER_MODULO
+        if delta == 1:
+            return E2EStatus.OK
+        if delta == 0:
+            return E2EStatus.REPEATED
+        if delta <= self._max_delta:
+            return E2EStatus.OK_SOME_LOST
+        return E2EStatus.WRONG_SEQUENCE  # resynchronised on this counter (stored above)
