@@ -84,6 +84,12 @@ def _check_geometry(l_f_m: float, l_r_m: float) -> None:
         )
 
 
+def _check_wheelbase(wheelbase_m: float) -> None:
+    """Validate a wheelbase [m]: finite and > 0."""
+    if not (math.isfinite(wheelbase_m) and wheelbase_m > 0.0):
+        raise ValueError(f"wheelbase_m={wheelbase_m!r}: expected a finite number > 0")
+
+
 def _check_steer(steer_rad: float) -> None:
     """Validate a front steering angle [rad]: finite and strictly inside (-pi/2, pi/2)."""
     _check_finite(steer_rad=steer_rad)
@@ -124,7 +130,7 @@ def bicycle_step(pose_cg: Pose2D, v_mps: float, steer_rad: float, dt_s: float, l
 
 def rear_axle_yaw_rate(v_mps: float, steer_rad: float, wheelbase_m: float) -> float:
     """Yaw rate psi' [rad/s] of the rear-axle bicycle: v tan(delta) / L."""
-    _check_geometry(wheelbase_m, 0.0)
+    _check_wheelbase(wheelbase_m)
     _check_steer(steer_rad)
     return v_mps * math.tan(steer_rad) / wheelbase_m
 
@@ -152,5 +158,5 @@ def rear_axle_to_cg(pose_rear: Pose2D, l_r_m: float) -> Pose2D:
 def curvature_to_steer(curvature_1pm: float, wheelbase_m: float) -> float:
     """Front steering angle [rad] that makes the rear axle follow curvature_1pm [1/m] (5.20)."""
     _check_finite(curvature_1pm=curvature_1pm)
-    _check_geometry(wheelbase_m, 0.0)
+    _check_wheelbase(wheelbase_m)
     return math.atan(curvature_1pm * wheelbase_m)
