@@ -1,8 +1,9 @@
 """Polyline paths with arc length, projection and curvature, plus the standard test courses.
 
-A `Path` is an ordered polyline of vertices (x_m, y_m) [m]; consecutive duplicates are dropped,
-so every segment has a positive length. s_m[i] is the arc length [m] at vertex i; segment i runs
-from vertex i to vertex i + 1. Signed offsets follow the path direction:
+A `Path` is an ordered polyline of vertices (x_m, y_m) [m]; consecutive (near-)duplicates
+(closer than MIN_SEGMENT_M) are dropped, so every segment has a positive length. s_m[i] is the
+arc length [m] at vertex i; segment i runs from vertex i to vertex i + 1. Signed offsets follow
+the path direction:
 
         left of the path  (+ cross-track)
     o-------->o-------->o          path direction ->
@@ -32,6 +33,10 @@ import numpy as np
 from controller.angles import wrap_angle
 
 _INITIAL_YAW_KEY = "initial_yaw_rad"
+MIN_SEGMENT_M = 1e-9
+"""Vertices closer than this [m] to the previous kept vertex are dropped (no zero segments)."""
+_TIE_REL = 1e-9
+"""Relative tolerance on squared distances under which two projections count as a tie."""
 
 
 @dataclass(frozen=True, slots=True)
@@ -69,8 +74,11 @@ class Path:
             bad = int(np.flatnonzero(~(np.isfinite(x) & np.isfinite(y)))[0])
             raise ValueError(f"vertex {bad}=({x[bad]!r}, {y[bad]!r}): expected finite x_m, y_m")
         if x.size:
-            keep = np.ones(x.size, dtype=bool)
-            keep[1:] = (np.diff(x) != 0.0) | (np.diff(y) != 0.0)
+            keep = [0]
+            for i in range(1, x.size):  # drop vertices within MIN_SEGMENT_M of the last kept
+                j = keep[-1]
+                if math.hypot(x[i] - x[j], y[i] - y[j]) >= MIN_SEGMENT_M:
+                    keep.append(i)
             x, y = x[keep], y[keep]
         if x.size < 2:
             raise ValueError(
@@ -177,7 +185,8 @@ class Path:
         d2 = ex * ex + ey * ey
         # Lowest index among the (near-)minima: rounding on overlapping laps must not make a
         # later lap win over an earlier one.
-        k = int(np.flatnonzero(d2 <= float(np.min(d2)) + 1e-18)[0])
+        best = float(np.min(d2))
+        k = int(np.flatnonzero(d2 <= best * (1.0 + _TIE_REL) + 1e-24)[0])
         i = i0 + k
         tk = float(t[k])
         cx = self._x_list[i] + tk * float(self.dx_m[i])
@@ -230,7 +239,8 @@ def circle_path(radius_m: float, laps: float = 2.0, spacing_m: float = 0.05) -> 
     for name, value in (("radius_m", radius_m), ("laps", laps), ("spacing_m", spacing_m)):
         if not (math.isfinite(value) and value > 0.0):
             raise ValueError(f"{name}={value!r}: expected a finite number > 0")
-    n = max(8, math.ceil(2.0 * math.pi * radius_m * laps / spacing_m))
+    per_lap = max(8, math.ceil(2.0 * math.pi * radius_m / spacing_m))
+    n = max(2, math.ceil(per_lap * laps - 1e-9))  # same vertices on every lap
     theta = np.linspace(0.0, 2.0 * math.pi * laps, n + 1)
     return Path(radius_m * np.sin(theta), radius_m * (1.0 - np.cos(theta)),
                 initial_yaw_rad=0.0, name=f"circle:{radius_m:g}")

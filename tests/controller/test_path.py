@@ -1,0 +1,153 @@
+"""Polyline path: arc length, projection, curvature, CSV format and the standard courses."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from controller.path import Path, circle_path, path_from_csv_text, scurve_path
+
+SQUARE = Path([0.0, 2.0, 2.0, 0.0], [0.0, 0.0, 2.0, 2.0])
+
+
+def test_arc_length_points_and_headings() -> None:
+    assert SQUARE.length_m == 6.0
+    assert list(SQUARE.s_m) == [0.0, 2.0, 4.0, 6.0]
+    assert SQUARE.point_at(3.0) == (2.0, 1.0)
+    assert SQUARE.point_at(-1.0) == (0.0, 0.0) and SQUARE.point_at(99.0) == (0.0, 2.0)
+    assert SQUARE.heading_at(1.0) == 0.0
+    assert SQUARE.heading_at(3.0) == pytest.approx(math.pi / 2)
+    assert SQUARE.segment_at(4.0) == (2, 0.0)
+    assert SQUARE.start_yaw_rad == 0.0 and not SQUARE.has_initial_yaw
+
+
+def test_duplicates_are_dropped_and_degenerate_paths_refused() -> None:
+    p = Path([0.0, 0.0, 1.0, 1.0, 2.0], [0.0, 0.0, 0.0, 0.0, 0.0])
+    assert p.n_vertices == 3 and np.all(p.seg_len_m > 0)
+    with pytest.raises(ValueError, match="distinct vertices"):
+        Path([1.0, 1.0], [2.0, 2.0])
+    with pytest.raises(ValueError, match="differ"):
+        Path([0.0, 1.0], [0.0])
+    with pytest.raises(ValueError, match="vertex 1"):
+        Path([0.0, math.nan], [0.0, 1.0])
+
+
+def test_projection_signs_and_ends() -> None:
+    left = SQUARE.project(1.0, 0.5)  # inside the square = left of the CCW path
+    assert (left.index, left.t, left.s_m) == (0, 0.5, 1.0)
+    assert left.cross_track_m == pytest.approx(0.5)
+    right = SQUARE.project(1.0, -0.3)
+    assert right.cross_track_m == pytest.approx(-0.3)
+    past = SQUARE.project(-1.0, 2.2)  # beyond the end (last segment heads -x)
+    assert past.index == 2 and past.t == 1.0
+    assert past.along_m == pytest.approx(1.0)
+    assert past.cross_track_m == pytest.approx(-0.2)
+    before = SQUARE.project(-0.5, 0.1)
+    assert before.along_m == pytest.approx(-0.5) and before.cross_track_m == pytest.approx(0.1)
+
+
+def _brute_distance(path: Path, x: float, y: float) -> float:
+    """Exact distance to the polyline, segment by segment (independent reference)."""
+    best = math.inf
+    for i in range(path.n_segments):
+        ax, ay = path.vertex(i)
+        bx, by = path.vertex(i + 1)
+        dx, dy = bx - ax, by - ay
+        t = max(0.0, min(1.0, ((x - ax) * dx + (y - ay) * dy) / (dx * dx + dy * dy)))
+        best = min(best, math.hypot(x - ax - t * dx, y - ay - t * dy))
+    return best
+
+
+@settings(max_examples=60, deadline=None)
+@given(
+    pts=st.lists(st.tuples(st.floats(-10, 10), st.floats(-10, 10)), min_size=2, max_size=12),
+    q=st.tuples(st.floats(-15, 15), st.floats(-15, 15)),
+)
+def test_projection_is_the_closest_point(pts: list[tuple[float, float]],
+                                         q: tuple[float, float]) -> None:
+    xs, ys = zip(*pts, strict=True)
+    try:
+        path = Path(xs, ys)
+    except ValueError:
+        return  # fewer than 2 distinct vertices: refused, covered above
+    proj = path.project(*q)
+    assert proj.distance_m == pytest.approx(_brute_distance(path, *q), abs=1e-9)
+    assert math.hypot(proj.x_m - q[0], proj.y_m - q[1]) == pytest.approx(proj.distance_m)
+    assert path.point_at(proj.s_m) == pytest.approx((proj.x_m, proj.y_m), abs=1e-9)
+    assert 0.0 <= proj.s_m <= path.length_m + 1e-12
+    if proj.along_m == 0.0:
+        assert abs(proj.cross_track_m) == pytest.approx(proj.distance_m)
+
+
+def test_overlapping_laps_prefer_the_earliest_unless_told_to_search_forward() -> None:
+    circle = circle_path(5.0, laps=2.0)
+    first = circle.project(0.0, 0.01)
+    assert first.s_m == pytest.approx(0.0, abs=1e-3)
+    lap = circle.length_m / 2
+    i_second = circle.segment_at(lap - 1.0)[0]
+    second = circle.project(0.0, 0.01, start_index=i_second)
+    assert second.s_m == pytest.approx(lap, abs=1e-3)
+    # Exactly on a shared vertex (start of both laps and the end): the earliest wins.
+    assert circle.project(0.0, 0.0).s_m == 0.0
+    window = circle.project(0.0, 5.0, start_index=0, end_index=10)  # far point, short window
+    assert window.index <= 10
+
+
+def test_curvature_of_circles_and_of_the_scurve() -> None:
+    ccw = circle_path(5.0, laps=1.0)
+    assert np.allclose(ccw.curvature_1pm, 0.2, rtol=1e-6)
+    cw = Path(ccw.x_m, -ccw.y_m)
+    assert np.allclose(cw.curvature_1pm, -0.2, rtol=1e-6)
+    s = scurve_path()
+    # y = 3 sin(x/4): curvature y'' / (1 + y'^2)^1.5 = -3/16 at the crest x = 2 pi.
+    i_crest = int(np.argmin(np.abs(s.x_m - 2 * math.pi)))
+    assert s.curvature_at(float(s.s_m[i_crest])) == pytest.approx(-3 / 16, rel=2e-3)
+    assert s.max_abs_curvature(0.0, s.length_m) == pytest.approx(3 / 16, rel=2e-3)
+    assert SQUARE.max_abs_curvature(0.0, 1.0) > 0.0  # corner vertex inside the window
+    straight = Path([0.0, 1.0, 2.0], [0.0, 0.0, 0.0])
+    assert straight.curvature_at(1.3) == 0.0
+
+
+def test_standard_courses() -> None:
+    c = circle_path(5.0)
+    assert c.length_m == pytest.approx(2 * 2 * math.pi * 5.0, rel=1e-4)
+    assert c.vertex(0) == (0.0, 0.0) and c.start_yaw_rad == 0.0
+    assert np.allclose(np.hypot(c.x_m, c.y_m - 5.0), 5.0)
+    s = scurve_path()
+    assert s.vertex(0) == (0.0, 0.0)
+    assert s.vertex(s.n_vertices - 1)[0] == pytest.approx(60.0)
+    assert np.allclose(s.y_m, 3.0 * np.sin(s.x_m / 4.0))
+    assert s.start_yaw_rad == pytest.approx(math.atan(0.75))
+    with pytest.raises(ValueError, match="radius_m"):
+        circle_path(0.0)
+    with pytest.raises(ValueError, match="laps"):
+        circle_path(1.0, laps=-1.0)
+
+
+def test_csv_format_header_comments_and_initial_yaw() -> None:
+    text = "# a course\nx_m,y_m\n\n0,0\n1.0, 0.5\n# initial_yaw_rad: 0.25\n2,1,extra\n"
+    p = path_from_csv_text(text, source="c.csv")
+    assert p.n_vertices == 3 and p.vertex(1) == (1.0, 0.5)
+    assert p.has_initial_yaw and p.start_yaw_rad == 0.25
+    assert path_from_csv_text("0,0\n3,4\n").start_yaw_rad == pytest.approx(math.atan2(4, 3))
+    assert path_from_csv_text("# initial_yaw_rad = -1.5\n0,0\n1,0\n").start_yaw_rad == -1.5
+
+
+@pytest.mark.parametrize(
+    ("text", "match"),
+    [
+        ("0,0\n1,x\n", r"c\.csv:2: '1,x': expected 'x_m,y_m'"),
+        ("x,y\n0,0\nfoo,bar\n", r"c\.csv:3"),
+        ("0,0\n5\n", r"c\.csv:2"),
+        ("# initial_yaw_rad: north\n0,0\n1,0\n", r"c\.csv:1: initial_yaw_rad='north'"),
+        ("0,0\n1,inf\n", r"c\.csv:2: .*finite"),
+        ("x,y\n0,0\n", r"c\.csv: 1 distinct vertices"),
+    ],
+)
+def test_csv_errors_name_the_line_and_value(text: str, match: str) -> None:
+    with pytest.raises(ValueError, match=match):
+        path_from_csv_text(text, source="c.csv")
