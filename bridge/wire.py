@@ -245,7 +245,7 @@ class Wire:
                 raise ValueError(f"{name}: missing signal {sig.name!r}; expected "
                                  f"{[s.name for s in spec.user_signals]}")
             v = signals[sig.name]
-            rng = f"[{sig.minimum:g}, {sig.maximum:g}] {sig.unit}".rstrip()
+            rng = f"[{sig.minimum:.10g}, {sig.maximum:.10g}] {sig.unit}".rstrip()
             try:
                 if isinstance(v, str | bytes):
                     raise TypeError

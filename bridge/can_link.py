@@ -1,0 +1,336 @@
+"""CanLink: the VehicleLink seam over a python-can bus (read -> Measurements, write(Command)).
+
+Receive modes:
+  notifier  a python-can Notifier thread stamps each frame with clock_now() on arrival and
+            puts it in a bounded thread-safe queue; read() drains it (real-time use).
+  poll      read() drains bus.recv(timeout=0) itself and stamps with clock_now() (lockstep SIL:
+            deterministic, sim time, no thread).
+
+Every frame goes through the E2E receiver (bridge.wire.WireReceiver, vehicle -> controller
+messages); only OK and OK_SOME_LOST frames become measurements. Receive timestamps t_s come
+from the clock_now() callable (the Clock), never from msg.timestamp. ODOM's VehicleTime is
+unwrapped (non-decreasing t_vehicle_s). Measurements.ages_s gives, per stream, the age of the
+newest valid frame at read time (inf if none yet).
+
+Sends call bus.send(msg, timeout=send_timeout_s); can.CanError (incl. a full TX buffer) and
+OSError are counted in LinkHealth.tx_errors and surfaced in health/stats, never raised.
+Encoding errors (a command outside the DBC ranges) do raise ValueError: that is a bug in the
+caller, and sending nothing silently would hide it.
+
+Optional raw logging (log_path): every frame received (accepted or not) and every frame sent,
+timestamped on the link clock, through python-can's writers (can.Logger picks the format by
+suffix: .log = candump -L text, .blf = Vector binary, also .asc/.csv/.trc).
+
+LinkHealth: rx_ok = OK + OK_SOME_LOST frames; rx_rejected = REPEATED + WRONG_SEQUENCE +
+CRC_ERROR + WRONG_LENGTH (frames on our IDs that failed E2E; foreign IDs are counted as
+unknown_id in stats() only); up = not closed, no receive error since the last good frame and
+fewer than UP_TX_ERROR_LIMIT consecutive send failures.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import math
+import queue
+import threading
+import time
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+import can
+
+from bridge.codec import STREAM_OF_MESSAGE, Codec, VehicleTimeUnwrapper
+from bridge.e2e import E2ESender, E2EStatus
+from bridge.wire import VEHICLE_NODE, Wire
+from controller.types import (
+    STREAMS,
+    AckermannCommand,
+    ControllerHeartbeat,
+    DiffDriveCommand,
+    LinkHealth,
+    Measurements,
+)
+
+MODES = ("notifier", "poll")
+"""Receive modes of CanLink."""
+UP_TX_ERROR_LIMIT = 5
+"""Consecutive send failures after which health.up turns False."""
+_REJECTED = (E2EStatus.REPEATED, E2EStatus.WRONG_SEQUENCE, E2EStatus.CRC_ERROR,
+             E2EStatus.WRONG_LENGTH)
+_EXTENDED_ID_FLAG = 1 << 29  # never a DBC data ID: extended frames classify as UNKNOWN_ID
+
+Writable = DiffDriveCommand | AckermannCommand | ControllerHeartbeat
+
+
+class _RxListener(can.Listener):
+    """Notifier callback: stamp with the link clock and enqueue; never blocks."""
+
+    def __init__(self, link: CanLink) -> None:
+        self._link = link
+
+    def on_message_received(self, msg: can.Message) -> None:
+        """Stamp `msg` with clock_now() [s] and enqueue it (drop and count if the queue is full)."""
+        link = self._link
+        try:
+            link._rxq.put_nowait((link._now(), msg))
+        except queue.Full:
+            link._rx_overflow += 1
+        link._rx_error_pending = False
+
+    def on_error(self, exc: Exception) -> None:
+        """Record a receive error (e.g. the remote server went away); throttle retries."""
+        link = self._link
+        link._rx_errors += 1
+        link._last_rx_error = f"{type(exc).__name__}: {exc}"
+        link._rx_error_pending = True
+        time.sleep(0.05)
+
+    def stop(self) -> None:
+        """Nothing to release."""
+
+
+class CanLink:
+    """VehicleLink over a python-can bus: E2E-checked, timestamped, non-raising sends."""
+
+    def __init__(self, bus: can.BusABC, *, clock_now: Callable[[], float],
+                 wire: Wire | None = None, mode: str = "notifier",
+                 log_path: str | Path | None = None, log_channel: str = "can0",
+                 send_timeout_s: float = 0.005, rx_queue_size: int = 10000,
+                 own_bus: bool = True) -> None:
+        """Wrap `bus`; clock_now() [s] stamps receptions; mode "notifier" or "poll".
+
+        send_timeout_s bounds each bus.send [s]; rx_queue_size bounds the notifier queue
+        [frames]; own_bus: close() shuts the bus down too.
+        """
+        if mode not in MODES:
+            raise ValueError(f"mode = {mode!r}: expected one of {MODES}")
+        if not (isinstance(send_timeout_s, int | float) and 0 <= send_timeout_s <= 1.0):
+            raise ValueError(f"send_timeout_s = {send_timeout_s!r}: expected 0..1 s")
+        if not (isinstance(rx_queue_size, int) and rx_queue_size >= 1):
+            raise ValueError(f"rx_queue_size = {rx_queue_size!r}: expected an int >= 1")
+        if not callable(clock_now):
+            raise ValueError(f"clock_now = {clock_now!r}: expected a callable returning seconds")
+        self.bus = bus
+        self.mode = mode
+        self.codec = Codec(wire)
+        self.wire = self.codec.wire
+        self._now = clock_now
+        self._rx = self.wire.receiver(VEHICLE_NODE)
+        self._tx_counters = E2ESender()
+        self._unwrap = VehicleTimeUnwrapper()
+        self._send_timeout_s = float(send_timeout_s)
+        self._own_bus = own_bus
+        self._last_t: dict[str, float] = {}
+        self._closed = False
+        # counters (written by the loop thread, except the _rx_* ones by the notifier thread)
+        self._tx_ok = 0
+        self._tx_errors = 0
+        self._tx_consecutive_errors = 0
+        self._last_tx_error = ""
+        self._error_frames = 0
+        self._rx_overflow = 0
+        self._rx_errors = 0
+        self._last_rx_error = ""
+        self._rx_error_pending = False
+        self._log_lock = threading.Lock()
+        self._log_channel = log_channel
+        self._log: Any = None
+        self.log_path = Path(log_path) if log_path is not None else None
+        if self.log_path is not None:
+            self.log_path.parent.mkdir(parents=True, exist_ok=True)
+            self._log = can.Logger(str(self.log_path))
+        self._rxq: queue.Queue[tuple[float, can.Message]] = queue.Queue(maxsize=rx_queue_size)
+        self._notifier: can.Notifier | None = None
+        if mode == "notifier":
+            self._notifier = can.Notifier(bus, [_RxListener(self)], timeout=0.1)
+
+    # ------------------------------------------------------------------ context manager
+    def __enter__(self) -> CanLink:
+        """Use as a context manager: close() on exit."""
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        """Close the link."""
+        self.close()
+
+    # ------------------------------------------------------------------ receive
+    def read(self, until_s: float | None = None) -> Measurements:
+        """Measurements received since the previous read (oldest first) plus freshness.
+
+        until_s [s, link clock]: in notifier mode, keep collecting until then if it is in the
+        future (blocking at most that long); None or a past time returns at once. Poll mode
+        never waits (lockstep: time does not advance inside read).
+        """
+        buckets: dict[str, list[Any]] = {s: [] for s in STREAMS}
+        if self._closed:
+            return self._measurements(self._now(), buckets)
+        if self.mode == "poll":
+            t = self._now()
+            while True:
+                try:
+                    msg = self.bus.recv(timeout=0)
+                except (can.CanError, OSError) as exc:
+                    self._rx_errors += 1
+                    self._last_rx_error = f"{type(exc).__name__}: {exc}"
+                    self._rx_error_pending = True
+                    break
+                if msg is None:
+                    break
+                self._rx_error_pending = False
+                self._process(t, msg, buckets)
+        else:
+            q = self._rxq
+            while True:
+                try:
+                    t, msg = q.get_nowait()
+                except queue.Empty:
+                    if until_s is None:
+                        break
+                    remaining = until_s - self._now()
+                    if remaining <= 0:
+                        break
+                    try:
+                        t, msg = q.get(timeout=remaining)
+                    except queue.Empty:
+                        break
+                self._process(t, msg, buckets)
+        return self._measurements(self._now(), buckets)
+
+    def _process(self, t_s: float, msg: can.Message, buckets: dict[str, list[Any]]) -> None:
+        if self._log is not None:
+            self._log_frame(t_s, msg, is_rx=True)
+        if msg.is_error_frame:
+            self._error_frames += 1
+            return
+        arb_id = msg.arbitration_id | _EXTENDED_ID_FLAG if msg.is_extended_id \
+            else msg.arbitration_id
+        data = b"" if msg.is_remote_frame else msg.data
+        status, name, signals = self._rx.receive(arb_id, data)
+        if signals is None or name is None:
+            return
+        stream = STREAM_OF_MESSAGE.get(name)
+        if stream is None:  # an accepted frame we do not turn into a measurement
+            return
+        t_vehicle = self._unwrap.update(signals["VehicleTime"]) if name == "ODOM" else None
+        buckets[stream].append(self.codec.decode(name, signals, t_s, t_vehicle))
+        if t_s > self._last_t.get(stream, -math.inf):
+            self._last_t[stream] = t_s
+
+    def _measurements(self, now: float, buckets: dict[str, list[Any]]) -> Measurements:
+        ages = {s: (now - self._last_t[s]) if s in self._last_t else math.inf for s in STREAMS}
+        return Measurements(
+            t_s=now,
+            odometry=tuple(buckets["odometry"]),
+            imu=tuple(buckets["imu"]),
+            dock_pose=tuple(buckets["dock_pose"]),
+            steering=tuple(buckets["steering"]),
+            status=tuple(buckets["status"]),
+            ages_s=ages,
+            health=self.health,
+        )
+
+    # ------------------------------------------------------------------ send
+    def write(self, cmd: Writable) -> bool:
+        """Send a command or heartbeat; True if the bus took it (errors counted, not raised).
+
+        ValueError if a field is outside its DBC range (a caller bug).
+        """
+        name = self.codec.message_name(cmd)
+        if name not in ("DD_CMD", "ACK_CMD", "CTRL_HB"):
+            raise ValueError(f"cmd of type {type(cmd).__name__}: expected DiffDriveCommand, "
+                             "AckermannCommand or ControllerHeartbeat")
+        name, signals = self.codec.to_signals(cmd)
+        arb_id = self.wire.message(name).arb_id
+        _, data = self.wire.encode(name, signals, self._tx_counters.next_counter(arb_id))
+        if self._closed:
+            self._tx_errors += 1
+            self._last_tx_error = "link closed"
+            return False
+        msg = can.Message(arbitration_id=arb_id, data=data, is_extended_id=False)
+        try:
+            self.bus.send(msg, timeout=self._send_timeout_s)
+        except (can.CanError, OSError) as exc:
+            self._tx_errors += 1
+            self._tx_consecutive_errors += 1
+            self._last_tx_error = f"{type(exc).__name__}: {exc}"
+            return False
+        self._tx_ok += 1
+        self._tx_consecutive_errors = 0
+        if self._log is not None:
+            self._log_frame(self._now(), msg, is_rx=False)
+        return True
+
+    # ------------------------------------------------------------------ logging
+    def _log_frame(self, t_s: float, msg: can.Message, is_rx: bool) -> None:
+        rec = can.Message(timestamp=t_s, arbitration_id=msg.arbitration_id,
+                          is_extended_id=msg.is_extended_id, is_remote_frame=msg.is_remote_frame,
+                          is_error_frame=msg.is_error_frame, dlc=msg.dlc,
+                          data=None if msg.is_remote_frame else msg.data,
+                          is_rx=is_rx, channel=self._log_channel, check=False)
+        with self._log_lock:
+            if self._log is not None:
+                self._log.on_message_received(rec)
+
+    # ------------------------------------------------------------------ health
+    @property
+    def e2e_counts(self) -> dict[str, int]:
+        """Frames received per E2E status name (lower case), e.g. {"ok": 10, "crc_error": 1}."""
+        return {s.name.lower(): n for s, n in self._rx.counts.items()}
+
+    @property
+    def health(self) -> LinkHealth:
+        """Link counters now (see module docstring)."""
+        c = self._rx.counts
+        rx_ok = c[E2EStatus.OK] + c[E2EStatus.OK_SOME_LOST]
+        rejected = sum(c[s] for s in _REJECTED)
+        up = (not self._closed and not self._rx_error_pending
+              and self._tx_consecutive_errors < UP_TX_ERROR_LIMIT)
+        parts = [f"{s.name.lower()}={c[s]}" for s in E2EStatus
+                 if s is not E2EStatus.OK and c[s]]
+        for label, n in (("rx_overflow", self._rx_overflow), ("rx_errors", self._rx_errors),
+                         ("error_frames", self._error_frames),
+                         ("time_backsteps", self._unwrap.backsteps)):
+            if n:
+                parts.append(f"{label}={n}")
+        if self._last_tx_error:
+            parts.append(f"last_tx_error={self._last_tx_error!r}")
+        if self._rx_error_pending and self._last_rx_error:
+            parts.append(f"last_rx_error={self._last_rx_error!r}")
+        if self._closed:
+            parts.append("closed")
+        return LinkHealth(up=up, rx_ok=rx_ok, rx_rejected=rejected, tx_ok=self._tx_ok,
+                          tx_errors=self._tx_errors, detail=" ".join(parts))
+
+    def stats(self) -> dict[str, Any]:
+        """All counters as a plain dict (for logs and JSON summaries)."""
+        return {
+            "mode": self.mode,
+            "e2e": self.e2e_counts,
+            "tx_ok": self._tx_ok,
+            "tx_errors": self._tx_errors,
+            "last_tx_error": self._last_tx_error,
+            "rx_overflow": self._rx_overflow,
+            "rx_errors": self._rx_errors,
+            "last_rx_error": self._last_rx_error,
+            "error_frames": self._error_frames,
+            "vehicle_time_backsteps": self._unwrap.backsteps,
+            "log_path": str(self.log_path) if self.log_path else None,
+        }
+
+    # ------------------------------------------------------------------ close
+    def close(self) -> None:
+        """Stop the notifier, flush the raw log and (if owned) shut the bus down; idempotent."""
+        if self._closed:
+            return
+        self._closed = True
+        if self._notifier is not None:
+            self._notifier.stop(timeout=1.0)
+            self._notifier = None
+        with self._log_lock:
+            if self._log is not None:
+                log, self._log = self._log, None
+                log.stop()
+        if self._own_bus:
+            with contextlib.suppress(can.CanError, OSError):
+                self.bus.shutdown()

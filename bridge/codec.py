@@ -1,0 +1,292 @@
+"""Typed layer over bridge.wire: controller.types values <-> DBC signals (no bus import).
+
+Controller -> vehicle: DiffDriveCommand (DD_CMD), AckermannCommand (ACK_CMD), ControllerHeartbeat
+(CTRL_HB). Vehicle -> controller: WheelOdometry (ODOM), ImuSample (IMU), DockPoseSample
+(DOCK_POSE), SteeringFeedback (STEER_FB), VehicleStatus (VEH_STATUS). Every type encodes and
+decodes both ways (the vehicle-side direction is for tests and tools). `Codec.encode(obj,
+counter)` -> (arb_id, data), the pair a can.Message takes; out-of-range or non-finite fields
+raise ValueError naming the field, the signal, the value and the allowed range. Measurements
+decode with the receive time t_s [s] on the controller's Clock; ODOM's wrapped VehicleTime is
+unwrapped by VehicleTimeUnwrapper (the link keeps one).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping
+from typing import Any
+
+from bridge.wire import VEHICLE_TIME_PERIOD_S, Wire, wrap_vehicle_time_s
+from controller.types import (
+    AckermannCommand,
+    ControllerHeartbeat,
+    DiffDriveCommand,
+    DockPoseSample,
+    DriveMode,
+    ImuSample,
+    Phase,
+    Pose2D,
+    SteeringFeedback,
+    VehicleState,
+    VehicleStatus,
+    WheelOdometry,
+)
+
+SPEED_LIMIT_MPS = 10.0
+"""|speed setpoint| allowed in ACK_CMD with LongType SPEED [m/s] (DBC Longitudinal is wider: N)."""
+
+STREAM_OF_MESSAGE: dict[str, str] = {
+    "ODOM": "odometry",
+    "IMU": "imu",
+    "DOCK_POSE": "dock_pose",
+    "STEER_FB": "steering",
+    "VEH_STATUS": "status",
+}
+"""Measurement stream (controller.types.STREAMS) fed by each vehicle -> controller message."""
+
+MESSAGE_OF_TYPE: dict[type, str] = {
+    DiffDriveCommand: "DD_CMD",
+    AckermannCommand: "ACK_CMD",
+    ControllerHeartbeat: "CTRL_HB",
+    WheelOdometry: "ODOM",
+    ImuSample: "IMU",
+    DockPoseSample: "DOCK_POSE",
+    SteeringFeedback: "STEER_FB",
+    VehicleStatus: "VEH_STATUS",
+}
+"""DBC message carrying each typed value."""
+
+# (message, signal) -> field of the typed value, for error messages
+_FIELD_OF_SIGNAL: dict[str, dict[str, str]] = {
+    "DD_CMD": {"Mode": "mode", "LeftSpeed": "left_mps", "RightSpeed": "right_mps"},
+    "ACK_CMD": {"Mode": "mode", "LongType": "is_speed", "Longitudinal": "longitudinal",
+                "SteerAngle": "steer_rad"},
+    "CTRL_HB": {"Phase": "phase", "FaultCode": "fault_code", "ClearWatchdog": "clear_watchdog"},
+    "ODOM": {"VehicleTime": "t_vehicle_s", "LeftTicks": "left_ticks",
+             "RightTicks": "right_ticks"},
+    "IMU": {"YawRate": "yaw_rate_radps", "AccelX": "accel_x_mps2", "AccelY": "accel_y_mps2"},
+    "DOCK_POSE": {"X": "pose_dock.x_m", "Y": "pose_dock.y_m", "Yaw": "pose_dock.yaw_rad",
+                  "Quality": "quality", "Valid": "valid", "Latency": "latency_s"},
+    "STEER_FB": {"SteerAngle": "steer_rad"},
+    "VEH_STATUS": {"State": "state", "DockContact": "dock_contact", "Charging": "charging",
+                   "BatteryVoltage": "battery_v", "ErrorFlags": "error_flags"},
+}
+
+
+class VehicleTimeUnwrapper:
+    """Unwraps ODOM VehicleTime (modulo 104.8576 s) into a non-decreasing vehicle time [s].
+
+    Forward steps of less than half a period are taken as they come (gaps up to ~52 s); a
+    backward step (vehicle clock reset, or an out-of-order frame) holds the time (delta 0),
+    is counted in `backsteps`, and unwrapping continues from the new raw value.
+    """
+
+    def __init__(self, period_s: float = VEHICLE_TIME_PERIOD_S) -> None:
+        """Start with no sample; `period_s` is the wrap period of the raw field [s]."""
+        if not period_s > 0:
+            raise ValueError(f"period_s = {period_s!r}: expected > 0 s")
+        self.period_s = period_s
+        self.backsteps = 0
+        """Backward steps seen (held at delta 0)."""
+        self._last_raw: float | None = None
+        self._t: float | None = None
+
+    def reset(self) -> None:
+        """Forget the last raw value: the next sample holds the time, then unwrapping goes on."""
+        self._last_raw = None
+
+    def update(self, wrapped_s: float) -> float:
+        """Feed one raw VehicleTime [s]; return the unwrapped vehicle time [s]."""
+        if self._t is None:
+            self._t = float(wrapped_s)  # first sample ever: the time base is the raw value
+        elif self._last_raw is not None:
+            delta = (wrapped_s - self._last_raw) % self.period_s
+            if delta > 0.5 * self.period_s:
+                self.backsteps += 1
+            else:
+                self._t += delta
+        self._last_raw = wrapped_s
+        return self._t
+
+
+def _finite(value: float, what: str, allowed: str) -> float:
+    try:
+        fv = float(value)
+    except (TypeError, ValueError):
+        fv = math.nan
+    if isinstance(value, str | bytes) or not math.isfinite(fv):
+        raise ValueError(f"{what} = {value!r}: expected a finite number in {allowed}")
+    return fv
+
+
+class Codec:
+    """controller.types <-> (arb_id, data) through a Wire (default: the packaged DBC)."""
+
+    def __init__(self, wire: Wire | None = None) -> None:
+        """Use `wire` (or a Wire on the packaged DBC)."""
+        self.wire = wire if wire is not None else Wire()
+
+    # ------------------------------------------------------------------ typed -> signals
+    @staticmethod
+    def message_name(obj: object) -> str:
+        """DBC message name carrying `obj`; ValueError for an unsupported type."""
+        try:
+            return MESSAGE_OF_TYPE[type(obj)]
+        except KeyError:
+            raise ValueError(f"value of type {type(obj).__name__}: expected one of "
+                             f"{sorted(t.__name__ for t in MESSAGE_OF_TYPE)}") from None
+
+    def to_signals(self, obj: object) -> tuple[str, dict[str, Any]]:
+        """(message name, signals) for a typed value, validated against the DBC ranges."""
+        name = self.message_name(obj)
+        signals = _SIGNALS_OF[name](obj)
+        try:
+            self.wire.check_signals(name, signals)
+        except ValueError as exc:
+            raise self._field_error(obj, name, exc) from None
+        return name, signals
+
+    def encode(self, obj: object, counter: int) -> tuple[int, bytes]:
+        """Encode a typed value with alive `counter` (0..15) -> (arb_id, 8 bytes)."""
+        name = self.message_name(obj)
+        signals = _SIGNALS_OF[name](obj)
+        try:
+            return self.wire.encode(name, signals, counter)
+        except ValueError as exc:
+            raise self._field_error(obj, name, exc) from None
+
+    @staticmethod
+    def _field_error(obj: object, name: str, exc: ValueError) -> ValueError:
+        text = str(exc)
+        for sig, fld in _FIELD_OF_SIGNAL[name].items():
+            if text.startswith(f"{name}.{sig} "):
+                return ValueError(f"{type(obj).__name__}.{fld}: {text}")
+        return ValueError(f"{type(obj).__name__}: {text}")
+
+    # ------------------------------------------------------------------ signals -> typed
+    def decode(self, name: str, signals: Mapping[str, float], t_s: float = 0.0,
+               t_vehicle_s: float | None = None) -> Any:
+        """Typed value of decoded `signals` of message `name`; t_s = receive time [s].
+
+        For ODOM, t_vehicle_s replaces the wrapped VehicleTime (pass the unwrapped time).
+        """
+        try:
+            fn = _DECODERS[name]
+        except KeyError:
+            raise ValueError(f"message = {name!r}: expected one of {sorted(_DECODERS)}") \
+                from None
+        return fn(signals, t_s, t_vehicle_s)
+
+    def decode_frame(self, arb_id: int, data: bytes | bytearray, t_s: float = 0.0) -> Any:
+        """Decode one frame without E2E check into its typed value (tests and tools)."""
+        name, signals = self.wire.decode(arb_id, data)
+        return self.decode(name, signals, t_s)
+
+
+# ---------------------------------------------------------------------- per-message mappings
+def _sig_dd(c: DiffDriveCommand) -> dict[str, Any]:
+    return {"Mode": int(c.mode), "LeftSpeed": c.left_mps, "RightSpeed": c.right_mps}
+
+
+def _sig_ack(c: AckermannCommand) -> dict[str, Any]:
+    if c.is_speed:
+        allowed = f"[{-SPEED_LIMIT_MPS:g}, {SPEED_LIMIT_MPS:g}] m/s"
+        v = _finite(c.longitudinal, "AckermannCommand.longitudinal (speed)", allowed)
+        if abs(v) > SPEED_LIMIT_MPS:
+            raise ValueError(f"AckermannCommand.longitudinal = {c.longitudinal!r} m/s "
+                             f"(is_speed=True) is outside the allowed range {allowed}")
+    return {"Mode": int(c.mode), "LongType": 0 if c.is_speed else 1,
+            "Longitudinal": c.longitudinal, "SteerAngle": c.steer_rad}
+
+
+def _sig_hb(h: ControllerHeartbeat) -> dict[str, Any]:
+    return {"Phase": int(h.phase), "FaultCode": h.fault_code,
+            "ClearWatchdog": 1 if h.clear_watchdog else 0}
+
+
+def _sig_odom(o: WheelOdometry) -> dict[str, Any]:
+    tv = _finite(o.t_vehicle_s, "WheelOdometry.t_vehicle_s", "[0, inf) s")
+    if tv < 0:
+        raise ValueError(f"WheelOdometry.t_vehicle_s = {tv!r}: expected a time >= 0 s")
+    return {"VehicleTime": wrap_vehicle_time_s(tv), "LeftTicks": o.left_ticks,
+            "RightTicks": o.right_ticks}
+
+
+def _sig_imu(m: ImuSample) -> dict[str, Any]:
+    return {"YawRate": m.yaw_rate_radps, "AccelX": m.accel_x_mps2, "AccelY": m.accel_y_mps2}
+
+
+def _sig_dock(d: DockPoseSample) -> dict[str, Any]:
+    return {"X": d.pose_dock.x_m, "Y": d.pose_dock.y_m, "Yaw": d.pose_dock.yaw_rad,
+            "Quality": d.quality, "Valid": 1 if d.valid else 0, "Latency": d.latency_s}
+
+
+def _sig_steer(s: SteeringFeedback) -> dict[str, Any]:
+    return {"SteerAngle": s.steer_rad}
+
+
+def _sig_status(s: VehicleStatus) -> dict[str, Any]:
+    return {"State": int(s.state), "DockContact": 1 if s.dock_contact else 0,
+            "Charging": 1 if s.charging else 0, "BatteryVoltage": s.battery_v,
+            "ErrorFlags": s.error_flags}
+
+
+_SIGNALS_OF = {
+    "DD_CMD": _sig_dd, "ACK_CMD": _sig_ack, "CTRL_HB": _sig_hb, "ODOM": _sig_odom,
+    "IMU": _sig_imu, "DOCK_POSE": _sig_dock, "STEER_FB": _sig_steer, "VEH_STATUS": _sig_status,
+}
+
+
+def _enum(cls: type, value: float, where: str) -> Any:
+    try:
+        return cls(int(value))
+    except ValueError:
+        raise ValueError(f"{where} = {value!r}: expected one of "
+                         f"{[(int(m), m.name) for m in cls]}") from None
+
+
+def _dec_dd(s: Mapping[str, float], t_s: float, tv: float | None) -> DiffDriveCommand:
+    return DiffDriveCommand(_enum(DriveMode, s["Mode"], "DD_CMD.Mode"),
+                            float(s["LeftSpeed"]), float(s["RightSpeed"]))
+
+
+def _dec_ack(s: Mapping[str, float], t_s: float, tv: float | None) -> AckermannCommand:
+    return AckermannCommand(_enum(DriveMode, s["Mode"], "ACK_CMD.Mode"),
+                            float(s["Longitudinal"]), float(s["SteerAngle"]),
+                            is_speed=int(s["LongType"]) == 0)
+
+
+def _dec_hb(s: Mapping[str, float], t_s: float, tv: float | None) -> ControllerHeartbeat:
+    return ControllerHeartbeat(_enum(Phase, s["Phase"], "CTRL_HB.Phase"), int(s["FaultCode"]),
+                               bool(s["ClearWatchdog"]))
+
+
+def _dec_odom(s: Mapping[str, float], t_s: float, tv: float | None) -> WheelOdometry:
+    return WheelOdometry(t_s, float(s["VehicleTime"]) if tv is None else tv,
+                         int(s["LeftTicks"]), int(s["RightTicks"]))
+
+
+def _dec_imu(s: Mapping[str, float], t_s: float, tv: float | None) -> ImuSample:
+    return ImuSample(t_s, float(s["YawRate"]), float(s["AccelX"]), float(s["AccelY"]))
+
+
+def _dec_dock(s: Mapping[str, float], t_s: float, tv: float | None) -> DockPoseSample:
+    return DockPoseSample(t_s, float(s["Latency"]),
+                          Pose2D(float(s["X"]), float(s["Y"]), float(s["Yaw"])),
+                          int(s["Quality"]), bool(s["Valid"]))
+
+
+def _dec_steer(s: Mapping[str, float], t_s: float, tv: float | None) -> SteeringFeedback:
+    return SteeringFeedback(t_s, float(s["SteerAngle"]))
+
+
+def _dec_status(s: Mapping[str, float], t_s: float, tv: float | None) -> VehicleStatus:
+    return VehicleStatus(t_s, _enum(VehicleState, s["State"], "VEH_STATUS.State"),
+                         bool(s["DockContact"]), bool(s["Charging"]),
+                         float(s["BatteryVoltage"]), int(s["ErrorFlags"]))
+
+
+_DECODERS = {
+    "DD_CMD": _dec_dd, "ACK_CMD": _dec_ack, "CTRL_HB": _dec_hb, "ODOM": _dec_odom,
+    "IMU": _dec_imu, "DOCK_POSE": _dec_dock, "STEER_FB": _dec_steer, "VEH_STATUS": _dec_status,
+}
