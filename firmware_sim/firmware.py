@@ -1,0 +1,272 @@
+"""The emulated vehicle ECU: E2E-checked commands, watchdog, e-stop, limits, status flags.
+
+Behaviour (times in integer microseconds of sim time, one `tick` per plant substep):
+
+- Only command frames whose E2E status is OK or OK_SOME_LOST (bridge.e2e) are
+  used; every other class (CRC_ERROR, WRONG_LENGTH, REPEATED, WRONG_SEQUENCE) is
+  counted and sets ErrorFlag.E2E_ERROR in the next status frame. The vehicle obeys
+  its own command type only (DD_CMD for a differential drive, ACK_CMD for a car).
+- Commands outside the firmware limits are clamped and ErrorFlag.CMD_CLAMPED is set.
+- Watchdog: armed by the first valid command. No valid command for
+  watchdog_timeout_s (0.1 s) -> state WATCHDOG at that tick: the command target is
+  zeroed and the wheel speed setpoints ramp to zero at decel_limit_mps2 (a car
+  brakes at that rate). A REPEATED frame (stuck sender, duplicate) never refreshes it.
+- Leaving WATCHDOG (and ESTOP, which latches on Mode ESTOP): the controller sends
+  CTRL_HB with ClearWatchdog = 1 (E2E valid), then a fresh stream of resume_frames
+  (3) consecutive commands classified strictly OK (counter +1), none in Mode ESTOP,
+  each within watchdog_timeout_s of the previous. Anything else (a replayed old
+  frame: REPEATED / WRONG_SEQUENCE, a CRC error, ESTOP) restarts the count; so an old
+  command replayed on its own never restarts motion.
+- Mode IDLE: setpoints ramp to zero at decel_limit_mps2; Mode ESTOP: state ESTOP,
+  ramp at estop_decel_mps2.
+- Ackermann: an inner PI speed loop (feed-forward k*v + kp*e + ki*integral, anti-windup
+  by conditional integration, output clamped to +-max_throttle_n) when LongType = SPEED;
+  the throttle force is used directly (clamped) when LongType = THROTTLE. The speed
+  the loop sees is the rear-wheel encoder speed at the nominal radius.
+"""
+
+from __future__ import annotations
+
+import math
+from enum import IntEnum
+
+from bridge.e2e import E2EStatus
+from bridge.wire import ErrorFlag, Wire
+from firmware_sim.scenario import VehicleParams
+
+
+class FirmwareState(IntEnum):
+    """VEH_STATUS State values (the DBC's VAL_ table)."""
+
+    OK = 0
+    WATCHDOG = 1
+    ESTOP = 2
+    FAULT = 3
+
+
+MODE_IDLE, MODE_DRIVE, MODE_ESTOP = 0, 1, 2
+"""DD_CMD / ACK_CMD Mode values (the DBC's VAL_ table)."""
+
+
+class Firmware:
+    """Vehicle ECU logic: receives frames, runs the watchdog, produces actuator setpoints."""
+
+    def __init__(self, vp: VehicleParams, wire: Wire, h_us: int) -> None:
+        self.vp = vp
+        self.is_car = vp.type == "ackermann"
+        self.h_us = h_us
+        self.h_s = h_us * 1e-6
+        self.receiver = wire.receiver("CTRL")
+        self.cmd_name = "ACK_CMD" if self.is_car else "DD_CMD"
+        self.timeout_us = round(vp.watchdog_timeout_s * 1e6)
+        self.state = FirmwareState.OK
+        self.armed = False
+        self.last_cmd_us = 0
+        self.clear_pending = False
+        self.fresh_count = 0
+        self._last_fresh_us = 0
+        self.mode = MODE_IDLE
+        # targets = the latest accepted (clamped) command; setpoints = what the actuators get
+        self.target_left_mps = 0.0
+        self.target_right_mps = 0.0
+        self.setpoint_left_mps = 0.0
+        self.setpoint_right_mps = 0.0
+        self.target_speed_mps = 0.0
+        self.target_force_n = 0.0
+        self.speed_mode = True
+        self.target_steer_rad = 0.0
+        self.force_n = 0.0
+        self.brake_decel_mps2 = 0.0
+        self._integral = 0.0
+        self.phase = 0
+        self.fault_code = 0
+        self._flags = 0
+        self.watchdog_trips = 0
+        self.watchdog_trip_us: int | None = None
+        """Sim time of the latest watchdog trip [us] (None if never)."""
+        self.commands_accepted = 0
+        self.commands_rejected = 0
+        self.other_type_ignored = 0
+        self._steer_limit = math.radians(vp.steer_limit_deg)
+
+    # ------------------------------------------------------------------ frames
+    def receive(self, t_us: int, arb_id: int, data: bytes) -> None:
+        """Handle one frame from the bus at sim time t_us [us]."""
+        res = self.receiver.receive(arb_id, data)
+        if res.status is E2EStatus.UNKNOWN_ID:
+            return  # not a controller frame (other bus traffic)
+        name = res.name
+        if res.signals is None:
+            self._flags |= ErrorFlag.E2E_ERROR
+            if name == self.cmd_name:
+                self.commands_rejected += 1
+                self.fresh_count = 0
+            return
+        if name == "CTRL_HB":
+            self.phase = int(res.signals["Phase"])
+            self.fault_code = int(res.signals["FaultCode"])
+            if res.signals["ClearWatchdog"] and self.state in (
+                FirmwareState.WATCHDOG, FirmwareState.ESTOP
+            ):
+                self.clear_pending = True
+                self.fresh_count = 0
+            return
+        if name != self.cmd_name:
+            self.other_type_ignored += 1
+            return
+        self.commands_accepted += 1
+        sig = res.signals
+        mode = int(sig["Mode"])
+        if self.state is FirmwareState.OK:
+            self._apply(t_us, mode, sig)
+            return
+        # WATCHDOG / ESTOP: only a clear followed by a fresh stream resumes
+        fresh = (
+            self.clear_pending
+            and res.status is E2EStatus.OK
+            and mode != MODE_ESTOP
+            and (self.fresh_count == 0 or t_us - self._last_fresh_us <= self.timeout_us)
+        )
+        if not fresh:
+            self.fresh_count = 0
+            return
+        self.fresh_count += 1
+        self._last_fresh_us = t_us
+        if self.fresh_count >= self.vp.resume_frames:
+            self.state = FirmwareState.OK
+            self.clear_pending = False
+            self.fresh_count = 0
+            self._apply(t_us, mode, sig)
+
+    def _apply(self, t_us: int, mode: int, sig: dict[str, float]) -> None:
+        """Use one valid command in state OK: refresh the watchdog, clamp, set targets."""
+        self.armed = True
+        self.last_cmd_us = t_us
+        self.mode = mode
+        if mode == MODE_ESTOP:
+            self.state = FirmwareState.ESTOP
+            self.clear_pending = False
+            self._zero_targets()
+            return
+        if self.is_car:
+            steer = sig["SteerAngle"]
+            self.target_steer_rad = self._clamp(steer, self._steer_limit)
+            self.speed_mode = int(sig["LongType"]) == 0
+            lim = self.vp.max_speed_mps if self.speed_mode else self.vp.max_throttle_n
+            value = self._clamp(sig["Longitudinal"], lim)
+            if self.speed_mode:
+                self.target_speed_mps, self.target_force_n = value, 0.0
+            else:
+                self.target_speed_mps, self.target_force_n = 0.0, value
+            if mode != MODE_DRIVE:
+                self.target_speed_mps = self.target_force_n = 0.0
+        else:
+            lim = self.vp.max_wheel_speed_mps
+            left = self._clamp(sig["LeftSpeed"], lim)
+            right = self._clamp(sig["RightSpeed"], lim)
+            if mode == MODE_DRIVE:
+                self.target_left_mps, self.target_right_mps = left, right
+            else:
+                self.target_left_mps = self.target_right_mps = 0.0
+
+    def _clamp(self, value: float, limit: float) -> float:
+        """Clamp |value| to limit, flagging CMD_CLAMPED if it was outside."""
+        if value > limit:
+            self._flags |= ErrorFlag.CMD_CLAMPED
+            return limit
+        if value < -limit:
+            self._flags |= ErrorFlag.CMD_CLAMPED
+            return -limit
+        return value
+
+    def _zero_targets(self) -> None:
+        self.target_left_mps = self.target_right_mps = 0.0
+        self.target_speed_mps = self.target_force_n = 0.0
+
+    # ------------------------------------------------------------------ control tick
+    def tick(self, t_us: int, left_rim_mps: float, right_rim_mps: float) -> None:
+        """One firmware tick at t_us [us]; rim speeds [m/s] are the encoder-measured speeds."""
+        if (
+            self.state is FirmwareState.OK
+            and self.armed
+            and t_us - self.last_cmd_us >= self.timeout_us
+        ):
+            self.state = FirmwareState.WATCHDOG
+            self.clear_pending = False
+            self.fresh_count = 0
+            self.watchdog_trips += 1
+            self.watchdog_trip_us = t_us
+            self._zero_targets()
+        driving = self.state is FirmwareState.OK and self.mode == MODE_DRIVE
+        decel = (self.vp.estop_decel_mps2 if self.state is FirmwareState.ESTOP
+                 else self.vp.decel_limit_mps2)
+        if self.is_car:
+            self._tick_car(driving, decel, 0.5 * (left_rim_mps + right_rim_mps))
+        elif driving:
+            self.setpoint_left_mps = self.target_left_mps
+            self.setpoint_right_mps = self.target_right_mps
+        else:
+            step = decel * self.h_s
+            self.setpoint_left_mps = _toward_zero(self.setpoint_left_mps, step)
+            self.setpoint_right_mps = _toward_zero(self.setpoint_right_mps, step)
+
+    def _tick_car(self, driving: bool, decel: float, speed_mps: float) -> None:
+        vp = self.vp
+        if not driving:
+            self.force_n = 0.0
+            self.brake_decel_mps2 = decel
+            self._integral = 0.0
+            return
+        if not self.speed_mode:
+            self.force_n = self.target_force_n
+            self.brake_decel_mps2 = 0.0
+            self._integral = 0.0
+            return
+        v_set = self.target_speed_mps
+        if v_set == 0.0 and abs(speed_mps) < 0.01:
+            self.force_n = 0.0
+            self.brake_decel_mps2 = vp.decel_limit_mps2  # hold still
+            self._integral = 0.0
+            return
+        err = v_set - speed_mps
+        u_lim = vp.max_throttle_n
+        u = vp.drag_n_per_mps * v_set + vp.speed_kp_n_per_mps * err + vp.speed_ki_n_per_m * (
+            self._integral
+        )
+        if -u_lim < u < u_lim or (u >= u_lim and err < 0.0) or (u <= -u_lim and err > 0.0):
+            self._integral += err * self.h_s
+        self.force_n = min(max(u, -u_lim), u_lim)
+        self.brake_decel_mps2 = 0.0
+
+    # ------------------------------------------------------------------ status
+    def note_busoff_recovered(self) -> None:
+        """Remember a bus-off recovery for the next status frame."""
+        self._flags |= ErrorFlag.BUSOFF_RECOVERED
+
+    def status_flags(self, low_battery: bool) -> int:
+        """ErrorFlags for a status frame: events since the previous one + current conditions."""
+        flags = self._flags
+        self._flags = 0
+        if self.state is FirmwareState.WATCHDOG:
+            flags |= ErrorFlag.WATCHDOG_TRIPPED
+        if self.state is FirmwareState.ESTOP:
+            flags |= ErrorFlag.ESTOP_LATCHED
+        if low_battery:
+            flags |= ErrorFlag.LOW_BATTERY
+        return int(flags)
+
+    @property
+    def motors_driving(self) -> bool:
+        """True if the actuators are being driven (for the battery drain)."""
+        if self.is_car:
+            return self.force_n != 0.0
+        return self.setpoint_left_mps != 0.0 or self.setpoint_right_mps != 0.0
+
+
+def _toward_zero(value: float, step: float) -> float:
+    """Move value towards 0 by at most step (never past it)."""
+    if value > step:
+        return value - step
+    if value < -step:
+        return value + step
+    return 0.0

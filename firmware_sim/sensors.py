@@ -1,0 +1,284 @@
+"""Vehicle sensors: each samples the plant at its own rate and returns DBC signal dicts.
+
+All sensors read the true plant state (firmware_sim.plant.PlantState) and add their
+own noise from their own random source. Values are clipped to the DBC signal range
+(the wire refuses out-of-range values; it never wraps silently), wrapping fields
+(encoder counters, vehicle time) are wrapped here with bridge.wire's helpers.
+
+- Encoders (ODOM): counter = floor(wheel angle / 2 pi * ticks_per_rev) + glitches,
+  modulo 65536; VehicleTime = vehicle clock (sim time + clock_offset_s) modulo
+  104.8576 s. The encoders see the wheel rotation, not the ground: radius mismatch
+  and slip are invisible to them.
+- IMU: yaw rate = true omega + bias + white noise; the bias does a random walk
+  (std rw * sqrt(dt) per sample); AccelX = body longitudinal acceleration from the
+  wheel drive, AccelY = v * omega; white noise on both.
+- Dock camera (DOCK_POSE): the camera sits camera_offset_m ahead of the reference
+  point on the vehicle axis and sees the fiducial at (fiducial_x_m, 0) in the dock
+  frame when min_range <= range <= max_range, |bearing| <= fov_half_deg and the angle
+  off the fiducial's normal (-x_dock) <= max_view_angle_deg. An image taken at t is
+  sent at t + latency_s with Latency = latency_s. In view: the vehicle's reference
+  point pose in the dock frame + N(0, noise_xy_std_m) on x and y, N(0, noise_yaw_std)
+  on yaw; with probability outlier_prob the position is moved by a distance uniform in
+  [outlier_min_m, outlier_max_m] in a uniform random direction; with probability
+  dropout_prob (or during a dock_blackout) no detection. Not in view / no detection:
+  Valid = 0, X = Y = Yaw = 0, Quality = 0. Quality falls from 7 (close) with range.
+- Steering feedback (STEER_FB, Ackermann only): steer angle + white noise.
+- Battery: voltage falls while the motors drive, rises while charging, + noise.
+
+A frozen sensor (fault `freeze=SENSOR@START:DURATION`) repeats its last output.
+"""
+
+from __future__ import annotations
+
+import math
+
+from bridge.wire import Wire, wrap_ticks, wrap_vehicle_time_s
+from firmware_sim.plant import PlantState, wrap_angle
+from firmware_sim.rng import RandomSource
+from firmware_sim.scenario import (
+    BatteryParams,
+    BatterySensorParams,
+    DockGeometry,
+    DockSensorParams,
+    FaultSpec,
+    ImuParams,
+    SteerSensorParams,
+    VehicleParams,
+    Window,
+)
+
+TWO_PI = 2.0 * math.pi
+
+
+class _Clip:
+    """Clamp values to a DBC signal's [minimum, maximum]."""
+
+    def __init__(self, wire: Wire, message: str) -> None:
+        self._ranges = {s.name: (s.minimum, s.maximum) for s in wire.message(message).user_signals}
+
+    def __call__(self, signal: str, value: float) -> float:
+        lo, hi = self._ranges[signal]
+        return lo if value < lo else hi if value > hi else value
+
+
+def _freeze_windows(faults: FaultSpec, sensor: str) -> tuple[Window, ...]:
+    """Freeze windows of one sensor from the fault spec."""
+    return tuple(e.window for e in faults.freeze if e.sensor == sensor)
+
+
+def _in_any(windows: tuple[Window, ...], t_s: float) -> bool:
+    """True if t_s [s] lies in any of the windows."""
+    for w in windows:
+        if w.start_s <= t_s < w.start_s + w.duration_s:
+            return True
+    return False
+
+
+class Encoders:
+    """Wheel encoders + vehicle clock -> ODOM signals (uint16 counters, wrapping time)."""
+
+    def __init__(self, vp: VehicleParams, faults: FaultSpec) -> None:
+        self._ticks_per_rad = vp.ticks_per_rev / TWO_PI
+        self._clock_offset_s = vp.clock_offset_s
+        self._freeze = _freeze_windows(faults, "encoder")
+        self._glitches = sorted(faults.encoder_glitch, key=lambda g: g.t_s)
+        self._gi = 0
+        self.glitch_left = 0
+        self.glitch_right = 0
+        self._last: tuple[int, int] | None = None
+
+    def raw_counts(self, state: PlantState) -> tuple[int, int]:
+        """Unwrapped counts (left, right) including glitch offsets."""
+        return (
+            math.floor(state.left_angle_rad * self._ticks_per_rad) + self.glitch_left,
+            math.floor(state.right_angle_rad * self._ticks_per_rad) + self.glitch_right,
+        )
+
+    def sample(self, t_s: float, state: PlantState) -> dict[str, float]:
+        """ODOM signals at sim time t_s [s]."""
+        while self._gi < len(self._glitches) and self._glitches[self._gi].t_s <= t_s:
+            g = self._glitches[self._gi]
+            if g.side in ("left", "both"):
+                self.glitch_left += g.ticks
+            if g.side in ("right", "both"):
+                self.glitch_right += g.ticks
+            self._gi += 1
+        if self._last is not None and self._freeze and _in_any(self._freeze, t_s):
+            left, right = self._last
+        else:
+            left, right = self.raw_counts(state)
+            self._last = (left, right)
+        return {
+            "VehicleTime": wrap_vehicle_time_s(t_s + self._clock_offset_s),
+            "LeftTicks": wrap_ticks(left),
+            "RightTicks": wrap_ticks(right),
+        }
+
+
+class Imu:
+    """Gyro with bias + bias random walk + white noise; accelerometer with white noise."""
+
+    def __init__(self, p: ImuParams, faults: FaultSpec, rng: RandomSource, wire: Wire) -> None:
+        self.p = p
+        self._rng = rng
+        self.bias_radps = p.yaw_rate_bias_radps
+        self._rw_step = p.yaw_rate_bias_rw_radps_rt_s * math.sqrt(1.0 / p.rate_hz)
+        self._freeze = _freeze_windows(faults, "imu")
+        self._clip = _Clip(wire, "IMU")
+        self._last: dict[str, float] | None = None
+
+    def sample(self, t_s: float, state: PlantState) -> dict[str, float]:
+        """IMU signals at sim time t_s [s]."""
+        rng = self._rng
+        p = self.p
+        self.bias_radps += self._rw_step * rng.normal()
+        yaw = state.omega_radps + self.bias_radps + p.yaw_rate_noise_std_radps * rng.normal()
+        ax = state.accel_x_mps2 + p.accel_noise_std_mps2 * rng.normal()
+        ay = state.v_mps * state.omega_radps + p.accel_noise_std_mps2 * rng.normal()
+        if self._last is not None and self._freeze and _in_any(self._freeze, t_s):
+            return self._last
+        clip = self._clip
+        out = {"YawRate": clip("YawRate", yaw), "AccelX": clip("AccelX", ax),
+               "AccelY": clip("AccelY", ay)}
+        self._last = out
+        return out
+
+
+class DockCamera:
+    """Dock pose sensor (camera + fiducial): visibility, noise, outliers, dropouts, latency."""
+
+    def __init__(
+        self,
+        p: DockSensorParams,
+        geom: DockGeometry,
+        camera_offset_m: float,
+        faults: FaultSpec,
+        rng: RandomSource,
+        wire: Wire,
+    ) -> None:
+        self.p = p
+        self._fx = geom.fiducial_x_m
+        self._cam = camera_offset_m
+        self._rng = rng
+        self._fov = math.radians(p.fov_half_deg)
+        self._view = math.radians(p.max_view_angle_deg)
+        self._yaw_std = math.radians(p.noise_yaw_std_deg)
+        self._blackout = faults.dock_blackout
+        self._freeze = _freeze_windows(faults, "dock")
+        spec = {s.name: s for s in wire.message("DOCK_POSE").user_signals}
+        self._xy_max = min(spec["X"].maximum, -spec["X"].minimum,
+                           spec["Y"].maximum, -spec["Y"].minimum)
+        self._yaw_max = min(spec["Yaw"].maximum, -spec["Yaw"].minimum)
+        self._latency_max = spec["Latency"].maximum
+        self._last: dict[str, float] | None = None
+        self.last_outlier = False
+        """Whether the latest valid sample was an outlier (side information for tests)."""
+
+    def geometry(self, x_m: float, y_m: float, yaw_rad: float) -> tuple[float, float, float]:
+        """(range [m], bearing [rad], angle off the fiducial normal [rad]) for a vehicle pose."""
+        cx = x_m + self._cam * math.cos(yaw_rad)
+        cy = y_m + self._cam * math.sin(yaw_rad)
+        dx = self._fx - cx
+        dy = -cy
+        rng = math.hypot(dx, dy)
+        bearing = wrap_angle(math.atan2(dy, dx) - yaw_rad)
+        view = abs(math.atan2(cy, -dx)) if rng > 0.0 else 0.0  # fiducial -> camera vs -x_dock
+        return rng, bearing, view
+
+    def in_view(self, x_m: float, y_m: float, yaw_rad: float) -> bool:
+        """True if the fiducial is within range, field of view and viewing angle."""
+        r, bearing, view = self.geometry(x_m, y_m, yaw_rad)
+        p = self.p
+        return (p.min_range_m <= r <= p.max_range_m and abs(bearing) <= self._fov
+                and view <= self._view)
+
+    def sample(self, t_s: float, state: PlantState) -> dict[str, float]:
+        """DOCK_POSE signals for an image taken at sim time t_s [s] (sent latency_s later)."""
+        p = self.p
+        rng = self._rng
+        x, y, yaw = state.x_m, state.y_m, state.yaw_rad
+        # fixed number of draws per image, whatever the branch: stable random streams
+        u_drop, u_out, u_mag, u_dir = rng.uniform(), rng.uniform(), rng.uniform(), rng.uniform()
+        nx, ny, nyaw = rng.normal(), rng.normal(), rng.normal()
+        latency = min(p.latency_s, self._latency_max)
+        if self._last is not None and self._freeze and _in_any(self._freeze, t_s):
+            return self._last
+        self.last_outlier = False
+        r, bearing, view = self.geometry(x, y, yaw)
+        visible = (p.min_range_m <= r <= p.max_range_m and abs(bearing) <= self._fov
+                   and view <= self._view)
+        if visible and (u_drop < p.dropout_prob or _in_any(self._blackout, t_s)):
+            visible = False
+        out: dict[str, float] = {"X": 0.0, "Y": 0.0, "Yaw": 0.0, "Quality": 0, "Valid": 0,
+                                 "Latency": latency}
+        if visible:
+            mx = x + p.noise_xy_std_m * nx
+            my = y + p.noise_xy_std_m * ny
+            myaw = wrap_angle(yaw + self._yaw_std * nyaw)
+            if u_out < p.outlier_prob:
+                mag = p.outlier_min_m + (p.outlier_max_m - p.outlier_min_m) * u_mag
+                ang = TWO_PI * u_dir
+                mx += mag * math.cos(ang)
+                my += mag * math.sin(ang)
+                self.last_outlier = True
+            if abs(mx) <= self._xy_max and abs(my) <= self._xy_max and abs(myaw) <= self._yaw_max:
+                quality = max(1, min(7, 7 - int(6.0 * r / p.max_range_m)))
+                out = {"X": mx, "Y": my, "Yaw": myaw, "Quality": quality, "Valid": 1,
+                       "Latency": latency}
+        self._last = out
+        return out
+
+
+class SteeringSensor:
+    """Steering angle feedback with white noise (STEER_FB)."""
+
+    def __init__(
+        self, p: SteerSensorParams, faults: FaultSpec, rng: RandomSource, wire: Wire
+    ) -> None:
+        self._std = math.radians(p.noise_std_deg)
+        self._rng = rng
+        self._freeze = _freeze_windows(faults, "steer")
+        self._clip = _Clip(wire, "STEER_FB")
+        self._last: dict[str, float] | None = None
+
+    def sample(self, t_s: float, state: PlantState) -> dict[str, float]:
+        """STEER_FB signals at sim time t_s [s]."""
+        value = state.steer_rad + self._std * self._rng.normal()
+        if self._last is not None and self._freeze and _in_any(self._freeze, t_s):
+            return self._last
+        out = {"SteerAngle": self._clip("SteerAngle", value)}
+        self._last = out
+        return out
+
+
+class Battery:
+    """Battery voltage state [V] (drains while driving, charges when docked) and its sensor."""
+
+    def __init__(
+        self, p: BatteryParams, sp: BatterySensorParams, faults: FaultSpec, rng: RandomSource
+    ) -> None:
+        self.p = p
+        self.voltage_v = p.start_v
+        self._std = sp.noise_std_v
+        self._rng = rng
+        self._freeze = _freeze_windows(faults, "battery")
+        self._last: float | None = None
+        self.low_v = p.empty_v + 0.1 * (p.full_v - p.empty_v)
+        """Below this the firmware flags LOW_BATTERY [V]."""
+
+    def update(self, h_s: float, driving: bool, charging: bool) -> None:
+        """Advance the voltage by one substep h_s [s]."""
+        v = self.voltage_v
+        if driving:
+            v -= self.p.drain_v_per_s * h_s
+        if charging:
+            v += self.p.charge_v_per_s * h_s
+        self.voltage_v = min(max(v, self.p.empty_v), self.p.full_v)
+
+    def measure(self, t_s: float) -> float:
+        """Measured voltage [V] at sim time t_s [s] (>= 0)."""
+        value = max(0.0, self.voltage_v + self._std * self._rng.normal())
+        if self._last is not None and self._freeze and _in_any(self._freeze, t_s):
+            return self._last
+        self._last = value
+        return value
