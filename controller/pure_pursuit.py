@@ -253,9 +253,12 @@ class PurePursuit:
     def _find_target(self, x: float, y: float, look: float,
                      proj: Projection) -> tuple[int, float, float]:
         """Target (segment index, x_m, y_m): first exit of the path from the lookahead circle
-        at or after the previous target; the previous target is held while it is >= look away."""
+        at or after the previous target (and the projection); the previous target is held while
+        it is >= look away and not behind the projection."""
         path = self.path
         prev = self._target
+        if prev is not None and (prev[0], prev[1]) < (proj.index, proj.t):
+            prev = None  # the projection has passed it: it is behind, search from the projection
         if prev is not None and math.hypot(prev[2] - x, prev[3] - y) >= look:
             return prev[0], prev[2], prev[3]
         j = proj.index

@@ -83,9 +83,13 @@ def parse_course(spec: str) -> Path:
                 f"--course {spec!r}: radius/laps are not numbers; expected {COURSE_FORMS}"
             ) from None
         if not (math.isfinite(radius) and radius > 0.0):
-            raise ValueError(f"--course {spec!r}: radius {radius!r} m; expected a number > 0")
+            raise ValueError(
+                f"--course {spec!r}: radius {radius!r} m; expected a number > 0 in {COURSE_FORMS}"
+            )
         if not (math.isfinite(laps) and laps > 0.0):
-            raise ValueError(f"--course {spec!r}: laps {laps!r}; expected a number > 0")
+            raise ValueError(
+                f"--course {spec!r}: laps {laps!r}; expected a number > 0 in {COURSE_FORMS}"
+            )
         return circle_path(radius, laps=laps)
     file = FsPath(text)
     if file.suffix.lower() == ".csv" or file.exists():

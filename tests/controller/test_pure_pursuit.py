@@ -163,6 +163,18 @@ def test_speed_is_regulated_down_on_high_curvature() -> None:
     assert sp.longitudinal == 3.0 and not status.speed_limited
 
 
+def test_target_stays_ahead_of_the_projection_after_a_jump_forward() -> None:
+    path = scurve_path()
+    pp = PurePursuit(path)
+    for s in (5.0, 20.0):  # e.g. a relocalisation moves the vehicle 15 m ahead
+        x, y = path.point_at(s)
+        _, status = pp.step(Pose2D(x, y, path.heading_at(s)), 1.5, 1.5)
+        tx_s = path.project(status.target_x_m, status.target_y_m,
+                            start_index=path.segment_at(s)[0]).s_m
+        assert tx_s > status.progress_m + 1.0
+        assert status.progress_m == pytest.approx(s, abs=1e-6)
+
+
 @settings(max_examples=40, deadline=None)
 @given(
     moves=st.lists(
