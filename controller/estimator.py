@@ -86,7 +86,7 @@ class EstimatorParams:
     """> 0 enables the Ackermann steering pseudo-measurement omega = v tan(delta) / L."""
     # process noise densities
     accel_noise_mps2_rthz: float = 0.5
-    yaw_accel_noise_radps2_rthz: float = 2.0
+    yaw_accel_noise_radps2_rthz: float = 1.0
     gyro_bias_walk_radps_rths: float = 2e-4
     pos_noise_m_rths: float = 0.002
     yaw_noise_rad_rths: float = 0.002
@@ -106,12 +106,17 @@ class EstimatorParams:
     init_bias_std_radps: float = 0.02
     # gating
     gate_probability: float = 0.999
+    """Gate of the dock pose (3 dof) innovations."""
+    rate_gate_probability: float = 0.9999
+    """Gate of the odometry (2 dof), gyro and steering (1 dof) innovations."""
     reinit_after_rejections: int = 5
     """Consecutive rejected dock poses that make the filter re-initialise from the camera."""
     fault_after_rejections: int = 10
     """Consecutive rejected odometry / gyro samples that raise an estimator fault."""
     fault_hold_s: float = 2.0
     """How long a dock-pose re-initialisation is reported as a fault [s]."""
+    rate_mismatch_floor_radps: float = 0.1
+    """Encoder-vs-gyro yaw rate difference tolerated on top of 5 sigma [rad/s]."""
     max_position_std_m: float = 1.0
     """Position std above which (once initialised) the estimate is reported as a fault [m]."""
     # staleness: maximum age per input stream [s]
@@ -134,7 +139,7 @@ class EstimatorParams:
                 if not isinstance(value, bool):
                     raise ValueError(f"{name}={value!r}: expected True or False")
                 continue
-            if name == "gate_probability":
+            if name in ("gate_probability", "rate_gate_probability"):
                 if value not in CHI2_QUANTILES:
                     raise ValueError(f"{name}={value!r}: expected one of "
                                      f"{sorted(CHI2_QUANTILES)}")
@@ -149,9 +154,9 @@ class EstimatorParams:
                 kind = "an integer" if integer else "a number"
                 raise ValueError(f"{name}={value!r}: expected {kind} in [{lo:g}, {hi:g}]")
 
-    def chi2(self, dof: int) -> float:
-        """Gate bound for a dof-dimensional innovation (1..3) at gate_probability."""
-        return CHI2_QUANTILES[self.gate_probability][dof - 1]
+    def chi2(self, dof: int, probability: float | None = None) -> float:
+        """Gate bound for a dof-dimensional innovation (1..3) at probability (gate_probability)."""
+        return CHI2_QUANTILES[probability or self.gate_probability][dof - 1]
 
 
 # (min, max, integer) for every numeric field of EstimatorParams.
@@ -179,6 +184,7 @@ _RANGES: dict[str, tuple[float, float, bool]] = {
     "reinit_after_rejections": (1, 1_000_000, True),
     "fault_after_rejections": (1, 1_000_000, True),
     "fault_hold_s": (0.0, 3600.0, False),
+    "rate_mismatch_floor_radps": (0.0, 10.0, False),
     "max_position_std_m": (1e-6, 1e6, False),
     "max_age_odometry_s": (1e-4, 3600.0, False),
     "max_age_imu_s": (1e-4, 3600.0, False),
@@ -221,6 +227,8 @@ class PoseEstimate:
     imu_rejected: int = 0
     steering_rejected: int = 0
     reinitialisations: int = 0
+    rate_resyncs: int = 0
+    """Times both rate sensors disagreed with the prior and the v/omega covariance was reset."""
     faults: tuple[str, ...] = ()
 
 
@@ -269,8 +277,8 @@ class DockEstimator:
         self.params = params if params is not None else EstimatorParams()
         p = self.params
         self._m_per_tick = 2.0 * math.pi * p.wheel_radius_m / p.ticks_per_rev
-        self._chi2_1 = p.chi2(1)
-        self._chi2_2 = p.chi2(2)
+        self._chi2_1 = p.chi2(1, p.rate_gate_probability)
+        self._chi2_2 = p.chi2(2, p.rate_gate_probability)
         self._chi2_3 = p.chi2(3)
         self._expected = STREAM_NAMES if p.wheelbase_m > 0.0 else STREAM_NAMES[:3]
         self._max_age = {
@@ -335,6 +343,12 @@ class DockEstimator:
         self._dock_reject_run = 0
         self._odo_reject_run = 0
         self._imu_reject_run = 0
+        self.rate_resyncs = 0
+        self._odo_omega = 0.0
+        self._odo_omega_var = 0.0
+        self._odo_omega_t = -math.inf
+        self._rate_mismatch = 0.0
+        self._rate_mismatch_run = 0
         self._dock_streak = 0
         self._last_dock_accept_t = -math.inf
         self._nis_last = math.nan
@@ -443,7 +457,10 @@ class DockEstimator:
             self._hist_n += 1
 
     def _track_at(self, t_s: float) -> tuple[float, float, float] | None:
-        """Dead-reckoning track pose at t_s [s] (linear interpolation) or None if too old."""
+        """Dead-reckoning track pose at t_s [s] (linear interpolation) or None if too old.
+
+        Before the filter's first time stamp the track is taken as standing still.
+        """
         cap = self.params.history_capacity
         n = self._hist_n
         i = (self._hist_head - 1) % cap
@@ -461,6 +478,8 @@ class DockEstimator:
                         self._hist_y[j] + a * (self._hist_y[i] - self._hist_y[j]),
                         self._hist_psi[j] + a * (self._hist_psi[i] - self._hist_psi[j]))
             i = j
+        if n < cap:  # the track holds everything since the filter started: no motion before it
+            return self._hist_x[i], self._hist_y[i], self._hist_psi[i]
         return None
 
     # ------------------------------------------------------------------ gated update
@@ -470,7 +489,10 @@ class DockEstimator:
         kf = self._kf
         y = _pose_residual(z, hx) if angular else z - hx
         S = H @ kf.P @ H.T + R
-        nis = (y.T @ np.linalg.solve(S, y)).item()
+        if S.shape[0] == 1:
+            nis = float(y[0, 0]) ** 2 / float(S[0, 0])
+        else:
+            nis = (y.T @ np.linalg.solve(S, y)).item()
         if not nis <= chi2:  # also rejects NaN
             return False, nis
         kf._H = H
@@ -478,8 +500,6 @@ class DockEstimator:
         kf.update(z, kf.h_jacobian, kf.h_x, R=R,
                   residual=_pose_residual if angular else np.subtract)
         kf.x[IPSI, 0] = wrap_angle(float(kf.x[IPSI, 0]))
-        if not (np.isfinite(kf.x).all() and np.isfinite(kf.P).all()):
-            self._diverged = True
         return True, nis
 
     # ------------------------------------------------------------------ measurements
@@ -505,14 +525,39 @@ class DockEstimator:
         R = self._R_odo
         R[0, 0] = 0.5 * var_wheel
         R[1, 1] = 2.0 * var_wheel / (b * b)
-        hx = self._kf.x[IV:IW + 1].copy()
-        ok, _ = self._gated_update(z, self._H_odo, hx, R, self._chi2_2, False)
+        ok, _ = self._gated_update(z, self._H_odo, self._kf.x[IV:IW + 1].copy(), R,
+                                   self._chi2_2, False)
+        if not ok and self._should_resync(self._imu_reject_run, "imu", sample.t_s,
+                                          self._odo_reject_run + 1):
+            ok, _ = self._gated_update(z, self._H_odo, self._kf.x[IV:IW + 1].copy(), R,
+                                       self._chi2_2, False)
         if ok:
             self._odo_reject_run = 0
         else:
             self.odometry_rejected += 1
             self._odo_reject_run += 1
+        self._odo_omega = float(z[1, 0])
+        self._odo_omega_var = float(R[1, 1])
+        self._odo_omega_t = sample.t_s
         return ok
+
+    def _should_resync(self, other_run: int, other: str, t_s: float, own_run: int) -> bool:
+        """Both rate sensors disagree with the prior (or the other is silent): the prior is wrong.
+
+        Resets the v / omega covariance to its initial value so the sensors re-capture the rates
+        (a manoeuvre faster than the process noise allows); True if a resync was done.
+        """
+        other_silent = t_s - self._last_t[other] > self._max_age[other]
+        if not (other_run >= 1 or (other_silent and own_run >= 3)):
+            return False
+        p = self.params
+        P = self._kf.P
+        P[IV:IW + 1, :] = 0.0
+        P[:, IV:IW + 1] = 0.0
+        P[IV, IV] = p.init_v_std_mps**2
+        P[IW, IW] = p.init_omega_std_radps**2
+        self.rate_resyncs += 1
+        return True
 
     def add_imu(self, sample: ImuSample) -> bool:
         """Gyro update z = omega + bias [rad/s]; True if applied."""
@@ -523,12 +568,32 @@ class DockEstimator:
         x = self._kf.x
         hx = np.array([[x[IW, 0] + x[IB, 0]]])
         ok, _ = self._gated_update(z, self._H_gyro, hx, self._R_gyro, self._chi2_1, False)
+        if not ok and self._should_resync(self._odo_reject_run, "odometry", sample.t_s,
+                                          self._imu_reject_run + 1):
+            hx = np.array([[x[IW, 0] + x[IB, 0]]])
+            ok, _ = self._gated_update(z, self._H_gyro, hx, self._R_gyro, self._chi2_1, False)
         if ok:
             self._imu_reject_run = 0
         else:
             self.imu_rejected += 1
             self._imu_reject_run += 1
+        self._check_rate_consistency(sample)
         return ok
+
+    def _check_rate_consistency(self, sample: ImuSample) -> None:
+        """Count consecutive gyro samples whose yaw rate disagrees with the encoders' yaw rate."""
+        p = self.params
+        if sample.t_s - self._odo_omega_t > 2.5 * p.max_age_odometry_s:
+            self._rate_mismatch_run = 0
+            return
+        bias = float(self._kf.x[IB, 0])
+        r = self._odo_omega - (sample.yaw_rate_radps - bias)
+        sigma = math.sqrt(self._odo_omega_var + p.gyro_std_radps**2 + float(self._kf.P[IB, IB]))
+        self._rate_mismatch = r
+        if abs(r) > 5.0 * sigma + p.rate_mismatch_floor_radps:
+            self._rate_mismatch_run += 1
+        else:
+            self._rate_mismatch_run = 0
 
     def add_steering(self, sample: SteeringFeedback) -> bool:
         """Ackermann pseudo-measurement 0 = omega - v tan(delta)/L; True if applied."""
@@ -677,11 +742,17 @@ class DockEstimator:
         """Human-readable estimator faults at t_s [s] (empty when healthy)."""
         p = self.params
         out: list[str] = []
+        if not self._diverged and not (np.isfinite(self._kf.x).all()
+                                       and np.isfinite(self._kf.P).all()):
+            self._diverged = True
         if self._diverged:
             out.append("estimator diverged: non-finite state or covariance")
         if self._odo_reject_run >= p.fault_after_rejections:
             out.append(f"odometry rejected {self._odo_reject_run} consecutive samples "
                        "(inconsistent with gyro / model: encoder fault?)")
+        if self._rate_mismatch_run >= p.fault_after_rejections:
+            out.append(f"encoder yaw rate and gyro disagree by {self._rate_mismatch:+.3f} rad/s "
+                       f"for {self._rate_mismatch_run} samples (frozen encoder or gyro?)")
         if self._imu_reject_run >= p.fault_after_rejections:
             out.append(f"gyro rejected {self._imu_reject_run} consecutive samples "
                        "(inconsistent with odometry: IMU fault?)")
@@ -723,6 +794,7 @@ class DockEstimator:
             imu_rejected=self.imu_rejected,
             steering_rejected=self.steering_rejected,
             reinitialisations=self.reinitialisations,
+            rate_resyncs=self.rate_resyncs,
             faults=self.faults(t),
         )
 
