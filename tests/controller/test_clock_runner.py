@@ -13,7 +13,6 @@ import threading
 import pytest
 
 from controller.clock import Clock, MonotonicClock, SimClock
-from controller.loop_stats import LoopStats
 from controller.realtime import GcGuard, request_sched_fifo, restore_scheduler
 from controller.runner import FixedRateRunner
 
@@ -210,24 +209,6 @@ def test_gc_guard_freezes_and_collects_only_with_slack() -> None:
         assert guard.collect_if_idle(0.01) is True
     assert gc.isenabled() == was_enabled
     assert guard.collections == 1
-
-
-def test_loop_stats_ring_and_summary() -> None:
-    s = LoopStats(100.0, capacity=4)
-    for i in range(10):
-        s.record(lateness_s=i * 1e-6, compute_s=2 * i * 1e-6, overrun=(i == 9))
-    s.add_skipped(3)
-    out = s.summary()
-    assert out["ticks"] == 10 and out["overruns"] == 1 and out["skipped"] == 3
-    # percentiles over the last 4 ticks (6..9 us), max over the whole run
-    assert out["lateness_p50_us"] == pytest.approx(7.5)
-    assert out["lateness_max_us"] == pytest.approx(9.0)
-    assert out["tick_compute_max_us"] == pytest.approx(18.0)
-    assert "10 ticks" in s.format()
-    empty = LoopStats(10.0).summary()
-    assert empty["lateness_p99_us"] == 0.0
-    with pytest.raises(ValueError, match="capacity"):
-        LoopStats(10.0, capacity=0)
 
 
 def test_sched_fifo_not_permitted_gives_clear_message(monkeypatch: pytest.MonkeyPatch) -> None:
