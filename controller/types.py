@@ -131,7 +131,7 @@ class ControllerHeartbeat:
 # --------------------------------------------------------------------------- measurements
 @dataclass(frozen=True, slots=True)
 class WheelOdometry:
-    """Encoder counters (raw, wrapping) sampled by the vehicle at t_vehicle_s [s]; t_s = receive time [s]."""
+    """Raw wrapping encoder counters sampled by the vehicle at t_vehicle_s [s]; t_s = rx time [s]."""
 
     t_s: float
     t_vehicle_s: float
