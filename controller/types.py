@@ -121,7 +121,7 @@ Command = DiffDriveCommand | AckermannCommand
 
 @dataclass(frozen=True, slots=True)
 class ControllerHeartbeat:
-    """Controller -> vehicle liveness and state: mission phase, fault code, watchdog-clear request."""
+    """Controller -> vehicle liveness: mission phase, fault code, watchdog-clear request."""
 
     phase: Phase
     fault_code: int = 0
@@ -131,7 +131,7 @@ class ControllerHeartbeat:
 # --------------------------------------------------------------------------- measurements
 @dataclass(frozen=True, slots=True)
 class WheelOdometry:
-    """Raw wrapping encoder counters sampled by the vehicle at t_vehicle_s [s]; t_s = rx time [s]."""
+    """Raw wrapping encoder counters sampled at vehicle time t_vehicle_s [s]; t_s = rx time [s]."""
 
     t_s: float
     t_vehicle_s: float
