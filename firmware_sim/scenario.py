@@ -53,6 +53,8 @@ __all__ = [
     "FaultSpec",
     "Scenario",
     "load_scenario",
+    "default_scenario",
+    "ACKERMANN_DEFAULT",
     "scenario_from_dict",
     "parse_fault_spec",
     "with_faults",
@@ -529,10 +531,41 @@ DEFAULT_SCENARIO_PATHS = {
 """Where the example scenario files live in a source checkout."""
 
 
-def load_scenario(path: str | Path | None = None) -> Scenario:
-    """Load and validate a scenario TOML file; None gives the built-in default scenario."""
-    if path is None:
+ACKERMANN_DEFAULT: Mapping[str, Any] = {
+    "vehicle": {
+        "type": "ackermann", "mass_kg": 30.0, "track_width_m": 0.45, "wheel_radius_m": 0.08,
+        "ticks_per_rev": 2048, "wheel_radius_scale_left": 1.01, "wheel_radius_scale_right": 1.0,
+        "wheelbase_m": 0.6, "cg_to_rear_m": 0.3, "drag_n_per_mps": 25.0,
+        "max_throttle_n": 120.0, "max_speed_mps": 1.5, "steer_limit_deg": 30.0,
+        "steer_rate_limit_dps": 90.0, "steer_time_constant_s": 0.02,
+        "speed_kp_n_per_mps": 200.0, "speed_ki_n_per_m": 400.0, "decel_limit_mps2": 1.0,
+        "estop_decel_mps2": 2.0, "contact_offset_m": 0.75, "camera_offset_m": 0.7,
+    },
+    "start": {"x_m": -3.5, "y_m": 1.0, "yaw_deg": 15.0},
+    "dock": {"fiducial_x_m": 1.0},
+}
+"""The built-in Ackermann scenario (examples/default_ackermann.toml holds the same values)."""
+
+
+def default_scenario(vehicle_type: str = "diffdrive") -> Scenario:
+    """The built-in default scenario of a vehicle type ("diffdrive" or "ackermann")."""
+    if vehicle_type == "diffdrive":
         return Scenario()
+    if vehicle_type == "ackermann":
+        return scenario_from_dict(ACKERMANN_DEFAULT, source="<built-in ackermann default>")
+    raise ScenarioError(f"vehicle.type = {vehicle_type!r}: allowed 'diffdrive', 'ackermann'")
+
+
+def load_scenario(path: str | Path | None = None, vehicle_type: str | None = None) -> Scenario:
+    """Load and validate a scenario TOML file; None gives the built-in default scenario.
+
+    vehicle_type (optional) replaces vehicle.type of a file; without a file it picks the
+    built-in default of that type.
+    """
+    if path is None:
+        return default_scenario(vehicle_type or "diffdrive")
+    if vehicle_type is not None:
+        return with_vehicle_type(load_scenario(path), vehicle_type)
     p = Path(path)
     try:
         with p.open("rb") as fh:

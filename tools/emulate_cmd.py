@@ -1,0 +1,107 @@
+"""`dockpilot emulate`: the SIL vehicle emulator as its own real-time process on a CAN link.
+
+    dockpilot emulate --link can:remote:ws://127.0.0.1:54701/ [--vehicle diffdrive|ackermann]
+                      [--scenario FILE] [--faults SPEC] [--seed N] [--rate HZ]
+
+Runs at a fixed rate with absolute deadlines until SIGINT or SIGTERM (exit code 0),
+printing a one-line status every second. `--print-schema` lists every scenario key.
+"""
+
+from __future__ import annotations
+
+import argparse
+import signal
+import sys
+import threading
+from types import FrameType
+
+DEFAULT_LINK = "can:remote:ws://127.0.0.1:54701/"
+
+
+def configure(parser: argparse.ArgumentParser) -> None:
+    """Add the emulate options to `parser`."""
+    parser.add_argument("--link", default=DEFAULT_LINK,
+                        help=f"CAN link string (default {DEFAULT_LINK}; also "
+                             "can:socketcan:vcan0, can:virtual:CHANNEL)")
+    parser.add_argument("--vehicle", choices=("diffdrive", "ackermann"), default=None,
+                        help="vehicle type (overrides vehicle.type; without --scenario: that "
+                             "type's built-in default scenario)")
+    parser.add_argument("--scenario", default=None, metavar="FILE",
+                        help="scenario TOML (default: the built-in default scenario)")
+    parser.add_argument("--faults", default=None, metavar="SPEC",
+                        help="fault SPEC, e.g. 'loss=0.05,dup=0.01,corrupt=0.001,delay=0.005,"
+                             "jitter=0.002,reorder=0.01,busoff=10.0:0.5,freeze=imu@20:5,"
+                             "encoder_glitch=left@12,dock_blackout=30:4' (overrides [faults])")
+    parser.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
+    parser.add_argument("--rate", type=float, default=200.0, metavar="HZ",
+                        help="loop rate [Hz] (default 200; rounded to whole substeps)")
+    parser.add_argument("--duration", type=float, default=None, metavar="S",
+                        help="stop after this much time [s] (default: run until interrupted)")
+    parser.add_argument("--print-schema", action="store_true",
+                        help="print every scenario key (type, default, range) and exit")
+
+
+def _print_schema() -> None:
+    from firmware_sim.scenario import schema_table
+
+    for key, typ, default, allowed, doc in schema_table():
+        print(f"{key:<42} {typ:<11} {default!s:<18} {allowed:<24} {doc}")
+
+
+def run(args: argparse.Namespace) -> int:
+    """Run the emulator until SIGINT/SIGTERM; 0 on a clean stop, 2 on a configuration error."""
+    if args.print_schema:
+        _print_schema()
+        return 0
+    from bridge.bus import open_bus
+    from firmware_sim.realtime import loop_period_s, run_realtime
+    from firmware_sim.scenario import (
+        ScenarioError,
+        load_scenario,
+        with_faults,
+    )
+    from firmware_sim.vehicle import VehicleSim
+
+    try:
+        scenario = load_scenario(args.scenario, args.vehicle)
+        if args.faults:
+            scenario = with_faults(scenario, args.faults)
+    except (ScenarioError, OSError) as exc:
+        print(f"dockpilot emulate: {exc}", file=sys.stderr)
+        return 2
+    try:
+        bus = open_bus(args.link)
+    except Exception as exc:  # noqa: BLE001 - any backend error is a configuration error here
+        print(f"dockpilot emulate: cannot open {args.link}: {exc}", file=sys.stderr)
+        return 2
+    stop = threading.Event()
+
+    def _on_signal(signum: int, _frame: FrameType | None) -> None:
+        stop.set()
+
+    old = {s: signal.signal(s, _on_signal) for s in (signal.SIGINT, signal.SIGTERM)}
+    try:
+        try:
+            sim = VehicleSim(scenario, bus, seed=args.seed)
+            period = loop_period_s(sim, args.rate)
+        except ValueError as exc:
+            print(f"dockpilot emulate: {exc}", file=sys.stderr)
+            return 2
+        print(f"dockpilot emulate: {scenario.vehicle.type} from {scenario.source}, "
+              f"link {args.link}, seed {args.seed}, {1.0 / period:g} Hz, "
+              f"faults {args.faults or 'from scenario'}", flush=True)
+        stats = run_realtime(
+            sim, args.rate, stop.is_set, duration_s=args.duration,
+            emit=lambda line: print(line, flush=True),
+        )
+        print(f"dockpilot emulate: stopped at t={sim.t_s:.2f}s after {stats.cycles} cycles, "
+              f"{stats.missed} missed, worst lateness {stats.worst_late_s * 1e3:.1f} ms",
+              flush=True)
+        return 0
+    finally:
+        try:
+            bus.shutdown()
+        except Exception:  # noqa: BLE001 - shutting down a dead link must not change the exit
+            pass
+        for s, handler in old.items():
+            signal.signal(s, handler)
