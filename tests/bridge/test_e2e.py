@@ -1,0 +1,144 @@
+"""E2E protection: CRC-8 SAE J1850, alive counter, receiver classification and error detection."""
+
+from __future__ import annotations
+
+import itertools
+import random
+
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from bridge import e2e
+from bridge.e2e import ACCEPTED, E2EReceiver, E2ESender, E2EStatus, compute_crc, crc8, protect
+
+ID = 0x200
+
+
+def frame(counter: int, payload: bytes = b"\x00\x11\x22\x33\x44\x55\x66", data_id: int = ID,
+          poly: int = e2e.CRC_POLY) -> bytes:
+    """A protected 8-byte frame with the given counter."""
+    return protect(data_id, b"\x00" + payload, counter, poly)
+
+
+def test_crc8_sae_j1850_check_value() -> None:
+    # CRC-8/SAE-J1850 catalogue check value (poly 0x1D, init 0xFF, xorout 0xFF)
+    assert crc8(b"123456789") == 0x4B
+    assert crc8(b"") == 0x00  # init ^ xorout
+
+
+def test_crc_covers_data_id_low_byte_first_and_payload_without_crc_byte() -> None:
+    f = bytearray(frame(5))
+    assert f[0] == crc8(bytes([ID & 0xFF, ID >> 8]) + bytes(f[1:]))
+    assert f[0] != compute_crc(0x210, f)  # same payload under another ID fails
+    f[0] ^= 0xFF  # the CRC byte itself is not an input
+    assert compute_crc(ID, f) == compute_crc(ID, frame(5))
+
+
+def test_protect_writes_counter_in_low_nibble_and_keeps_high_nibble() -> None:
+    f = protect(ID, b"\x00\xA0" + bytes(6), 7)
+    assert f[1] == 0xA7 and e2e.read_counter(f) == 7
+
+
+@pytest.mark.parametrize("bad", [-1, 16, 3.0, None])
+def test_protect_refuses_bad_counter(bad: object) -> None:
+    with pytest.raises(ValueError, match="counter"):
+        protect(ID, bytes(8), bad)  # type: ignore[arg-type]
+
+
+def test_sender_counters_wrap_per_id() -> None:
+    s = E2ESender()
+    seq = [s.next_counter(ID) for _ in range(33)]
+    assert seq == [i % 16 for i in range(33)]
+    assert s.next_counter(0x210) == 0  # independent per data ID
+    assert e2e.read_counter(s.protect(0x210, bytes(8))) == 1
+
+
+def test_receiver_classification_table() -> None:
+    r = E2EReceiver({ID: 8})
+    assert r.check(ID, frame(3)) is E2EStatus.OK  # first frame
+    assert r.check(ID, frame(4)) is E2EStatus.OK
+    assert r.check(ID, frame(4)) is E2EStatus.REPEATED
+    assert r.check(ID, frame(6)) is E2EStatus.OK_SOME_LOST  # 1 lost
+    assert r.check(ID, frame(9)) is E2EStatus.OK_SOME_LOST  # 2 lost
+    assert r.check(ID, frame(13)) is E2EStatus.WRONG_SEQUENCE  # 3 lost: too many
+    assert r.check(ID, frame(14)) is E2EStatus.OK  # resynchronised on 13
+    assert r.check(ID, frame(15)) is E2EStatus.OK
+    assert r.check(ID, frame(0)) is E2EStatus.OK  # wrap 15 -> 0
+    assert r.check(ID, frame(15)) is E2EStatus.WRONG_SEQUENCE  # old frame (reordered)
+    bad = bytearray(frame(0))
+    bad[3] ^= 0x10
+    assert r.check(ID, bytes(bad)) is E2EStatus.CRC_ERROR
+    assert r.check(ID, frame(0)[:7]) is E2EStatus.WRONG_LENGTH
+    assert r.check(0x7FF, frame(0)) is E2EStatus.UNKNOWN_ID
+    assert r.counts == {E2EStatus.OK: 5, E2EStatus.REPEATED: 1, E2EStatus.OK_SOME_LOST: 2,
+                        E2EStatus.WRONG_SEQUENCE: 2, E2EStatus.CRC_ERROR: 1,
+                        E2EStatus.WRONG_LENGTH: 1, E2EStatus.UNKNOWN_ID: 1}
+    assert sum(r.counts_by_id[ID].values()) == 12
+    r.reset()
+    assert r.check(ID, frame(9)) is E2EStatus.OK
+
+
+@settings(max_examples=60, deadline=None)
+@given(st.lists(st.integers(0, 15), min_size=1, max_size=60),
+       st.integers(1, 15))
+def test_receiver_follows_the_counter_rule(steps: list[int], max_delta: int) -> None:
+    """Property: status depends only on (counter - last) mod 16; the state follows every frame."""
+    r = E2EReceiver({ID: 8}, max_delta_counter=max_delta)
+    c = 0
+    assert r.check(ID, frame(c)) is E2EStatus.OK
+    for step in steps:
+        c = (c + step) % 16
+        got = r.check(ID, frame(c))
+        if step == 0:
+            assert got is E2EStatus.REPEATED
+        elif step == 1:
+            assert got is E2EStatus.OK
+        elif step <= max_delta:
+            assert got is E2EStatus.OK_SOME_LOST
+        else:
+            assert got is E2EStatus.WRONG_SEQUENCE
+    assert sum(r.counts.values()) == len(steps) + 1
+
+
+def _flip(f: bytes, bits: tuple[int, ...]) -> bytes:
+    b = bytearray(f)
+    for bit in bits:
+        b[bit // 8] ^= 1 << (bit % 8)
+    return bytes(b)
+
+
+def _undetected(poly: int, weight: int) -> int:
+    """Count weight-`weight` error patterns (of 64 frame bits) that pass the receiver's CRC."""
+    rnd = random.Random(weight)
+    payload = bytes(rnd.randrange(256) for _ in range(7))
+    good = frame(5, payload, poly=poly)
+    n = 0
+    for bits in itertools.combinations(range(64), weight):
+        r = E2EReceiver({ID: 8}, poly=poly)
+        if r.check(ID, _flip(good, bits)) is not E2EStatus.CRC_ERROR:
+            n += 1
+    return n
+
+
+def test_every_single_and_double_bit_error_is_detected_exhaustively() -> None:
+    assert _undetected(e2e.CRC_POLY, 1) == 0  # all 64
+    assert _undetected(e2e.CRC_POLY, 2) == 0  # all 2016
+
+
+def test_triple_bit_errors_residual_of_j1850_and_h2f() -> None:
+    """J1850 (primitive poly, Hamming distance 3) misses 198 of 41,664 3-bit patterns (0.48 %);
+    CRC-8H2F (0x2F) misses none at this frame length. Documented in bridge/e2e.py."""
+    assert _undetected(e2e.CRC_POLY, 3) == 198
+    assert _undetected(0x2F, 3) == 0
+
+
+def test_accepted_set_is_ok_and_ok_some_lost() -> None:
+    assert frozenset({E2EStatus.OK, E2EStatus.OK_SOME_LOST}) == ACCEPTED
+
+
+def test_receiver_config_errors_name_the_field() -> None:
+    with pytest.raises(ValueError, match="max_delta_counter = 0"):
+        E2EReceiver({ID: 8}, max_delta_counter=0)
+    with pytest.raises(ValueError, match=r"expected_lengths\[0x200\] = 9"):
+        E2EReceiver({ID: 9})
