@@ -111,14 +111,14 @@ class FixedRateRunner:
         tick_fn = self.tick_fn
         stop_event = self._stop
         guard = self.gc_guard
-        t_start = clock.now()
+        if guard is not None:
+            guard.enter()  # start-up is over: freeze what exists, no automatic GC from here
+        t_start = clock.now()  # after the (slow) full collection, so it costs no deadline
         t_end = None if duration_s is None else t_start + duration_s
         k = 0  # index of the next deadline: deadline = t_start + k * period
         ticks = 0
         prev_t = t_start
         first = True
-        if guard is not None:
-            guard.enter()  # start-up is over: freeze what exists, no automatic GC from here
         while not stop_event.is_set():
             if max_ticks is not None and ticks >= max_ticks:
                 break
