@@ -173,6 +173,8 @@ class DockCamera:
         self._last: dict[str, float] | None = None
         self.last_outlier = False
         """Whether the latest valid sample was an outlier (side information for tests)."""
+        self.outliers_injected = 0
+        """Outliers put into valid samples so far (side information for SIL summaries)."""
 
     def geometry(self, x_m: float, y_m: float, yaw_rad: float) -> tuple[float, float, float]:
         """(range [m], bearing [rad], angle off the fiducial normal [rad]) for a vehicle pose."""
@@ -182,7 +184,7 @@ class DockCamera:
         dy = -cy
         rng = math.hypot(dx, dy)
         bearing = wrap_angle(math.atan2(dy, dx) - yaw_rad)
-        view = abs(math.atan2(cy, -dx)) if rng > 0.0 else 0.0  # fiducial -> camera vs -x_dock
+        view = abs(math.atan2(cy, dx))  # angle of fiducial->camera off the normal -x_dock
         return rng, bearing, view
 
     def in_view(self, x_m: float, y_m: float, yaw_rad: float) -> bool:
@@ -221,6 +223,7 @@ class DockCamera:
                 mx += mag * math.cos(ang)
                 my += mag * math.sin(ang)
                 self.last_outlier = True
+                self.outliers_injected += 1
             if abs(mx) <= self._xy_max and abs(my) <= self._xy_max and abs(myaw) <= self._yaw_max:
                 quality = max(1, min(7, 7 - int(6.0 * r / p.max_range_m)))
                 out = {"X": mx, "Y": my, "Yaw": myaw, "Quality": quality, "Valid": 1,

@@ -22,7 +22,7 @@ def build_parser() -> argparse.ArgumentParser:
     """Build the top-level parser with every available sub-command."""
     parser = argparse.ArgumentParser(
         prog="dockpilot",
-        description="Real-time docking controller for ground vehicles (CAN / MAVLink, SIL emulator).",
+        description="Real-time docking controller for ground vehicles (CAN, SIL emulator).",
     )
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
     for name, module_name, help_text in COMMANDS:

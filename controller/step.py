@@ -1,0 +1,320 @@
+"""The control tick: Measurements -> estimator -> mission -> mixer + limits -> commands.
+
+`DockingController.step(meas, t_s, dt_s)` is the whole controller for one tick; it does no I/O
+and reads no clock (t_s and dt_s come from the runner). Per tick:
+
+    1. estimator.process(meas), predict to t_s          -> PoseEstimate (dock frame)
+    2. safety: stale odometry/IMU/status, estimator faults, link down -> fault_reason
+    3. mission.update(...)                              -> desired Twist, phase, reason
+    4. diff drive: DiffDriveMixer (curvature-keeping saturation), then a wheel acceleration
+       limit (so a stop always decelerates within accel_limit_mps2);
+       car: speed setpoint (acceleration-limited) + steering angle from the mission
+    5. a ControllerHeartbeat every heartbeat_period_s (phase, fault code, watchdog clear)
+
+Outputs are the commands to write and a Telemetry record for the log; mission events are
+returned as dicts so the log can keep them.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import asdict, dataclass, field
+from typing import Any
+
+from controller.estimator import DockEstimator, EstimatorParams, PoseEstimate
+from controller.mission import ACKERMANN, DIFF_DRIVE, DockingMission, MissionOutput, MissionParams
+from controller.mixers import AckermannMixer, DiffDriveMixer
+from controller.types import (
+    AckermannCommand,
+    ControllerHeartbeat,
+    DiffDriveCommand,
+    DriveMode,
+    Measurements,
+    Phase,
+    Pose2D,
+    VehicleState,
+    VehicleStatus,
+    WheelSpeeds,
+)
+
+FAULT_CODES = {"": 0, "stale": 1, "estimator": 2, "link": 3, "vehicle": 4, "no_estimate": 5}
+"""Fault code sent in the controller heartbeat (0 = none)."""
+
+
+@dataclass(frozen=True, slots=True)
+class ControllerConfig:
+    """Controller configuration (SI units): vehicle geometry and limits, rate, sub-parameters.
+
+    vehicle: "diffdrive" | "ackermann"; rate_hz: control rate [Hz]; track_width_m,
+    wheel_radius_m, ticks_per_rev: nominal odometry geometry; wheelbase_m, steer_limit_rad: car
+    geometry; max_wheel_speed_mps [m/s]: mixer saturation; accel_limit_mps2 [m/s^2]: command
+    slew limit; status_max_age_s [s]: vehicle status older than this is a fault;
+    dock_seen_max_age_s [s]: a dock detection this recent counts as "seen"; dock_stable_count:
+    consecutive accepted dock poses for a "stable" detection; heartbeat_period_s [s].
+    """
+
+    vehicle: str = DIFF_DRIVE
+    rate_hz: float = 100.0
+    track_width_m: float = 0.5
+    wheel_radius_m: float = 0.1
+    ticks_per_rev: int = 4096
+    wheelbase_m: float = 0.6
+    steer_limit_rad: float = math.radians(30.0)
+    max_wheel_speed_mps: float = 1.0
+    accel_limit_mps2: float = 1.0
+    status_max_age_s: float = 0.5
+    dock_seen_max_age_s: float = 0.3
+    dock_stable_count: int = 5
+    heartbeat_period_s: float = 0.1
+    estimator: EstimatorParams = field(default_factory=EstimatorParams)
+    mission: MissionParams = field(default_factory=MissionParams)
+
+    def __post_init__(self) -> None:
+        """Validate; errors name the field, the value and the expected range."""
+        if self.vehicle not in (DIFF_DRIVE, ACKERMANN):
+            raise ValueError(f"vehicle={self.vehicle!r}: expected 'diffdrive' or 'ackermann'")
+        if self.mission.vehicle != self.vehicle:
+            raise ValueError(f"mission.vehicle={self.mission.vehicle!r}: expected "
+                             f"{self.vehicle!r} (the controller's vehicle)")
+        checks = {
+            "rate_hz": (1.0, 1000.0), "track_width_m": (0.01, 10.0),
+            "wheel_radius_m": (0.005, 5.0), "wheelbase_m": (0.01, 20.0),
+            "steer_limit_rad": (0.01, 1.5), "max_wheel_speed_mps": (0.01, 50.0),
+            "accel_limit_mps2": (0.01, 50.0), "status_max_age_s": (0.01, 60.0),
+            "dock_seen_max_age_s": (0.01, 60.0), "heartbeat_period_s": (0.01, 10.0),
+        }
+        for name, (lo, hi) in checks.items():
+            v = getattr(self, name)
+            if not (isinstance(v, int | float) and math.isfinite(v) and lo <= v <= hi):
+                raise ValueError(f"{name}={v!r}: expected a number in [{lo:g}, {hi:g}]")
+        for name in ("ticks_per_rev", "dock_stable_count"):
+            v = getattr(self, name)
+            if not (isinstance(v, int) and v >= 1):
+                raise ValueError(f"{name}={v!r}: expected an integer >= 1")
+
+    def to_dict(self) -> dict[str, Any]:
+        """JSON-ready dict of the whole configuration (for the log's /config record)."""
+        return _jsonable(asdict(self))
+
+
+def _jsonable(x: Any) -> Any:
+    """Turn nested dataclass dicts into JSON-ready values (inf/nan -> str)."""
+    if isinstance(x, dict):
+        return {k: _jsonable(v) for k, v in x.items()}
+    if isinstance(x, list | tuple):
+        return [_jsonable(v) for v in x]
+    if isinstance(x, float) and not math.isfinite(x):
+        return str(x)
+    if isinstance(x, int | float | str | bool) or x is None:
+        return x
+    return str(x)
+
+
+@dataclass(frozen=True, slots=True)
+class Telemetry:
+    """One tick's record: time, estimate, mission output, command, safety (SI units)."""
+
+    t_s: float
+    dt_s: float
+    estimate: PoseEstimate
+    mission: MissionOutput
+    command: DiffDriveCommand | AckermannCommand
+    fault_reason: str
+
+    @property
+    def phase(self) -> Phase:
+        """Mission phase after this tick."""
+        return self.mission.phase
+
+    def to_record(self) -> dict[str, Any]:
+        """Flat JSON-ready dict for the log (the /tick topic) and the plot."""
+        e, m, c = self.estimate, self.mission, self.command
+        p = e.pose_dock
+        rec: dict[str, Any] = {
+            "t_s": self.t_s,
+            "phase": m.phase.name,
+            "est": {"x_m": p.x_m, "y_m": p.y_m, "yaw_rad": p.yaw_rad, "v_mps": e.v_mps,
+                    "omega_radps": e.omega_radps, "gyro_bias_radps": e.gyro_bias_radps,
+                    "std_x_m": e.std_x_m, "std_y_m": e.std_y_m, "std_yaw_rad": e.std_yaw_rad,
+                    "valid": e.initialised, "nis_last": _num(e.nis_last),
+                    "outliers_rejected": e.outliers_rejected, "dock_age_s": _num(e.dock_age_s)},
+            "twist": {"v_mps": m.twist.v_mps, "omega_radps": m.twist.omega_radps},
+            "fault": self.fault_reason,
+            "reason": m.reason,
+            "retries": m.retries,
+        }
+        if isinstance(c, DiffDriveCommand):
+            rec["cmd"] = {"mode": c.mode.name, "left_mps": c.left_mps, "right_mps": c.right_mps}
+        else:
+            rec["cmd"] = {"mode": c.mode.name, "speed_mps": c.longitudinal,
+                          "steer_rad": c.steer_rad}
+        return rec
+
+
+def _num(x: float) -> float | None:
+    """JSON-safe float (None for inf/nan)."""
+    return x if math.isfinite(x) else None
+
+
+@dataclass(frozen=True, slots=True)
+class StepOutput:
+    """What one tick produces: commands to write (in order), telemetry, mission events."""
+
+    commands: tuple[DiffDriveCommand | AckermannCommand | ControllerHeartbeat, ...]
+    telemetry: Telemetry
+    events: tuple[dict[str, Any], ...]
+
+
+def _slew(target: float, current: float, max_step: float) -> float:
+    """Move current towards target by at most max_step (same units)."""
+    d = target - current
+    if d > max_step:
+        return current + max_step
+    if d < -max_step:
+        return current - max_step
+    return target
+
+
+class DockingController:
+    """The whole controller: `step(meas, t_s, dt_s) -> StepOutput`; requests dock()/undock()."""
+
+    def __init__(self, config: ControllerConfig | None = None) -> None:
+        """Build estimator, mission and mixer from config (defaults: ControllerConfig())."""
+        self.config = cfg = config if config is not None else ControllerConfig()
+        self.estimator = DockEstimator(cfg.estimator)
+        self.mission = DockingMission(cfg.mission)
+        self.is_car = cfg.vehicle == ACKERMANN
+        self._diff_mixer = DiffDriveMixer(cfg.track_width_m, cfg.max_wheel_speed_mps)
+        self._car_mixer = AckermannMixer(cfg.wheelbase_m, cfg.steer_limit_rad)
+        self._wheels = WheelSpeeds(0.0, 0.0)
+        self._speed = 0.0
+        self._status: VehicleStatus | None = None
+        self._next_heartbeat = -math.inf
+        self._phase_times: dict[str, float] = {}
+        self._safe_stops: list[str] = []
+        self._last_phase = Phase.IDLE
+        self._last_out: MissionOutput | None = None
+        self._last_estimate: PoseEstimate | None = None
+        self._dock_pending = False
+        self._waiting_for = ""
+        self._required = ("odometry", "imu", "status") + (("steering",) if self.is_car else ())
+
+    # ------------------------------------------------------------------ requests
+    def initialise_pose(self, pose_dock: Pose2D, std_xy_m: float, std_yaw_rad: float) -> None:
+        """Give the estimator a prior pose (e.g. from the navigation stack) with its 1-sigma."""
+        self.estimator.initialise_pose(pose_dock, std_xy_m, std_yaw_rad)
+
+    def request_dock(self) -> str:
+        """Ask to dock: starts once every required stream has been received (no-op if docked)."""
+        if self.mission.phase == Phase.IDLE:
+            self._dock_pending = True
+            return "docking starts once odometry, IMU and status have been received"
+        return self.mission.dock().reason
+
+    def request_undock(self) -> tuple[bool, str]:
+        """Ask the mission to undock; (accepted, reason): refused unless docked."""
+        r = self.mission.undock()
+        return r.accepted, r.reason
+
+    # ------------------------------------------------------------------ the tick
+    def _fault_reason(self, meas: Measurements, est: PoseEstimate, t_s: float) -> tuple[str, str]:
+        """(fault text, fault kind) from staleness, estimator faults, link health; "" if none."""
+        stale = [s for s in est.stale if s in ("odometry", "imu", "steering")]
+        status_age = meas.ages_s.get("status", math.inf)
+        if status_age > self.config.status_max_age_s:
+            stale.append("status")
+        if stale:
+            return "stale measurements: " + ", ".join(stale), "stale"
+        if not meas.health.up:
+            return f"link down: {meas.health.detail or 'no detail'}", "link"
+        if est.faults:
+            return "estimator fault: " + "; ".join(est.faults), "estimator"
+        return "", ""
+
+    def step(self, meas: Measurements, t_s: float, dt_s: float) -> StepOutput:
+        """Run one control tick at t_s [s] (dt_s [s] since the previous one)."""
+        cfg = self.config
+        self.estimator.process(meas)
+        self.estimator.predict_to(t_s)
+        est = self.estimator.estimate(t_s)
+        if meas.status:
+            self._status = meas.status[-1]
+        status = self._status
+        fault, kind = self._fault_reason(meas, est, t_s)
+        pose = est.pose_dock if est.initialised else None
+        if self._dock_pending:
+            missing = [n for n in self._required
+                       if not math.isfinite(meas.ages_s.get(n, math.inf))]
+            if missing:
+                self._waiting_for = "waiting for first measurements: " + ", ".join(missing)
+            else:
+                self._dock_pending = False
+                self._waiting_for = ""
+                self.mission.dock()
+        vstate = status.state if status is not None else VehicleState.OK
+        out = self.mission.update(
+            t_s,
+            pose,
+            dock_seen=est.dock_age_s <= cfg.dock_seen_max_age_s,
+            dock_stable=est.dock_streak >= cfg.dock_stable_count,
+            vehicle_state=vstate,
+            contact_docked=bool(status and status.dock_contact),
+            fault_reason=fault,
+            speed_mps=est.v_mps,
+        )
+        if vstate != VehicleState.OK and not kind:
+            kind = "vehicle"
+        moving = out.phase in (Phase.NAVIGATE, Phase.FINAL_APPROACH, Phase.RETRY, Phase.UNDOCK)
+        mode = DriveMode.DRIVE if (moving or self._wheels != WheelSpeeds(0.0, 0.0)
+                                   or self._speed != 0.0) else DriveMode.IDLE
+        max_dv = cfg.accel_limit_mps2 * dt_s
+        cmd: DiffDriveCommand | AckermannCommand
+        if self.is_car:
+            self._speed = _slew(out.twist.v_mps, self._speed, max_dv)
+            steer = out.steer_rad if out.steer_rad is not None else \
+                self._car_mixer.mix(out.twist).steer_rad
+            cmd = AckermannCommand(mode, self._speed, steer, True)
+        else:
+            target = self._diff_mixer.mix(out.twist).wheels
+            w = self._wheels
+            self._wheels = WheelSpeeds(_slew(target.left_mps, w.left_mps, max_dv),
+                                       _slew(target.right_mps, w.right_mps, max_dv))
+            cmd = DiffDriveCommand(mode, self._wheels.left_mps, self._wheels.right_mps)
+
+        commands: list[Any] = [cmd]
+        if t_s >= self._next_heartbeat:
+            self._next_heartbeat = t_s + cfg.heartbeat_period_s - 1e-9
+            commands.append(ControllerHeartbeat(out.phase, FAULT_CODES.get(kind, 0),
+                                                out.clear_watchdog))
+        # bookkeeping for the run summary
+        name = out.phase.name
+        self._phase_times[name] = self._phase_times.get(name, 0.0) + dt_s
+        if out.phase == Phase.SAFE_STOP and self._last_phase != Phase.SAFE_STOP:
+            self._safe_stops.append(out.reason)
+        self._last_phase = out.phase
+        self._last_out = out
+        self._last_estimate = est
+        events = tuple({"event": e, "phase": name, "reason": out.reason} for e in out.events)
+        tel = Telemetry(t_s, dt_s, est, out, cmd, fault)
+        return StepOutput(tuple(commands), tel, events)
+
+    # ------------------------------------------------------------------ summary
+    def summary(self) -> dict[str, Any]:
+        """Run summary the controller can know without ground truth (estimated errors)."""
+        out, est = self._last_out, self._last_estimate
+        d: dict[str, Any] = {
+            "docked": bool(out and out.docked),
+            "phase": out.phase.name if out else Phase.IDLE.name,
+            "reason": self._waiting_for or (out.reason if out else ""),
+            "retries": out.retries if out else 0,
+            "direction_changes": out.direction_changes if out else 0,
+            "phase_times_s": dict(self._phase_times),
+            "safe_stops": list(self._safe_stops),
+            "outliers_rejected": est.outliers_rejected if est else 0,
+        }
+        if est is not None and est.initialised:
+            p = est.pose_dock
+            d["est_final_position_error_m"] = math.hypot(p.x_m, p.y_m)
+            d["est_final_lateral_error_m"] = abs(p.y_m)
+            d["est_final_heading_error_deg"] = abs(math.degrees(p.yaw_rad))
+        return d

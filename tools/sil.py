@@ -1,0 +1,210 @@
+"""Lockstep software-in-the-loop run: firmware_sim vehicle + CAN link + controller on a SimClock.
+
+One tick at t (period T = 1/rate):
+
+    vehicle.step(T)          plant and firmware advance to t, due sensor frames go on the bus
+    link.read(t)             the controller side drains the bus (poll mode: deterministic)
+    controller.step(...)     estimator -> mission -> regulators -> mixer -> commands
+    link.write(cmd)          frames reach the vehicle, consumed at its next step
+
+Everything runs in one thread on python-can's in-process virtual bus (a fresh channel per run),
+so the same seed gives the same run, and a run is much faster than real time. Ground truth is
+read through the emulator's side API, never over the wire.
+"""
+
+from __future__ import annotations
+
+import math
+import uuid
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from bridge.bus import open_bus
+from bridge.links import open_link
+from controller.angles import wrap_angle
+from controller.clock import MonotonicClock, SimClock
+from controller.loop_stats import LoopStats
+from controller.runner import FixedRateRunner
+from controller.step import DockingController
+from controller.types import Phase, Pose2D
+from firmware_sim.scenario import Scenario
+from firmware_sim.vehicle import VehicleSim
+from tools.controller_config import controller_config_from_scenario, nav_prior_from_scenario
+
+
+@dataclass
+class SilResult:
+    """Outcome of one lockstep run: ground-truth errors, timing, mission and estimator figures."""
+
+    docked: bool
+    reason: str
+    final_position_error_m: float
+    final_lateral_error_m: float
+    final_heading_error_deg: float
+    final_x_m: float
+    time_to_dock_s: float | None
+    direction_changes: int
+    retries: int
+    sim_time_s: float
+    wall_time_s: float
+    speedup: float
+    lateness_p99_us: float
+    tick_compute_p99_us: float
+    tick_compute_max_us: float
+    outliers_rejected: int
+    outliers_injected: int
+    est_error_final_approach_rms_m: float
+    est_error_final_approach_max_m: float
+    phase_times_s: dict[str, float]
+    safe_stops: list[str]
+    seed: int
+    vehicle: str
+    ticks: list[dict[str, Any]] = field(default_factory=list, repr=False)
+    events: list[dict[str, Any]] = field(default_factory=list, repr=False)
+
+    def summary(self) -> dict[str, Any]:
+        """JSON-ready summary (no per-tick records)."""
+        d = {k: v for k, v in self.__dict__.items() if k not in ("ticks", "events")}
+        return {k: (None if isinstance(v, float) and not math.isfinite(v) else v)
+                for k, v in d.items()}
+
+
+def _truth_dict(truth: Any) -> dict[str, float]:
+    return {"x_m": truth.x_m, "y_m": truth.y_m, "yaw_rad": truth.yaw_rad,
+            "v_mps": truth.v_mps, "omega_radps": truth.omega_radps}
+
+
+def run_sil(
+    scenario: Scenario,
+    *,
+    seed: int = 0,
+    rate_hz: float | None = None,
+    max_time_s: float = 90.0,
+    hold_after_dock_s: float = 1.0,
+    record: bool = True,
+    log_path: str | Path | None = None,
+    can_log_path: str | Path | None = None,
+    on_tick: Callable[[float], None] | None = None,
+    realtime: bool = False,
+) -> SilResult:
+    """Run one lockstep docking run of `scenario` [seeded]; stop hold_after_dock_s after docking.
+
+    realtime=True paces the same run on the MonotonicClock (SCHED_FIFO requested if permitted).
+    """
+    cfg = controller_config_from_scenario(scenario, rate_hz=rate_hz)
+    channel = f"dockpilot-sil-{uuid.uuid4().hex[:12]}"
+    wall = MonotonicClock()
+    clock = wall if realtime else SimClock()
+    vbus = open_bus(f"can:virtual:{channel}")
+    link = open_link(f"can:virtual:{channel}", clock_now=clock.now, mode="poll",
+                     log_path=str(can_log_path) if can_log_path else None)
+    vehicle = VehicleSim(scenario, vbus, seed)
+    ctrl = DockingController(cfg)
+    # the navigation stack's prior: the true start pose with a seeded error of the stated size
+    prior = nav_prior_from_scenario(scenario)
+    st = scenario.start
+    rng = np.random.default_rng([seed, 0xD0C])
+    ex, ey = rng.normal(0.0, prior.std_m, 2)
+    eyaw = math.radians(rng.normal(0.0, prior.std_deg))
+    ctrl.initialise_pose(
+        Pose2D(st.x_m + ex, st.y_m + ey, wrap_angle(math.radians(st.yaw_deg) + eyaw)),
+        max(prior.std_m, 1e-3), max(math.radians(prior.std_deg), 1e-3))
+    ctrl.request_dock()
+
+    writer = None
+    if log_path is not None:
+        from tools.mcap_log import McapLogWriter
+
+        writer = McapLogWriter(log_path, {"scenario": scenario.source, "seed": seed,
+                                          "controller": cfg.to_dict()})
+
+    compute = LoopStats(cfg.rate_hz)
+    ticks: list[dict[str, Any]] = []
+    events: list[dict[str, Any]] = []
+    period = 1.0 / cfg.rate_hz
+    state = {"docked_at": None, "done": False}
+
+    def tick(t_s: float, dt_s: float) -> None:
+        if t_s > 0.0:
+            vehicle.step(period)
+        meas = link.read(t_s)
+        w0 = wall.now()
+        out = ctrl.step(meas, t_s, dt_s)
+        compute.record(0.0, wall.now() - w0, False)
+        for cmd in out.commands:
+            link.write(cmd)
+        tel = out.telemetry
+        truth = vehicle.truth
+        rec = tel.to_record()
+        rec["truth"] = _truth_dict(truth)
+        rec["truth_docked"] = truth.docked
+        if record:
+            ticks.append(rec)
+        for ev in out.events:
+            e = {"t_s": t_s, **ev}
+            events.append(e)
+            if writer is not None:
+                writer.put("/event", e)
+        if writer is not None:
+            writer.put("/tick", rec)
+        if tel.phase == Phase.DOCKED and state["docked_at"] is None:
+            state["docked_at"] = t_s
+        if state["docked_at"] is not None and t_s - state["docked_at"] >= hold_after_dock_s:
+            state["done"] = True
+        if tel.phase == Phase.ABORTED:
+            state["done"] = True
+        if on_tick is not None:
+            on_tick(t_s)
+
+    runner = FixedRateRunner(clock, cfg.rate_hz, tick, realtime=realtime)
+    w_start = wall.now()
+    try:
+        stats = runner.run(duration_s=max_time_s, stop_when=lambda: state["done"])
+    finally:
+        wall_time = wall.now() - w_start
+        link.close()
+        vbus.shutdown()
+        if writer is not None:
+            writer.close()
+
+    truth = vehicle.truth
+    summary = ctrl.summary()
+    est_err = [
+        math.hypot(r["est"]["x_m"] - r["truth"]["x_m"], r["est"]["y_m"] - r["truth"]["y_m"])
+        for r in ticks if r["phase"] == Phase.FINAL_APPROACH.name and r["est"]["valid"]
+    ]
+    rms = math.sqrt(sum(e * e for e in est_err) / len(est_err)) if est_err else math.nan
+    sim_time = vehicle.t_s
+    loop = stats.summary()
+    comp = compute.summary()
+    return SilResult(
+        docked=summary["docked"],
+        reason=summary["reason"],
+        final_position_error_m=math.hypot(truth.x_m, truth.y_m),
+        final_lateral_error_m=abs(truth.y_m),
+        final_heading_error_deg=abs(math.degrees(truth.yaw_rad)),
+        final_x_m=truth.x_m,
+        time_to_dock_s=state["docked_at"],
+        direction_changes=summary["direction_changes"],
+        retries=summary["retries"],
+        sim_time_s=sim_time,
+        wall_time_s=wall_time,
+        speedup=sim_time / wall_time if wall_time > 0 else math.inf,
+        lateness_p99_us=float(loop["lateness_p99_us"]),
+        tick_compute_p99_us=float(comp["tick_compute_p99_us"]),
+        tick_compute_max_us=float(comp["tick_compute_max_us"]),
+        outliers_rejected=summary["outliers_rejected"],
+        outliers_injected=vehicle.camera.outliers_injected,
+        est_error_final_approach_rms_m=rms,
+        est_error_final_approach_max_m=max(est_err) if est_err else math.nan,
+        phase_times_s=summary["phase_times_s"],
+        safe_stops=summary["safe_stops"],
+        seed=seed,
+        vehicle=scenario.vehicle.type,
+        ticks=ticks,
+        events=events,
+    )

@@ -1,0 +1,124 @@
+"""`dockpilot sim`: the main job, a lockstep SIL docking run with summary, MCAP log and PNG plot."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+from pathlib import Path
+from typing import Any
+
+DEFAULT_LOG = "out/sim.mcap"
+DEFAULT_PLOT = "out/sim.png"
+
+
+def configure(p: argparse.ArgumentParser) -> None:
+    """Add the `dockpilot sim` arguments to parser p."""
+    p.add_argument("--scenario", metavar="FILE", help="scenario TOML (default: built-in)")
+    p.add_argument("--vehicle", choices=("diffdrive", "ackermann"),
+                   help="vehicle type (default: the scenario's)")
+    p.add_argument("--seed", type=int, default=1, help="random seed (default 1)")
+    p.add_argument("--faults", metavar="SPEC", help="fault injection, e.g. loss=0.05,dup=0.01")
+    p.add_argument("--rate", type=float, default=None, metavar="HZ",
+                   help="control rate [Hz] (default: scenario, 100)")
+    p.add_argument("--max-time", type=float, default=90.0, metavar="S",
+                   help="give up after this much simulated time [s] (default 90)")
+    p.add_argument("--realtime", action="store_true",
+                   help="pace the lockstep run on the wall clock (SCHED_FIFO if permitted)")
+    p.add_argument("--log", default=DEFAULT_LOG, metavar="PATH",
+                   help=f"MCAP log (default {DEFAULT_LOG}; 'none' to skip)")
+    p.add_argument("--plot", default=DEFAULT_PLOT, metavar="PATH",
+                   help=f"PNG plot (default {DEFAULT_PLOT}; 'none' to skip)")
+    p.add_argument("--can-log", metavar="PATH", help="also record the raw bus (candump .log)")
+    p.add_argument("--json", action="store_true", help="print one JSON object")
+
+
+def load_run_scenario(args: argparse.Namespace) -> Any:
+    """Scenario from --scenario/--vehicle/--faults (errors name the key and value)."""
+    from firmware_sim.scenario import load_scenario, with_faults
+
+    scenario = load_scenario(args.scenario, vehicle_type=args.vehicle)
+    if getattr(args, "faults", None):
+        scenario = with_faults(scenario, args.faults)
+    return scenario
+
+
+def _opt_path(value: str | None) -> str | None:
+    return None if value in (None, "", "none") else value
+
+
+def format_summary(s: dict[str, Any]) -> str:
+    """Readable multi-line summary of a SIL run (figures against ground truth)."""
+    docked = "DOCKED" if s["docked"] else f"NOT DOCKED ({s['reason']})"
+    ttd = s["time_to_dock_s"]
+    lines = [
+        f"dockpilot sim: {s['vehicle']}, seed {s['seed']}: {docked}",
+        f"  final error (ground truth): position {s['final_position_error_m'] * 1000:.1f} mm "
+        f"(x {s['final_x_m'] * 1000:+.1f} mm: contact press-in), lateral "
+        f"{s['final_lateral_error_m'] * 1000:.2f} mm, heading "
+        f"{s['final_heading_error_deg']:.3f} deg",
+        f"  time to dock {ttd:.2f} s" if ttd is not None else "  time to dock: -",
+        f"  retries {s['retries']}, direction changes {s['direction_changes']}",
+        "  phases: " + ", ".join(f"{k} {v:.2f} s" for k, v in s["phase_times_s"].items()),
+        f"  estimator: final-approach position error RMS "
+        f"{_mm(s['est_error_final_approach_rms_m'])} mm (max "
+        f"{_mm(s['est_error_final_approach_max_m'])} mm); dock-sensor outliers injected "
+        f"{s['outliers_injected']}, rejected by the gate {s['outliers_rejected']}",
+        f"  loop: {s['sim_time_s']:.2f} s simulated in {s['wall_time_s']:.3f} s wall "
+        f"({s['speedup']:.0f}x real time); tick compute p99 {s['tick_compute_p99_us']:.0f} us "
+        f"(max {s['tick_compute_max_us']:.0f} us); wake-up lateness p99 "
+        f"{s['lateness_p99_us']:.0f} us",
+    ]
+    if s["safe_stops"]:
+        lines.append("  safe stops: " + "; ".join(s["safe_stops"]))
+    return "\n".join(lines)
+
+
+def _mm(x: float | None) -> str:
+    return "-" if x is None or not math.isfinite(x) else f"{x * 1000:.2f}"
+
+
+def run(args: argparse.Namespace) -> int:
+    """Run `dockpilot sim`; exit 0 when docked, 1 when not, 2 on bad input."""
+    from firmware_sim.scenario import ScenarioError
+    from tools.controller_config import ConfigError
+    from tools.sil import run_sil
+
+    try:
+        scenario = load_run_scenario(args)
+        result = run_sil(scenario, seed=args.seed, rate_hz=args.rate, max_time_s=args.max_time,
+                         realtime=args.realtime, log_path=_opt_path(args.log),
+                         can_log_path=_opt_path(args.can_log))
+    except (ScenarioError, ConfigError, ValueError) as exc:
+        print(f"dockpilot sim: error: {exc}")
+        return 2
+    summary = result.summary()
+    plot = _opt_path(args.plot)
+    if plot:
+        from tools.plot import plot_run
+
+        staging = scenario_staging(scenario)
+        plot_run(result.ticks, plot, staging_pose=staging,
+                 title=f"dockpilot sim ({summary['vehicle']}, seed {args.seed}): "
+                       + ("docked" if summary["docked"] else "not docked"))
+        summary["plot"] = str(Path(plot))
+    if _opt_path(args.log):
+        summary["log"] = str(Path(args.log))
+    if _opt_path(args.can_log):
+        summary["can_log"] = str(Path(args.can_log))
+    if args.json:
+        print(json.dumps(summary))
+    else:
+        print(format_summary(summary))
+        for key in ("log", "can_log", "plot"):
+            if key in summary:
+                print(f"  wrote {summary[key]}")
+    return 0 if summary["docked"] else 1
+
+
+def scenario_staging(scenario: Any) -> tuple[float, float]:
+    """Staging position (x, y) [m] the controller uses for this scenario."""
+    from tools.controller_config import controller_config_from_scenario
+
+    p = controller_config_from_scenario(scenario).mission.staging_pose_dock
+    return (p.x_m, p.y_m)
