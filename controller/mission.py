@@ -1,0 +1,894 @@
+"""Docking mission state machine (issue 5): staging, detection, final approach, docked, undock.
+
+Pure logic: no I/O, no clock reads. The caller (controller.step) passes the time and what the
+estimator and the link know, once per control tick:
+
+    out = mission.update(t_s, pose_dock, dock_seen=..., dock_stable=..., vehicle_state=...,
+                         contact_docked=..., fault_reason=..., speed_mps=...)
+
+and sends out.twist (v [m/s], omega [rad/s]) to the mixers: DiffDriveMixer for a differential
+drive, or AckermannMixer for a car (which gives back exactly out.steer_rad = atan(omega L / v),
+the pure-pursuit steering angle, and holds it at v = 0). The output is ALWAYS a Twist; for a car
+the mission runs pure pursuit itself, so the caller never needs a second code path.
+
+Phases (controller.types.Phase), all positions in the dock frame (vehicle reference point: axle
+centre for a diff drive, rear axle for a car; docked = (0, 0, 0), staging default (-0.7, 0, 0)):
+
+    IDLE --dock()--> NAVIGATE --staging reached--> WAIT_DETECTION --stable detection-->
+    FINAL_APPROACH --contact, or pose within tolerance (position AND heading) for N ticks-->
+    DOCKED (holds zero) --undock()--> UNDOCK (back out to staging) --> IDLE
+
+    failed approach (timeout, lateral/heading error at the dock entry line, overshoot, no
+    stable detection, dock lost for too long) --> RETRY (back to staging) --> WAIT_DETECTION ...
+    after max_retries (3) retries the next failure --> ABORTED (zero, with the reason)
+
+    any fault (fault_reason non-empty: stale measurements, estimator or link fault; or vehicle
+    state WATCHDOG / ESTOP / FAULT) while NAVIGATE/WAIT_DETECTION/FINAL_APPROACH/RETRY/UNDOCK
+    --> SAFE_STOP (zero twist, reason); once clear for fault_clear_s it resumes: NAVIGATE and
+    WAIT_DETECTION resume at NAVIGATE, UNDOCK at UNDOCK, FINAL_APPROACH and RETRY at RETRY (an
+    interrupted approach counts as a failed one). Dock lost during the final approach is a
+    SAFE_STOP too, cleared when the dock is seen again. A fault that does not clear within
+    safe_stop_timeout_s aborts. While the only remaining fault is a vehicle WATCHDOG, the output
+    asks the caller to clear it (clear_watchdog, for the controller heartbeat).
+
+Commands: dock() when DOCKED or already docking is a no-op (accepted, reason says why);
+undock() when not DOCKED is refused with a CommandResult(accepted=False, reason) rather than an
+exception, so an operator request can never crash the control loop; cancel() -> IDLE.
+
+Controllers: diff drive uses the pose regulator (controller.pose_regulator) towards the staging
+pose (reverse allowed, latched) and, forward only with a speed floor above the motor deadband,
+towards the dock. A car follows pure pursuit (controller.pure_pursuit) along
+`ackermann_approach_path`: a Dubins curve (forward only, turn radius >= the car's minimum) to a
+lead-in point on the dock axis, then straight through the staging pose; the final approach is
+the straight line staging -> dock, and backing out is pure pursuit in reverse.
+
+Units: m, s, rad, m/s, rad/s.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field, replace
+
+from controller.angles import wrap_angle
+from controller.path import Path
+from controller.pose_regulator import (
+    PoseRegulator,
+    PoseRegulatorParams,
+    PoseRegulatorStatus,
+    to_goal_frame,
+)
+from controller.pure_pursuit import PurePursuit, PurePursuitParams, PursuitStatus
+from controller.types import Phase, Pose2D, Twist, VehicleState
+
+DIFF_DRIVE = "diffdrive"
+ACKERMANN = "ackermann"
+VEHICLES = (DIFF_DRIVE, ACKERMANN)
+
+ACTIVE_PHASES = frozenset(
+    {Phase.NAVIGATE, Phase.WAIT_DETECTION, Phase.FINAL_APPROACH, Phase.RETRY, Phase.UNDOCK}
+)
+"""Phases in which a fault causes SAFE_STOP (IDLE, DOCKED, ABORTED already hold zero)."""
+
+_V_SIGN_EPS_MPS = 1e-6
+"""|v| [m/s] below which the commanded speed has no direction (for direction-change counts)."""
+
+_ZERO = Twist(0.0, 0.0)
+_TWO_PI = 2.0 * math.pi
+
+
+# --------------------------------------------------------------------------- Dubins paths
+def _mod2pi(a: float) -> float:
+    """Angle [rad] mapped to [0, 2 pi)."""
+    return a % _TWO_PI
+
+
+def _dubins_words(alpha: float, beta: float, d: float) -> list[tuple[str, float, float, float]]:
+    """All feasible Dubins words (name, t, p, q) in units of the turn radius (Shkel-Lumelsky)."""
+    sa, sb, ca, cb = math.sin(alpha), math.sin(beta), math.cos(alpha), math.cos(beta)
+    cab = math.cos(alpha - beta)
+    out = []
+    p2 = 2.0 + d * d - 2.0 * cab + 2.0 * d * (sa - sb)
+    if p2 >= 0.0:
+        tmp = math.atan2(cb - ca, d + sa - sb)
+        out.append(("LSL", _mod2pi(-alpha + tmp), math.sqrt(p2), _mod2pi(beta - tmp)))
+    p2 = 2.0 + d * d - 2.0 * cab + 2.0 * d * (sb - sa)
+    if p2 >= 0.0:
+        tmp = math.atan2(ca - cb, d - sa + sb)
+        out.append(("RSR", _mod2pi(alpha - tmp), math.sqrt(p2), _mod2pi(-beta + tmp)))
+    p2 = -2.0 + d * d + 2.0 * cab + 2.0 * d * (sa + sb)
+    if p2 >= 0.0:
+        p = math.sqrt(p2)
+        tmp = math.atan2(-ca - cb, d + sa + sb) - math.atan2(-2.0, p)
+        out.append(("LSR", _mod2pi(-alpha + tmp), p, _mod2pi(-beta + tmp)))
+    p2 = -2.0 + d * d + 2.0 * cab - 2.0 * d * (sa + sb)
+    if p2 >= 0.0:
+        p = math.sqrt(p2)
+        tmp = math.atan2(ca + cb, d - sa - sb) - math.atan2(2.0, p)
+        out.append(("RSL", _mod2pi(alpha - tmp), p, _mod2pi(beta - tmp)))
+    c = (6.0 - d * d + 2.0 * cab + 2.0 * d * (sa - sb)) / 8.0
+    if abs(c) <= 1.0:
+        p = _mod2pi(_TWO_PI - math.acos(c))
+        t = _mod2pi(alpha - math.atan2(ca - cb, d - sa + sb) + 0.5 * p)
+        out.append(("RLR", t, p, _mod2pi(alpha - beta - t + p)))
+    c = (6.0 - d * d + 2.0 * cab + 2.0 * d * (sb - sa)) / 8.0
+    if abs(c) <= 1.0:
+        p = _mod2pi(_TWO_PI - math.acos(c))
+        t = _mod2pi(-alpha - math.atan2(ca - cb, d + sa - sb) + 0.5 * p)
+        out.append(("LRL", t, p, _mod2pi(beta - alpha - t + p)))
+    return out
+
+
+def dubins_words(start: Pose2D, goal: Pose2D, radius_m: float) -> list[tuple[str, float]]:
+    """Every feasible Dubins word from start to goal as (name, length [m]), shortest first."""
+    if not (math.isfinite(radius_m) and radius_m > 0.0):
+        raise ValueError(f"radius_m={radius_m!r}: expected a finite number > 0")
+    dx = goal.x_m - start.x_m
+    dy = goal.y_m - start.y_m
+    d = math.hypot(dx, dy) / radius_m
+    th = _mod2pi(math.atan2(dy, dx)) if d > 0.0 else 0.0
+    alpha = _mod2pi(start.yaw_rad - th)
+    beta = _mod2pi(goal.yaw_rad - th)
+    words = [(w, (t + p + q) * radius_m) for w, t, p, q in _dubins_words(alpha, beta, d)]
+    return sorted(words, key=lambda wl: wl[1])
+
+
+def dubins_path_points(
+    start: Pose2D, goal: Pose2D, radius_m: float, step_m: float = 0.05, word: str | None = None
+) -> list[Pose2D]:
+    """Poses [m, rad] every <= step_m [m] along the shortest (or the named) forward Dubins path.
+
+    Curves have radius radius_m [m]; first pose = start, last = goal (to rounding).
+    """
+    if not (math.isfinite(step_m) and step_m > 0.0):
+        raise ValueError(f"step_m={step_m!r}: expected a finite number > 0")
+    if not (math.isfinite(radius_m) and radius_m > 0.0):
+        raise ValueError(f"radius_m={radius_m!r}: expected a finite number > 0")
+    dx = goal.x_m - start.x_m
+    dy = goal.y_m - start.y_m
+    d = math.hypot(dx, dy) / radius_m
+    th = _mod2pi(math.atan2(dy, dx)) if d > 0.0 else 0.0
+    alpha = _mod2pi(start.yaw_rad - th)
+    beta = _mod2pi(goal.yaw_rad - th)
+    words = _dubins_words(alpha, beta, d)
+    if word is not None:
+        words = [w for w in words if w[0] == word]
+        if not words:
+            raise ValueError(f"word={word!r}: not feasible between {start} and {goal}")
+    name, t, p, q = min(words, key=lambda w: w[1] + w[2] + w[3])
+    x, y, yaw = start.x_m, start.y_m, start.yaw_rad
+    poses = [Pose2D(x, y, wrap_angle(yaw))]
+    for kind, length_r in zip(name, (t, p, q), strict=True):
+        length = length_r * radius_m
+        if length <= 0.0:
+            continue
+        n = max(1, math.ceil(length / step_m))
+        ds = length / n
+        k = 0.0 if kind == "S" else (1.0 if kind == "L" else -1.0) / radius_m
+        for _ in range(n):
+            if k == 0.0:
+                x += ds * math.cos(yaw)
+                y += ds * math.sin(yaw)
+            else:
+                new_yaw = yaw + k * ds
+                x += (math.sin(new_yaw) - math.sin(yaw)) / k
+                y += (math.cos(yaw) - math.cos(new_yaw)) / k
+                yaw = new_yaw
+            poses.append(Pose2D(x, y, wrap_angle(yaw)))
+    return poses
+
+
+def ackermann_approach_path(
+    start: Pose2D,
+    staging: Pose2D,
+    turn_radius_m: float,
+    lead_in_m: float = 1.0,
+    step_m: float = 0.05,
+) -> Path:
+    """Forward path for a car from start to the staging pose [dock frame, m].
+
+    A Dubins curve (radius turn_radius_m [m]) to the lead-in pose lead_in_m [m] before staging
+    on the staging axis, then the straight lead-in, so the car arrives aligned with the dock.
+    """
+    if not (math.isfinite(lead_in_m) and lead_in_m >= 0.0):
+        raise ValueError(f"lead_in_m={lead_in_m!r}: expected a finite number >= 0")
+    c, s = math.cos(staging.yaw_rad), math.sin(staging.yaw_rad)
+    lead = Pose2D(staging.x_m - lead_in_m * c, staging.y_m - lead_in_m * s, staging.yaw_rad)
+    poses = dubins_path_points(start, lead, turn_radius_m, step_m)
+    xs = [p.x_m for p in poses]
+    ys = [p.y_m for p in poses]
+    n = max(1, math.ceil(lead_in_m / step_m)) if lead_in_m > 0.0 else 0
+    for i in range(1, n + 1):
+        f = i / n
+        xs.append(lead.x_m + f * (staging.x_m - lead.x_m))
+        ys.append(lead.y_m + f * (staging.y_m - lead.y_m))
+    return Path(xs, ys, name="approach")
+
+
+def straight_path(a: tuple[float, float], b: tuple[float, float], step_m: float = 0.05) -> Path:
+    """Straight polyline from point a to point b [m], a vertex every <= step_m [m]."""
+    length = math.hypot(b[0] - a[0], b[1] - a[1])
+    n = max(1, math.ceil(length / step_m))
+    xs = [a[0] + (b[0] - a[0]) * i / n for i in range(n + 1)]
+    ys = [a[1] + (b[1] - a[1]) * i / n for i in range(n + 1)]
+    return Path(xs, ys, name="straight")
+
+
+# --------------------------------------------------------------------------- parameters
+def _default_navigate() -> PoseRegulatorParams:
+    """Regulator towards staging: fast, reverse allowed, 2 cm / 2 deg."""
+    return PoseRegulatorParams(
+        v_max_mps=0.5,
+        omega_max_radps=1.5,
+        position_tolerance_m=0.02,
+        heading_tolerance_rad=math.radians(2.0),
+        allow_reverse=True,
+    )
+
+
+def _default_approach() -> PoseRegulatorParams:
+    """Regulator towards the dock: forward only, speed floor above the deadband, 2 mm / 0.2 deg."""
+    return PoseRegulatorParams(
+        v_max_mps=0.25,
+        omega_max_radps=1.0,
+        position_tolerance_m=0.002,
+        heading_tolerance_rad=math.radians(0.2),
+        allow_reverse=False,
+        v_min_mps=0.03,
+    )
+
+
+def _default_backout() -> PoseRegulatorParams:
+    """Regulator backing out to staging (undock, retry): slow, reverse allowed, 2 cm / 2 deg."""
+    return PoseRegulatorParams(
+        v_max_mps=0.25,
+        omega_max_radps=1.0,
+        position_tolerance_m=0.02,
+        heading_tolerance_rad=math.radians(2.0),
+        allow_reverse=True,
+    )
+
+
+def _default_pursuit() -> PurePursuitParams:
+    """Pure pursuit for the firmware_sim car (wheelbase 0.6 m, steering limit 30 deg)."""
+    return PurePursuitParams(
+        wheelbase_m=0.6,
+        k_dd_s=1.0,
+        lookahead_min_m=0.35,
+        lookahead_max_m=1.5,
+        steer_limit_rad=math.radians(30.0),
+        lat_accel_max_mps2=0.5,
+        decel_mps2=0.5,
+        speed_min_mps=0.05,
+        goal_tolerance_m=0.03,
+    )
+
+
+@dataclass(frozen=True, slots=True)
+class MissionParams:
+    """Docking mission parameters (SI units, dock frame).
+
+    vehicle: "diffdrive" or "ackermann". staging_pose_dock / dock_pose_dock: staging and docked
+    goal poses. navigate / approach / backout: pose-regulator parameters (diff drive) for
+    going to staging, the final approach (forward, speed floor) and backing out. pursuit: pure
+    pursuit parameters (car); navigate_speed_mps, approach_speed_mps, backout_speed_mps: car
+    speed references [m/s]; turn_radius_m: Dubins radius (None: 1.25 L / tan(steer limit));
+    lead_in_m: straight run before staging [m]; path_step_m: path vertex spacing [m];
+    car_staging_tolerance_m / car_dock_tolerance_m: pursuit end tolerances [m].
+    docked_position_tolerance_m, docked_heading_tolerance_rad, docked_ticks: the pose docked
+    check (both must hold for N consecutive ticks). entry_x_m: dock-entry line (x in the dock
+    goal frame) past which |y| <= entry_max_lateral_m and |yaw| <= entry_max_heading_rad must
+    hold; overshoot_m: x beyond the goal that counts as an overshoot. dock_lost_timeout_s: dock
+    unseen this long in the final approach -> SAFE_STOP + retry. wait_settle_s: stable detection
+    this long before the approach. *_timeout_s: per-phase timeouts. fault_clear_s: a fault must
+    be clear this long to resume. max_retries: retries before ABORTED.
+    """
+
+    vehicle: str = DIFF_DRIVE
+    staging_pose_dock: Pose2D = Pose2D(-0.7, 0.0, 0.0)
+    dock_pose_dock: Pose2D = Pose2D(0.0, 0.0, 0.0)
+    navigate: PoseRegulatorParams = field(default_factory=_default_navigate)
+    approach: PoseRegulatorParams = field(default_factory=_default_approach)
+    backout: PoseRegulatorParams = field(default_factory=_default_backout)
+    pursuit: PurePursuitParams = field(default_factory=_default_pursuit)
+    navigate_speed_mps: float = 0.5
+    approach_speed_mps: float = 0.15
+    backout_speed_mps: float = 0.2
+    turn_radius_m: float | None = None
+    lead_in_m: float = 1.0
+    path_step_m: float = 0.05
+    car_staging_tolerance_m: float = 0.03
+    car_dock_tolerance_m: float = 0.003
+    docked_position_tolerance_m: float = 0.004
+    docked_heading_tolerance_rad: float = math.radians(0.4)
+    docked_ticks: int = 10
+    entry_x_m: float = -0.15
+    entry_max_lateral_m: float = 0.02
+    entry_max_heading_rad: float = math.radians(5.0)
+    overshoot_m: float = 0.03
+    dock_lost_timeout_s: float = 0.5
+    wait_settle_s: float = 0.3
+    navigate_timeout_s: float = 60.0
+    wait_detection_timeout_s: float = 10.0
+    final_approach_timeout_s: float = 30.0
+    retry_timeout_s: float = 40.0
+    undock_timeout_s: float = 30.0
+    safe_stop_timeout_s: float = 30.0
+    fault_clear_s: float = 0.2
+    max_retries: int = 3
+
+    def __post_init__(self) -> None:
+        """Validate every field; errors name the field, its value and what is expected."""
+        if self.vehicle not in VEHICLES:
+            raise ValueError(f"vehicle={self.vehicle!r}: expected one of {VEHICLES}")
+        for name in ("staging_pose_dock", "dock_pose_dock"):
+            pose = getattr(self, name)
+            if not all(math.isfinite(v) for v in (pose.x_m, pose.y_m, pose.yaw_rad)):
+                raise ValueError(f"{name}={pose!r}: expected finite x_m, y_m, yaw_rad")
+        positive = (
+            "navigate_speed_mps", "approach_speed_mps", "backout_speed_mps", "path_step_m",
+            "car_staging_tolerance_m", "car_dock_tolerance_m", "docked_position_tolerance_m",
+            "docked_heading_tolerance_rad", "entry_max_lateral_m", "entry_max_heading_rad",
+            "overshoot_m", "dock_lost_timeout_s", "navigate_timeout_s",
+            "wait_detection_timeout_s", "final_approach_timeout_s", "retry_timeout_s",
+            "undock_timeout_s", "safe_stop_timeout_s",
+        )  # fmt: skip
+        for name in positive:
+            value = getattr(self, name)
+            if not (math.isfinite(value) and value > 0.0):
+                raise ValueError(f"{name}={value!r}: expected a finite number > 0")
+        for name in ("lead_in_m", "wait_settle_s", "fault_clear_s"):
+            value = getattr(self, name)
+            if not (math.isfinite(value) and value >= 0.0):
+                raise ValueError(f"{name}={value!r}: expected a finite number >= 0")
+        if not (math.isfinite(self.entry_x_m) and self.entry_x_m < 0.0):
+            raise ValueError(f"entry_x_m={self.entry_x_m!r}: expected a finite number < 0")
+        if self.turn_radius_m is not None and not (
+            math.isfinite(self.turn_radius_m) and self.turn_radius_m > 0.0
+        ):
+            raise ValueError(f"turn_radius_m={self.turn_radius_m!r}: expected None or > 0")
+        for name in ("docked_ticks", "max_retries"):
+            value = getattr(self, name)
+            if not isinstance(value, int) or value < (1 if name == "docked_ticks" else 0):
+                raise ValueError(
+                    f"{name}={value!r}: expected an int >= {1 if name == 'docked_ticks' else 0}"
+                )
+        if self.approach.allow_reverse:
+            raise ValueError("approach.allow_reverse=True: expected False (dock driving forward)")
+        if self.docked_position_tolerance_m < self.approach.position_tolerance_m:
+            raise ValueError(
+                f"docked_position_tolerance_m={self.docked_position_tolerance_m!r}: expected >= "
+                f"approach.position_tolerance_m={self.approach.position_tolerance_m!r} (else the "
+                "regulator may stop outside the docked check)"
+            )
+        if self.docked_heading_tolerance_rad < self.approach.heading_tolerance_rad:
+            raise ValueError(
+                f"docked_heading_tolerance_rad={self.docked_heading_tolerance_rad!r}: expected >= "
+                f"approach.heading_tolerance_rad={self.approach.heading_tolerance_rad!r}"
+            )
+
+    @property
+    def car_turn_radius_m(self) -> float:
+        """Dubins turn radius [m]: turn_radius_m, else 1.25 L / tan(steer limit)."""
+        if self.turn_radius_m is not None:
+            return self.turn_radius_m
+        p = self.pursuit
+        return 1.25 * p.wheelbase_m / math.tan(p.steer_limit_rad)
+
+
+# --------------------------------------------------------------------------- outputs
+@dataclass(frozen=True, slots=True)
+class CommandResult:
+    """Answer to dock() / undock() / cancel(): accepted, and why (always a readable reason)."""
+
+    accepted: bool
+    reason: str
+
+
+@dataclass(frozen=True, slots=True)
+class MissionOutput:
+    """What the mission wants this tick.
+
+    phase; twist: desired body twist (v [m/s], omega [rad/s]), zero when stopped; steer_rad:
+    car only, pure-pursuit steering [rad] (None for a diff drive); reason: why the mission is in
+    this phase (fault, failure, abort; "" if nothing to say); events: transitions that happened
+    this tick ("NAVIGATE->WAIT_DETECTION: staging reached"); retries: retries used;
+    direction_changes: sign changes of the commanded v since dock()/undock(); docked: phase is
+    DOCKED; clear_watchdog: ask the vehicle to clear its WATCHDOG (only remaining fault);
+    phase_time_s: time in the current phase [s]; regulator / pursuit: controller status.
+    """
+
+    phase: Phase
+    twist: Twist
+    steer_rad: float | None
+    reason: str
+    events: tuple[str, ...]
+    retries: int
+    direction_changes: int
+    docked: bool
+    clear_watchdog: bool
+    phase_time_s: float
+    regulator: PoseRegulatorStatus | None = None
+    pursuit: PursuitStatus | None = None
+
+
+# --------------------------------------------------------------------------- the mission
+class DockingMission:
+    """The docking state machine; see the module docstring for phases, inputs and outputs."""
+
+    def __init__(self, params: MissionParams | None = None) -> None:
+        """Create an IDLE mission with params (defaults: MissionParams())."""
+        self.params = params if params is not None else MissionParams()
+        p = self.params
+        self._nav_reg = PoseRegulator(p.navigate)
+        self._app_reg = PoseRegulator(p.approach)
+        self._back_reg = PoseRegulator(p.backout)
+        self._phase = Phase.IDLE
+        self._phase_t0: float | None = None
+        self._last_t: float | None = None
+        self._reason = ""
+        self._events: list[str] = []
+        self._retries = 0
+        self._dir_changes = 0
+        self._last_v_sign = 0
+        self._last_v = 0.0
+        self._resume = Phase.NAVIGATE
+        self._safe_cause = ""
+        self._clear_since: float | None = None
+        self._lost_since: float | None = None
+        self._stable_since: float | None = None
+        self._docked_count = 0
+        self._pursuit: PurePursuit | None = None
+        self._pursuit_reverse = False
+        self._steer = 0.0
+        self._in_update = False
+
+    # ----------------------------------------------------------------------- properties
+    @property
+    def phase(self) -> Phase:
+        """Current phase."""
+        return self._phase
+
+    @property
+    def retries(self) -> int:
+        """Retries used since the last dock()."""
+        return self._retries
+
+    @property
+    def direction_changes(self) -> int:
+        """Sign changes of the commanded speed since the last dock() / undock()."""
+        return self._dir_changes
+
+    @property
+    def reason(self) -> str:
+        """Reason attached to the current phase ("" if none)."""
+        return self._reason
+
+    @property
+    def path(self) -> Path | None:
+        """Path the car is pursuing (None for a diff drive or when not following one)."""
+        return self._pursuit.path if self._pursuit is not None else None
+
+    # ----------------------------------------------------------------------- commands
+    def dock(self) -> CommandResult:
+        """Start docking; a no-op when DOCKED or already docking (the reason says which)."""
+        ph = self._phase
+        if ph == Phase.DOCKED:
+            return CommandResult(True, "already docked: dock() is a no-op")
+        if ph in (Phase.NAVIGATE, Phase.WAIT_DETECTION, Phase.FINAL_APPROACH, Phase.RETRY) or (
+            ph == Phase.SAFE_STOP and self._resume != Phase.UNDOCK
+        ):
+            return CommandResult(True, f"already docking (phase {ph.name}): dock() is a no-op")
+        if ph == Phase.SAFE_STOP:  # was undocking: resume into docking instead
+            self._resume = Phase.NAVIGATE
+            return CommandResult(True, "docking will start once the safe stop clears")
+        self._retries = 0
+        self._dir_changes = 0
+        self._last_v_sign = 0
+        self._enter(Phase.NAVIGATE, f"dock() requested in {ph.name}")
+        return CommandResult(True, "docking started")
+
+    def undock(self) -> CommandResult:
+        """Back out to the staging pose; refused (accepted=False) unless DOCKED."""
+        if self._phase != Phase.DOCKED:
+            return CommandResult(False, f"undock refused: not docked (phase {self._phase.name})")
+        self._dir_changes = 0
+        self._last_v_sign = 0
+        self._enter(Phase.UNDOCK, "undock() requested")
+        return CommandResult(True, "undocking started")
+
+    def cancel(self) -> CommandResult:
+        """Stop whatever the mission is doing and go IDLE (zero twist)."""
+        was = self._phase
+        self._enter(Phase.IDLE, "cancel() requested")
+        return CommandResult(True, f"cancelled (was {was.name})")
+
+    # ----------------------------------------------------------------------- the tick
+    def update(
+        self,
+        t_s: float,
+        pose_dock: Pose2D | None,
+        *,
+        dock_seen: bool,
+        dock_stable: bool,
+        vehicle_state: VehicleState = VehicleState.OK,
+        contact_docked: bool = False,
+        fault_reason: str = "",
+        speed_mps: float | None = None,
+    ) -> MissionOutput:
+        """Advance one control tick and return the desired twist and the mission status.
+
+        t_s [s]: controller time (non-decreasing); pose_dock: estimated pose of the vehicle
+        reference point in the dock frame (None: no estimate yet, the mission holds still);
+        dock_seen: a valid dock detection arrived recently; dock_stable: the detection has been
+        stable (e.g. several consistent samples in a row); vehicle_state: from the status frame;
+        contact_docked: the vehicle's dock contact reports docked; fault_reason: non-empty when
+        measurements are stale or the estimator / link is faulted (the text is reported);
+        speed_mps: measured speed [m/s] for the pure-pursuit lookahead (None: last command).
+        """
+        if not math.isfinite(t_s):
+            raise ValueError(f"t_s={t_s!r}: expected a finite time [s]")
+        if self._last_t is not None and t_s < self._last_t:
+            raise ValueError(f"t_s={t_s!r}: expected >= previous t_s={self._last_t!r}")
+        if pose_dock is not None and not all(
+            math.isfinite(v) for v in (pose_dock.x_m, pose_dock.y_m, pose_dock.yaw_rad)
+        ):
+            raise ValueError(f"pose_dock={pose_dock!r}: expected finite x_m, y_m, yaw_rad")
+        self._last_t = t_s
+        self._in_update = True
+        try:
+            return self._tick(
+                t_s,
+                pose_dock,
+                dock_seen,
+                dock_stable,
+                vehicle_state,
+                contact_docked,
+                fault_reason,
+                speed_mps,
+            )
+        finally:
+            self._in_update = False
+
+    def _tick(
+        self,
+        t_s,
+        pose_dock,
+        dock_seen,
+        dock_stable,
+        vehicle_state,
+        contact_docked,
+        fault_reason,
+        speed_mps,
+    ) -> MissionOutput:
+        """Body of update() (inputs already validated)."""
+        if self._phase_t0 is None:
+            self._phase_t0 = t_s
+        speed = abs(self._last_v) if speed_mps is None else abs(speed_mps)
+
+        fault = fault_reason
+        if vehicle_state != VehicleState.OK:
+            vs = f"vehicle status {VehicleState(vehicle_state).name}"
+            fault = f"{fault}; {vs}" if fault else vs
+        if fault and self._phase in ACTIVE_PHASES:
+            self._to_safe_stop(fault, "fault")
+
+        twist, reg, pur = _ZERO, None, None
+        ph = self._phase
+        if ph == Phase.SAFE_STOP:
+            self._safe_stop_tick(t_s, fault, dock_seen)
+        elif ph == Phase.NAVIGATE:
+            twist, reg, pur = self._navigate_tick(t_s, pose_dock, speed)
+        elif ph == Phase.WAIT_DETECTION:
+            self._wait_tick(t_s, dock_stable)
+        elif ph == Phase.FINAL_APPROACH:
+            twist, reg, pur = self._approach_tick(t_s, pose_dock, dock_seen, contact_docked, speed)
+        elif ph in (Phase.RETRY, Phase.UNDOCK):
+            twist, reg, pur = self._backout_tick(t_s, pose_dock, speed)
+        if self._phase != ph:
+            twist = _ZERO  # a transition this tick: the new phase starts moving next tick
+        self._count_direction(twist.v_mps)
+        self._last_v = twist.v_mps
+        steer = self._steer if self.params.vehicle == ACKERMANN else None
+        clear_wd = (
+            self._phase == Phase.SAFE_STOP
+            and vehicle_state == VehicleState.WATCHDOG
+            and not fault_reason
+        )
+        events = tuple(self._events)  # includes transitions made by commands since last tick
+        self._events.clear()
+        return MissionOutput(
+            phase=self._phase,
+            twist=twist,
+            steer_rad=steer,
+            reason=self._reason,
+            events=events,
+            retries=self._retries,
+            direction_changes=self._dir_changes,
+            docked=self._phase == Phase.DOCKED,
+            clear_watchdog=clear_wd,
+            phase_time_s=t_s - self._phase_t0,
+            regulator=reg,
+            pursuit=pur,
+        )
+
+    # ----------------------------------------------------------------------- transitions
+    def _enter(self, phase: Phase, why: str, reason: str = "") -> None:
+        """Switch phase, record the event, reset the per-phase state."""
+        self._events.append(f"{self._phase.name}->{phase.name}: {why}")
+        self._phase = phase
+        self._phase_t0 = self._last_t if self._in_update else None  # commands: next tick
+        self._reason = reason
+        self._lost_since = None
+        self._stable_since = None
+        self._docked_count = 0
+        self._clear_since = None
+        self._pursuit = None
+        if phase == Phase.NAVIGATE:
+            self._nav_reg.reset()
+        elif phase == Phase.FINAL_APPROACH:
+            self._app_reg.reset()
+        elif phase in (Phase.RETRY, Phase.UNDOCK):
+            self._back_reg.reset()
+
+    def _fail(self, reason: str, via_safe_stop: bool = False) -> None:
+        """A failed approach: retry from staging (optionally after a safe stop) or abort."""
+        if self._retries >= self.params.max_retries:
+            self._enter(
+                Phase.ABORTED,
+                "giving up",
+                f"{reason}; aborted after {self._retries} retries",
+            )
+            return
+        self._retries += 1
+        if via_safe_stop:
+            self._resume = Phase.RETRY
+            self._enter(Phase.SAFE_STOP, f"retry {self._retries} after the stop clears", reason)
+            self._safe_cause = "dock_lost"
+        else:
+            self._enter(Phase.RETRY, f"retry {self._retries}", reason)
+
+    def _to_safe_stop(self, fault: str, cause: str) -> None:
+        """Enter SAFE_STOP from an active phase, choosing where to resume."""
+        ph = self._phase
+        if ph == Phase.FINAL_APPROACH:
+            if self._retries >= self.params.max_retries:
+                self._enter(
+                    Phase.ABORTED,
+                    "fault in the last attempt",
+                    f"{fault} during the final approach; aborted after {self._retries} retries",
+                )
+                return
+            self._retries += 1
+            resume = Phase.RETRY
+        elif ph == Phase.RETRY:
+            resume = Phase.RETRY
+        elif ph == Phase.UNDOCK:
+            resume = Phase.UNDOCK
+        else:
+            resume = Phase.NAVIGATE
+        self._resume = resume
+        self._enter(Phase.SAFE_STOP, f"fault in {ph.name}", fault)
+        self._safe_cause = cause
+
+    def _safe_stop_tick(self, t_s: float, fault: str, dock_seen: bool) -> None:
+        """Hold zero; resume once the cause has been clear for fault_clear_s, else time out."""
+        p = self.params
+        clear = not fault and (self._safe_cause != "dock_lost" or dock_seen)
+        if fault and self._safe_cause == "fault":
+            self._reason = fault  # the latest fault text (it may change while stopped)
+        if clear:
+            if self._clear_since is None:
+                self._clear_since = t_s
+            if t_s - self._clear_since >= p.fault_clear_s:
+                why = "dock seen again" if self._safe_cause == "dock_lost" else "fault cleared"
+                self._enter(self._resume, why, f"resumed after: {self._reason}")
+                return
+        else:
+            self._clear_since = None
+        if t_s - self._phase_t0 > p.safe_stop_timeout_s:
+            self._enter(
+                Phase.ABORTED,
+                "safe stop timed out",
+                f"not cleared within {p.safe_stop_timeout_s:g} s: {self._reason}",
+            )
+
+    def _timed_out(self, t_s: float, limit_s: float) -> bool:
+        """True if the current phase has lasted longer than limit_s [s]."""
+        return t_s - self._phase_t0 > limit_s
+
+    # ----------------------------------------------------------------------- phases
+    def _navigate_tick(self, t_s: float, pose: Pose2D | None, speed: float):
+        """Drive to the staging pose (regulator, or pure pursuit along the approach path)."""
+        p = self.params
+        if self._timed_out(t_s, p.navigate_timeout_s):
+            self._fail(f"staging pose not reached within {p.navigate_timeout_s:g} s")
+            return _ZERO, None, None
+        if pose is None:
+            self._reason = "waiting for a pose estimate"
+            return _ZERO, None, None
+        self._reason = ""
+        if p.vehicle == DIFF_DRIVE:
+            twist, st = self._nav_reg.update(pose, p.staging_pose_dock)
+            if st.at_goal:
+                self._enter(Phase.WAIT_DETECTION, "staging reached")
+                return _ZERO, st, None
+            return twist, st, None
+        if self._pursuit is None:
+            path = ackermann_approach_path(
+                pose, p.staging_pose_dock, p.car_turn_radius_m, p.lead_in_m, p.path_step_m
+            )
+            self._start_pursuit(path, p.car_staging_tolerance_m, reverse=False)
+        twist, st = self._pursue(pose, speed, p.navigate_speed_mps)
+        if st.at_end:
+            self._enter(Phase.WAIT_DETECTION, "staging reached")
+            return _ZERO, None, st
+        return twist, None, st
+
+    def _wait_tick(self, t_s: float, dock_stable: bool) -> None:
+        """Hold still until the dock detection has been stable for wait_settle_s."""
+        p = self.params
+        if dock_stable:
+            if self._stable_since is None:
+                self._stable_since = t_s
+            if (
+                t_s - self._stable_since >= p.wait_settle_s
+                and t_s - self._phase_t0 >= p.wait_settle_s
+            ):
+                self._enter(Phase.FINAL_APPROACH, "stable dock detection")
+                return
+        else:
+            self._stable_since = None
+        if self._timed_out(t_s, p.wait_detection_timeout_s):
+            self._fail(f"no stable dock detection within {p.wait_detection_timeout_s:g} s")
+
+    def _approach_tick(self, t_s, pose, dock_seen, contact_docked, speed):
+        """Final approach to the dock; docked on contact or pose in tolerance for N ticks."""
+        p = self.params
+        if contact_docked:
+            self._enter(Phase.DOCKED, "dock contact")
+            return _ZERO, None, None
+        if not dock_seen:
+            if self._lost_since is None:
+                self._lost_since = t_s
+            if t_s - self._lost_since > p.dock_lost_timeout_s:
+                self._fail(
+                    f"dock lost for more than {p.dock_lost_timeout_s:g} s during the "
+                    "final approach",
+                    via_safe_stop=True,
+                )
+                return _ZERO, None, None
+        else:
+            self._lost_since = None
+        if self._timed_out(t_s, p.final_approach_timeout_s):
+            self._fail(f"final approach not done within {p.final_approach_timeout_s:g} s")
+            return _ZERO, None, None
+        if pose is None:
+            self._reason = "waiting for a pose estimate"
+            return _ZERO, None, None
+        local = to_goal_frame(pose, p.dock_pose_dock)
+        rho = math.hypot(local.x_m, local.y_m)
+        if rho <= p.docked_position_tolerance_m and abs(local.yaw_rad) <= (
+            p.docked_heading_tolerance_rad
+        ):
+            self._docked_count += 1
+            if self._docked_count >= p.docked_ticks:
+                self._enter(Phase.DOCKED, f"pose within tolerance for {p.docked_ticks} ticks")
+                return _ZERO, None, None
+        else:
+            self._docked_count = 0
+        if local.x_m >= p.entry_x_m:
+            if abs(local.y_m) > p.entry_max_lateral_m:
+                self._fail(
+                    f"lateral error {local.y_m:+.3f} m past the dock entry "
+                    f"(x >= {p.entry_x_m:g} m) exceeds {p.entry_max_lateral_m:g} m"
+                )
+                return _ZERO, None, None
+            if abs(local.yaw_rad) > p.entry_max_heading_rad:
+                self._fail(
+                    f"heading error {math.degrees(local.yaw_rad):+.1f} deg past the "
+                    f"dock entry exceeds {math.degrees(p.entry_max_heading_rad):g} deg"
+                )
+                return _ZERO, None, None
+        if local.x_m > p.overshoot_m:
+            self._fail(f"overshoot: x = {local.x_m:+.3f} m past the dock without contact")
+            return _ZERO, None, None
+        if p.vehicle == DIFF_DRIVE:
+            twist, st = self._app_reg.update(pose, p.dock_pose_dock)
+            return twist, st, None
+        if self._pursuit is None:
+            # The dock axis from staging (or from here, if farther out) to lookahead_max_m past
+            # the dock: the target stays on the line, so pure pursuit never enters its
+            # end-of-path steering hold before contact; the stop is decided here instead.
+            d = p.dock_pose_dock
+            start_x = min(local.x_m, to_goal_frame(p.staging_pose_dock, d).x_m)
+            end_x = p.pursuit.lookahead_max_m
+            c, sn = math.cos(d.yaw_rad), math.sin(d.yaw_rad)
+            a = (d.x_m + start_x * c, d.y_m + start_x * sn)
+            b = (d.x_m + end_x * c, d.y_m + end_x * sn)
+            self._start_pursuit(
+                straight_path(a, b, p.path_step_m), p.car_dock_tolerance_m, reverse=False
+            )
+        to_go = -local.x_m - p.car_dock_tolerance_m
+        if to_go <= 0.0:  # at the dock line: hold still, wait for contact / the docked check
+            return _ZERO, None, None
+        floor = p.pursuit.speed_min_mps
+        ref = min(p.approach_speed_mps, max(floor, math.sqrt(2.0 * p.pursuit.decel_mps2 * to_go)))
+        twist, st = self._pursue(pose, speed, ref)
+        return twist, None, st
+
+    def _backout_tick(self, t_s: float, pose: Pose2D | None, speed: float):
+        """RETRY / UNDOCK: back out to the staging pose."""
+        p = self.params
+        retry = self._phase == Phase.RETRY
+        limit = p.retry_timeout_s if retry else p.undock_timeout_s
+        if self._timed_out(t_s, limit):
+            if retry:
+                self._fail(f"staging pose not regained within {limit:g} s")
+            else:
+                self._enter(
+                    Phase.ABORTED,
+                    "undock timed out",
+                    f"staging pose not reached within {limit:g} s of undock()",
+                )
+            return _ZERO, None, None
+        if pose is None:
+            self._reason = "waiting for a pose estimate"
+            return _ZERO, None, None
+        done_phase = Phase.WAIT_DETECTION if retry else Phase.IDLE
+        done_why = "staging regained" if retry else "undocked: staging reached"
+        if p.vehicle == DIFF_DRIVE:
+            twist, st = self._back_reg.update(pose, p.staging_pose_dock)
+            if st.at_goal:
+                self._enter(done_phase, done_why)
+                return _ZERO, st, None
+            return twist, st, None
+        if self._pursuit is None:
+            local = to_goal_frame(pose, p.staging_pose_dock)
+            in_corridor = (
+                local.x_m > -p.car_staging_tolerance_m
+                and abs(local.y_m) < 0.3
+                and abs(local.yaw_rad) < math.radians(30.0)
+            )
+            if in_corridor:  # between staging and the dock, roughly aligned: back straight out
+                path = straight_path(
+                    (pose.x_m, pose.y_m),
+                    (p.staging_pose_dock.x_m, p.staging_pose_dock.y_m),
+                    p.path_step_m,
+                )
+                self._start_pursuit(path, p.car_staging_tolerance_m, reverse=True)
+            else:
+                path = ackermann_approach_path(
+                    pose, p.staging_pose_dock, p.car_turn_radius_m, p.lead_in_m, p.path_step_m
+                )
+                self._start_pursuit(path, p.car_staging_tolerance_m, reverse=False)
+        ref = p.backout_speed_mps if not self._pursuit_reverse else -p.backout_speed_mps
+        twist, st = self._pursue(pose, speed, ref)
+        if st.at_end:
+            self._enter(done_phase, done_why)
+            return _ZERO, None, st
+        return twist, None, st
+
+    # ----------------------------------------------------------------------- car helpers
+    def _start_pursuit(self, path: Path, tolerance_m: float, reverse: bool) -> None:
+        """Begin following path with pure pursuit, end tolerance tolerance_m [m]."""
+        params = replace(self.params.pursuit, goal_tolerance_m=tolerance_m)
+        self._pursuit = PurePursuit(path, params)
+        self._pursuit_reverse = reverse
+
+    def _pursue(self, pose: Pose2D, speed: float, speed_ref: float) -> tuple[Twist, PursuitStatus]:
+        """One pure pursuit step -> twist (v, v tan(delta) / L) and the pursuit status."""
+        assert self._pursuit is not None
+        sp, st = self._pursuit.step(pose, speed, speed_ref)
+        v = sp.longitudinal
+        omega = v * math.tan(sp.steer_rad) / self.params.pursuit.wheelbase_m
+        self._steer = sp.steer_rad
+        return Twist(v, omega), st
+
+    def _count_direction(self, v: float) -> None:
+        """Count sign changes of the commanded speed (|v| below _V_SIGN_EPS_MPS has no sign)."""
+        sign = 1 if v > _V_SIGN_EPS_MPS else (-1 if v < -_V_SIGN_EPS_MPS else 0)
+        if sign:
+            if self._last_v_sign and sign != self._last_v_sign:
+                self._dir_changes += 1
+            self._last_v_sign = sign
