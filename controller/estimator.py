@@ -506,14 +506,17 @@ class DockEstimator:
     def add_odometry(self, sample: WheelOdometry) -> bool:
         """Wheel tick deltas since the previous sample -> (v, omega) update; True if applied."""
         self.predict_to(sample.t_s)
-        self._last_t["odometry"] = sample.t_s
+        self._seen("odometry", sample.t_s)
         prev = self._prev_odo
-        self._prev_odo = sample
         if prev is None:
+            self._prev_odo = sample
             return False
         dt = sample.t_vehicle_s - prev.t_vehicle_s
-        if not (0.0 < dt <= self.params.max_odom_gap_s):
-            return False  # restart the delta reference after a gap or a clock step
+        if not dt > 0.0:
+            return False  # duplicate or reordered (older) frame: keep the newer reference
+        self._prev_odo = sample
+        if dt > self.params.max_odom_gap_s:
+            return False  # restart the delta reference after a gap
         p = self.params
         dl = tick_delta(sample.left_ticks, prev.left_ticks) * self._m_per_tick
         dr = tick_delta(sample.right_ticks, prev.right_ticks) * self._m_per_tick
@@ -541,6 +544,11 @@ class DockEstimator:
         self._odo_omega_t = sample.t_s
         return ok
 
+    def _seen(self, stream: str, t_s: float) -> None:
+        """Note a sample of stream received at t_s [s] (the newest time wins)."""
+        if t_s > self._last_t[stream]:
+            self._last_t[stream] = t_s
+
     def _should_resync(self, other_run: int, other: str, t_s: float, own_run: int) -> bool:
         """Both rate sensors disagree with the prior (or the other is silent): the prior is wrong.
 
@@ -562,7 +570,7 @@ class DockEstimator:
     def add_imu(self, sample: ImuSample) -> bool:
         """Gyro update z = omega + bias [rad/s]; True if applied."""
         self.predict_to(sample.t_s)
-        self._last_t["imu"] = sample.t_s
+        self._seen("imu", sample.t_s)
         z = self._z1
         z[0, 0] = sample.yaw_rate_radps
         x = self._kf.x
@@ -598,7 +606,7 @@ class DockEstimator:
     def add_steering(self, sample: SteeringFeedback) -> bool:
         """Ackermann pseudo-measurement 0 = omega - v tan(delta)/L; True if applied."""
         self.predict_to(sample.t_s)
-        self._last_t["steering"] = sample.t_s
+        self._seen("steering", sample.t_s)
         L = self.params.wheelbase_m
         if L <= 0.0:
             return False
@@ -644,7 +652,7 @@ class DockEstimator:
         if past is None:
             self.dock_too_old += 1
             return False
-        self._last_t["dock_pose"] = sample.t_s
+        self._seen("dock_pose", sample.t_s)
         if sample.t_s - self._last_dock_accept_t > p.max_age_dock_pose_s:
             self._dock_streak = 0
         # motion D from the track at t - latency to the track now, in the earlier body frame

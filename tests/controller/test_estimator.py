@@ -205,6 +205,25 @@ def test_odometry_speed_across_counter_wrap(v_mps: float) -> None:
     np.testing.assert_allclose(wrapped.state, plain.state, atol=1e-12)
 
 
+def test_duplicated_and_reordered_odometry_frames_are_ignored() -> None:
+    mpt = 2 * math.pi * R_NOM / TPR
+
+    def sample(i: int) -> WheelOdometry:
+        ticks = round(0.5 * 0.01 * i / mpt) % 65536
+        return WheelOdometry(0.01 * i, 0.01 * i, ticks, ticks)
+
+    clean = DockEstimator(make_params())
+    messy = DockEstimator(make_params())
+    order = [0, 1, 2, 2, 3, 5, 4, 6, 7, 7, 8]
+    for i in (0, 1, 2, 3, 5, 6, 7, 8):
+        clean.add_odometry(sample(i))
+    for i in order:
+        messy.add_odometry(sample(i))
+    assert messy.odometry_rejected == 0
+    assert messy.estimate().v_mps == pytest.approx(0.5, abs=0.01)
+    np.testing.assert_allclose(messy.state, clean.state, atol=1e-9)
+
+
 def test_odometry_gap_restarts_reference_instead_of_huge_speed() -> None:
     est = DockEstimator(make_params(max_odom_gap_s=0.2))
     est.add_odometry(WheelOdometry(0.0, 0.0, 0, 0))
