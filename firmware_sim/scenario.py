@@ -233,7 +233,7 @@ class DockSensorParams:
     noise_xy_std_m: float = _num(0.003, 0.0, 1.0, "x and y noise std [m]")
     noise_yaw_std_deg: float = _num(0.3, 0.0, 10.0, "yaw noise std [deg]")
     outlier_prob: float = _num(0.01, 0.0, 1.0, "probability a valid sample is an outlier")
-    outlier_min_m: float = _num(0.015, 0.0, 1.0, "outlier position error min [m]")
+    outlier_min_m: float = _num(0.020, 0.0, 1.0, "outlier position error min [m]")
     outlier_max_m: float = _num(0.030, 0.0, 1.0, "outlier position error max [m]")
     dropout_prob: float = _num(0.02, 0.0, 1.0, "probability an in-view image yields no pose")
 

@@ -1,0 +1,267 @@
+"""Acceptance 1: plants against closed forms: (5.8), first-order motors, slope, circle."""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from firmware_sim.plant import (
+    G_MPS2,
+    AckermannPlant,
+    DiffDrivePlant,
+    Dock,
+    Floor,
+    WheelMotor,
+    wrap_angle,
+)
+from firmware_sim.rng import RandomStreams
+from firmware_sim.scenario import DockGeometry, Scenario, SlopeRegion, VehicleParams
+
+H = 0.001
+
+
+def _vp(**kw: object) -> VehicleParams:
+    base = dict(slip_noise_std=0.0, wheel_radius_scale_left=1.0, wheel_radius_scale_right=1.0)
+    base.update(kw)
+    return dataclasses.replace(VehicleParams(), **base)  # type: ignore[arg-type]
+
+
+def _car(vp: VehicleParams, slope: tuple[SlopeRegion, ...] = (), x: float = -50.0,
+         yaw: float = 0.0) -> AckermannPlant:
+    rs = RandomStreams(0)
+    return AckermannPlant(vp, Dock(DockGeometry(), vp.contact_offset_m), Floor(slope),
+                          x, 0.0, yaw, H, rs.get("slip_left"), rs.get("slip_right"))
+
+
+def _dd(vp: VehicleParams, slope: tuple[SlopeRegion, ...] = (), x: float = -50.0,
+        y: float = 0.0, yaw: float = 0.0, h: float = H) -> DiffDrivePlant:
+    rs = RandomStreams(0)
+    return DiffDrivePlant(vp, Dock(DockGeometry(), vp.contact_offset_m), Floor(slope),
+                          x, y, yaw, h, rs.get("slip_left"), rs.get("slip_right"))
+
+
+# --------------------------------------------------------------------------- (5.8)
+def test_longitudinal_plant_terminal_speed_and_time_constant() -> None:
+    """(5.8) under constant throttle u: v(t) = u/k (1 - exp(-k t / m)); terminal u/k, tau m/k."""
+    m, k, u = 30.0, 25.0, 50.0
+    car = _car(_vp(type="ackermann", mass_kg=m, drag_n_per_mps=k))
+    tau = m / k
+    n = round(8 * tau / H)
+    v = np.empty(n)
+    for i in range(n):
+        car.step(u, 0.0)
+        v[i] = car.speed_cg_mps
+    t = (np.arange(n) + 1) * H
+    closed = (u / k) * (1.0 - np.exp(-t / tau))
+    assert np.max(np.abs(v - closed)) < 1e-9
+    # terminal speed after 8 time constants, extrapolated: v_inf = v(t) / (1 - e^-8)
+    terminal = v[-1] / (1.0 - math.exp(-8.0))
+    assert terminal == pytest.approx(u / k, rel=0.005)
+    # time constant: first time v >= (1 - 1/e) u/k
+    t63 = t[np.argmax(v >= (1.0 - math.exp(-1.0)) * u / k)]
+    assert t63 == pytest.approx(tau, rel=0.005)
+
+
+def test_slope_reduces_terminal_speed_by_m_g_sin_over_k() -> None:
+    """A hill d = -m g sin(slope): terminal speed drops by m g sin(slope) / k."""
+    m, k, u, grade = 30.0, 25.0, 100.0, 3.0
+    hill = (SlopeRegion(x_min_m=-1000, x_max_m=1000, grade_deg=grade, uphill_deg=0.0),)
+    flat = _car(_vp(type="ackermann", mass_kg=m, drag_n_per_mps=k), x=-900.0)
+    up = _car(_vp(type="ackermann", mass_kg=m, drag_n_per_mps=k), slope=hill, x=-900.0)
+    for _ in range(round(15 * m / k / H)):
+        flat.step(u, 0.0)
+        up.step(u, 0.0)
+    drop = flat.speed_cg_mps - up.speed_cg_mps
+    predicted = m * G_MPS2 * math.sin(math.radians(grade)) / k
+    assert drop == pytest.approx(predicted, rel=0.005)
+    assert up.speed_cg_mps == pytest.approx((u - m * G_MPS2 * math.sin(math.radians(grade))) / k,
+                                           rel=0.005)
+
+
+def test_slope_on_diff_drive_shifts_wheel_speed_by_tau_g_sin() -> None:
+    """Diff drive: slope = load a_d = -g sin(grade) on the speed loop: v_ss = v_set + tau a_d."""
+    tau, grade, v_set = 0.05, 4.0, 0.5
+    hill = (SlopeRegion(x_min_m=-1000, x_max_m=1000, grade_deg=grade, uphill_deg=0.0),)
+    dd = _dd(_vp(motor_time_constant_s=tau), slope=hill)
+    for _ in range(round(20 * tau / H)):
+        dd.step(v_set, v_set)
+    predicted = v_set - tau * G_MPS2 * math.sin(math.radians(grade))
+    assert dd.left.speed_mps == pytest.approx(predicted, rel=0.005)
+    assert dd.s.v_mps == pytest.approx(predicted, rel=0.005)
+
+
+# --------------------------------------------------------------------------- wheel motor
+def test_wheel_motor_step_response_is_first_order() -> None:
+    """v(t) = v_set (1 - exp(-t/tau)) when the accel limit is not reached."""
+    tau, target = 0.08, 0.6
+    mot = WheelMotor(tau, accel_limit_mps2=100.0, speed_limit_mps=2.0, deadband_mps=0.01)
+    n = round(6 * tau / H)
+    v = np.array([mot.step(target, 0.0, H) for _ in range(n)])
+    t = (np.arange(n) + 1) * H
+    assert np.max(np.abs(v - target * (1.0 - np.exp(-t / tau)))) < 1e-12
+    t63 = t[np.argmax(v >= (1.0 - math.exp(-1.0)) * target)]
+    assert t63 == pytest.approx(tau, rel=0.02)  # 1 ms grid on 80 ms
+
+
+def test_wheel_motor_accel_limit_speed_limit_and_deadband() -> None:
+    """Saturated: a linear ramp at the accel limit; speed limit; deadband: no motion."""
+    mot = WheelMotor(0.05, accel_limit_mps2=1.0, speed_limit_mps=0.8, deadband_mps=0.02)
+    for _ in range(100):
+        mot.step(5.0, 0.0, H)
+    assert mot.speed_mps == pytest.approx(0.1, abs=1e-12)  # 100 ms at 1 m/s^2
+    for _ in range(2000):
+        mot.step(5.0, 0.0, H)
+    assert mot.speed_mps == pytest.approx(0.8)
+    still = WheelMotor(0.05, 1.0, 0.8, deadband_mps=0.02)
+    for _ in range(500):
+        still.step(0.015, 0.0, H)
+    assert still.speed_mps == 0.0
+
+
+def test_stopped_wheel_with_zero_setpoint_is_held_against_load() -> None:
+    """The gear/brake holds a stopped wheel whose setpoint is zero (no creep downhill)."""
+    mot = WheelMotor(0.05, 2.0, 1.5, 0.01)
+    for _ in range(1000):
+        mot.step(0.0, -1.5, H)
+    assert mot.speed_mps == 0.0
+
+
+# --------------------------------------------------------------------------- circle
+def test_constant_wheel_speeds_give_the_analytic_circle() -> None:
+    """v = (vr+vl)/2, omega = (vr-vl)/b: the axle centre runs on a circle of radius v/omega."""
+    vl, vr, b = 0.2, 0.3, 0.5
+    dd = _dd(_vp(track_width_m=b, motor_accel_limit_mps2=100.0), x=-40.0, y=3.0, yaw=0.3)
+    dd.left.speed_mps, dd.right.speed_mps = vl, vr
+    v, w = 0.5 * (vl + vr), (vr - vl) / b
+    x0, y0, yaw0 = -40.0, 3.0, 0.3
+    radius = v / w
+    cx, cy = x0 - radius * math.sin(yaw0), y0 + radius * math.cos(yaw0)
+    worst = 0.0
+    for i in range(1, 20001):
+        dd.step(vl, vr)
+        if i % 500 == 0:
+            t = i * H
+            yaw = yaw0 + w * t
+            xa, ya = cx + radius * math.sin(yaw), cy - radius * math.cos(yaw)
+            worst = max(worst, math.hypot(dd.s.x_m - xa, dd.s.y_m - ya),
+                        abs(wrap_angle(dd.s.yaw_rad - yaw)))
+            assert math.hypot(dd.s.x_m - cx, dd.s.y_m - cy) == pytest.approx(radius, abs=1e-9)
+    assert worst < 1e-9
+
+
+def test_ackermann_constant_steer_gives_rear_axle_circle() -> None:
+    """Bicycle (5.14/5.15): at constant steer the rear axle circles with R = L / tan(delta)."""
+    vp = _vp(type="ackermann", steer_time_constant_s=0.0, steer_rate_limit_dps=2000.0)
+    car = _car(vp, x=-40.0)
+    delta = math.radians(20.0)
+    car.s.steer_rad = delta
+    car.speed_cg_mps = 1.0
+    radius = vp.wheelbase_m / math.tan(delta)
+    cx, cy = -40.0, radius
+    u = vp.drag_n_per_mps * 1.0  # holds v at 1 m/s exactly
+    for _ in range(10000):
+        car.step(u, delta)
+        assert math.hypot(car.s.x_m - cx, car.s.y_m - cy) == pytest.approx(radius, abs=1e-9)
+    beta = math.atan(vp.cg_to_rear_m * math.tan(delta) / vp.wheelbase_m)
+    assert car.s.omega_radps == pytest.approx(math.cos(beta) * math.tan(delta) / vp.wheelbase_m)
+
+
+def test_steering_actuator_rate_and_angle_limits() -> None:
+    """The steering angle moves no faster than the rate limit and stops at the angle limit."""
+    vp = _vp(type="ackermann", steer_limit_deg=25.0, steer_rate_limit_dps=50.0,
+             steer_time_constant_s=0.0)
+    car = _car(vp)
+    angles = []
+    for _ in range(1000):
+        car.step(0.0, math.radians(80.0))
+        angles.append(car.s.steer_rad)
+    rates = np.diff(np.array([0.0] + angles)) / H
+    assert np.max(rates) <= math.radians(50.0) + 1e-9
+    assert angles[-1] == pytest.approx(math.radians(25.0))
+    assert angles[99] == pytest.approx(math.radians(5.0))
+
+
+@settings(max_examples=25, deadline=None)
+@given(h_ms=st.sampled_from([0.5, 1.0, 2.0]), v_set=st.floats(0.05, 1.0))
+def test_results_do_not_depend_on_the_substep_beyond_its_size(h_ms: float, v_set: float) -> None:
+    """The exact per-substep solutions make the pose nearly independent of the substep size."""
+    vp = _vp(motor_accel_limit_mps2=100.0)
+    ref = _dd(vp, h=0.0005)
+    dd = _dd(vp, h=h_ms * 1e-3)
+    for _ in range(round(2.0 / 0.0005)):
+        ref.step(v_set, 0.8 * v_set)
+    for _ in range(round(2.0 / (h_ms * 1e-3))):
+        dd.step(v_set, 0.8 * v_set)
+    assert math.hypot(dd.s.x_m - ref.s.x_m, dd.s.y_m - ref.s.y_m) < 2e-4 * v_set
+
+
+# --------------------------------------------------------------------------- true vs nominal
+def test_wheel_radius_mismatch_scales_ground_speed_not_encoders() -> None:
+    """+1 % left radius: the left ground speed is 1 % above the rim speed the encoder counts."""
+    dd = _dd(_vp(wheel_radius_scale_left=1.01, motor_accel_limit_mps2=100.0))
+    for _ in range(3000):
+        dd.step(0.5, 0.5)
+    assert dd.s.left_mps == pytest.approx(1.01 * 0.5, rel=1e-9)
+    assert dd.s.right_mps == pytest.approx(0.5, rel=1e-9)
+    assert dd.s.omega_radps < 0.0  # the larger left wheel turns the robot right
+    assert dd.s.left_angle_rad == pytest.approx(dd.s.right_angle_rad, rel=1e-9)
+
+
+def test_slip_noise_statistics() -> None:
+    """Slip noise is zero-mean with the configured std (the OU stationary std)."""
+    std = 0.01
+    dd = _dd(_vp(slip_noise_std=std, slip_corr_time_s=0.01, motor_accel_limit_mps2=100.0))
+    dd.left.speed_mps = dd.right.speed_mps = 1.0
+    ratios = []
+    for _ in range(20000):
+        dd.step(1.0, 1.0)
+        ratios.append(dd.s.left_mps - 1.0)
+    assert abs(np.mean(ratios)) < 0.15 * std
+    assert np.std(ratios) == pytest.approx(std, rel=0.1)
+
+
+# --------------------------------------------------------------------------- dock
+def test_dock_geometry_first_contact_docked_and_hard_stop() -> None:
+    """Contact at x = -0.010, docked at x >= -0.005 (yaw 0, y 0), never beyond x = +0.020."""
+    dock = Dock(DockGeometry(), VehicleParams().contact_offset_m)
+    assert dock.press_m(-0.0101, 0.0, 0.0) < 0.0 < dock.press_m(-0.0099, 0.0, 0.0)
+    assert not dock.docked(-0.0051, 0.0, 0.0, dock.press_m(-0.0051, 0.0, 0.0))
+    assert dock.docked(-0.0049, 0.0, 0.0, dock.press_m(-0.0049, 0.0, 0.0))
+    assert dock.docked(0.0, 0.0, 0.0, dock.press_m(0.0, 0.0, 0.0))
+    assert dock.press_m(0.0, 0.0, 0.0) == pytest.approx(0.010)
+    assert not dock.docked(0.0, 0.011, 0.0, 0.01)  # lateral
+    assert not dock.docked(0.0, 0.0, math.radians(2.1), 0.01)  # heading
+    # driving hard into the dock never passes the stop
+    dd = _dd(_vp(), x=-0.3)
+    worst = -1.0
+    for _ in range(3000):
+        dd.step(1.0, 1.0)
+        worst = max(worst, dd.s.x_m)
+    assert worst <= 0.020 + 1e-12
+    assert worst == pytest.approx(0.020)
+
+
+def test_slow_push_docks_and_stays_docked_when_stopped() -> None:
+    """Pushing at 0.05 m/s compresses the spring to docked; a zero setpoint then holds it."""
+    dd = _dd(_vp(), x=-0.2)
+    dock = dd.dock
+    for _ in range(10000):
+        dd.step(0.05, 0.05)
+    assert dock.docked(dd.s.x_m, dd.s.y_m, dd.s.yaw_rad, dd.s.press_m)
+    for _ in range(5000):
+        dd.step(0.0, 0.0)
+    assert dock.docked(dd.s.x_m, dd.s.y_m, dd.s.yaw_rad, dd.s.press_m)
+    assert dd.left.speed_mps == 0.0
+
+
+def test_default_scenario_starts_about_four_metres_out_at_an_angle() -> None:
+    """The default scenario: diff drive, about 4 m from the dock, heading 30 deg."""
+    s = Scenario()
+    assert s.vehicle.type == "diffdrive"
+    assert 3.5 < math.hypot(s.start.x_m, s.start.y_m) < 4.5
+    assert s.start.yaw_deg == 30.0
