@@ -110,7 +110,12 @@ class EstimatorParams:
     rate_gate_probability: float = 0.9999
     """Gate of the odometry (2 dof), gyro and steering (1 dof) innovations."""
     reinit_after_rejections: int = 5
-    """Consecutive rejected dock poses that make the filter re-initialise from the camera."""
+    """Consecutive rejected dock poses that make the filter re-initialise from the camera.
+
+    Those samples are then not counted as outliers. It is a fault (for fault_hold_s) only if
+    the pose had already been confirmed by the camera; after a prior pose (initialise_pose)
+    it is the expected first fix.
+    """
     fault_after_rejections: int = 10
     """Consecutive rejected odometry / gyro samples that raise an estimator fault."""
     fault_hold_s: float = 2.0
@@ -340,6 +345,7 @@ class DockEstimator:
         self.dock_too_old = 0
         self.reinitialisations = 0
         self._last_reinit_t = -math.inf
+        self._dock_confirmed = False
         self._dock_reject_run = 0
         self._odo_reject_run = 0
         self._imu_reject_run = 0
@@ -367,6 +373,7 @@ class DockEstimator:
                 raise ValueError(f"{name}={val!r}: expected a finite number")
         self._set_pose(pose_dock.x_m, pose_dock.y_m, pose_dock.yaw_rad,
                        np.diag([std_xy_m**2, std_xy_m**2, std_yaw_rad**2]))
+        self._dock_confirmed = False
 
     def _set_pose(self, x: float, y: float, yaw: float, cov: np.ndarray) -> None:
         kf = self._kf
@@ -485,20 +492,25 @@ class DockEstimator:
     # ------------------------------------------------------------------ gated update
     def _gated_update(self, z: np.ndarray, H: np.ndarray, hx: np.ndarray, R: np.ndarray,
                       chi2: float, angular: bool) -> tuple[bool, float]:
-        """NIS gate then the filterpy EKF update; returns (accepted, nis)."""
+        """filterpy EKF update, kept only if its NIS = y' S^-1 y <= chi2; returns (accepted, nis).
+
+        The update is applied by filterpy (Joseph form) and gated on filterpy's own innovation
+        y and inverse S (kf.y, kf.SI); a rejected update is rolled back to the saved x, P. This
+        computes S once per update instead of once for the gate and once for the update.
+        """
         kf = self._kf
-        y = _pose_residual(z, hx) if angular else z - hx
-        S = H @ kf.P @ H.T + R
-        if S.shape[0] == 1:
-            nis = float(y[0, 0]) ** 2 / float(S[0, 0])
-        else:
-            nis = (y.T @ np.linalg.solve(S, y)).item()
-        if not nis <= chi2:  # also rejects NaN
-            return False, nis
+        x_saved = kf.x
+        P_saved = kf.P
         kf._H = H
         kf._hx = hx
         kf.update(z, kf.h_jacobian, kf.h_x, R=R,
                   residual=_pose_residual if angular else np.subtract)
+        y = kf.y
+        nis = float((y.T @ kf.SI @ y)[0, 0])
+        if not nis <= chi2:  # also rejects NaN
+            kf.x = x_saved  # filterpy rebinds x and P on update: the saved arrays are untouched
+            kf.P = P_saved
+            return False, nis
         kf.x[IPSI, 0] = wrap_angle(float(kf.x[IPSI, 0]))
         return True, nis
 
@@ -693,8 +705,12 @@ class DockEstimator:
         self.outliers_rejected += 1
         self._dock_reject_run += 1
         if self._dock_reject_run >= p.reinit_after_rejections:
+            # the run was the filter disagreeing with the camera, not outliers
+            self.outliers_rejected -= self._dock_reject_run
             self.reinitialisations += 1
-            self._last_reinit_t = sample.t_s
+            if self._dock_confirmed:  # a dock-confirmed pose went wrong: odometry fault?
+                self._last_reinit_t = sample.t_s
+            # else: first fix after a prior (initialise_pose) that drifted: no fault
             self._init_from_dock(pose, ddx, ddy, dpsi, R)
         return False
 
@@ -708,6 +724,7 @@ class DockEstimator:
         self._accept_dock(self._t if self._t is not None else 0.0, math.nan)
 
     def _accept_dock(self, t_s: float, nis: float) -> None:
+        self._dock_confirmed = True
         self.dock_updates += 1
         self._dock_streak += 1
         self._dock_reject_run = 0

@@ -365,18 +365,33 @@ def test_pose_unknown_until_first_valid_dock_pose() -> None:
     assert e.std_x_m == pytest.approx(0.003, rel=0.05)
 
 
-def test_prior_pose_then_far_dock_pose_reinitialises_and_reports_fault() -> None:
-    est = DockEstimator(make_params(reinit_after_rejections=3, fault_hold_s=1.0))
+def test_drifted_prior_is_corrected_by_the_first_fix_without_fault() -> None:
+    est = DockEstimator(make_params(reinit_after_rejections=3))
     est.initialise_pose(Pose2D(-2.0, 0.0, 0.0), std_xy_m=0.001, std_yaw_rad=0.001)
     est.predict_to(0.0)
     for i in range(3):
-        t = 0.1 * (i + 1)
-        est.add_dock_pose(DockPoseSample(t, 0.0, Pose2D(-1.0, 0.5, 0.0), 7, True))
+        est.add_dock_pose(DockPoseSample(0.1 * (i + 1), 0.0, Pose2D(-1.0, 0.5, 0.0), 7, True))
     e = est.estimate(0.3)
-    assert e.reinitialisations == 1 and e.outliers_rejected == 3
+    assert e.reinitialisations == 1 and e.outliers_rejected == 0
     assert e.pose_dock.x_m == pytest.approx(-1.0) and e.pose_dock.y_m == pytest.approx(0.5)
+    assert e.faults == ()
+
+
+def test_confirmed_pose_contradicted_by_the_camera_reinitialises_with_fault() -> None:
+    est = DockEstimator(make_params(reinit_after_rejections=3, fault_hold_s=1.0))
+    for i in range(10):  # standing still, camera agrees
+        t = 0.05 * i
+        est.add_odometry(WheelOdometry(t, t, 0, 0))
+        est.add_dock_pose(DockPoseSample(t, 0.0, Pose2D(-1.0, 0.0, 0.0), 7, True))
+    for i in range(10, 13):  # the camera now sees the vehicle 20 cm away, encoders say still
+        t = 0.05 * i
+        est.add_odometry(WheelOdometry(t, t, 0, 0))
+        est.add_dock_pose(DockPoseSample(t, 0.0, Pose2D(-0.8, 0.0, 0.0), 7, True))
+    e = est.estimate(0.6)
+    assert e.reinitialisations == 1 and e.outliers_rejected == 0
+    assert e.pose_dock.x_m == pytest.approx(-0.8, abs=1e-3)
     assert any("re-initialised" in f for f in e.faults)
-    assert est.estimate(1.5).faults == ()
+    assert est.estimate(1.7).faults == ()
 
 
 def test_staleness_reports_each_stream() -> None:
