@@ -1,0 +1,158 @@
+"""`dockpilot run`: the controller alone against a vehicle reached through a link, in real time.
+
+The vehicle may be `dockpilot emulate` in another process (over python-can-remote or vcan0) or
+real hardware. The scenario file gives the vehicle's nominal geometry and the [controller]
+settings; its [start] pose is used as the navigation prior (what a robot's localisation would
+report before the dock is in view), unless --start-pose overrides it. Exits 0 once docked,
+1 with the reason on abort or time-out, 2 on bad input.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import signal
+from typing import Any
+
+
+def configure(p: argparse.ArgumentParser) -> None:
+    """Add the `dockpilot run` arguments to parser p."""
+    p.add_argument("--link", required=True,
+                   help="vehicle link, e.g. can:remote:ws://127.0.0.1:54701/ or "
+                        "can:socketcan:vcan0")
+    p.add_argument("--scenario", metavar="FILE", help="scenario TOML (default: built-in)")
+    p.add_argument("--vehicle", choices=("diffdrive", "ackermann"),
+                   help="vehicle type (default: the scenario's)")
+    p.add_argument("--start-pose", metavar="X,Y,YAW_DEG",
+                   help="navigation prior in the dock frame [m, m, deg] (default: [start])")
+    p.add_argument("--prior-std", type=float, default=0.1, metavar="M",
+                   help="1-sigma of the prior position [m] (default 0.1; heading 5 deg)")
+    p.add_argument("--rate", type=float, default=None, metavar="HZ", help="control rate [Hz]")
+    p.add_argument("--max-time", type=float, default=120.0, metavar="S",
+                   help="give up after this long [s] (default 120)")
+    p.add_argument("--realtime", action="store_true",
+                   help="SCHED_FIFO if permitted, GC kept out of the tick")
+    p.add_argument("--log", metavar="PATH", help="MCAP log of every tick")
+    p.add_argument("--can-log", metavar="PATH", help="raw bus log (candump .log)")
+    p.add_argument("--json", action="store_true", help="print one JSON object")
+
+
+def _parse_pose(text: str) -> tuple[float, float, float]:
+    """'x,y,yaw_deg' -> (x_m, y_m, yaw_rad); ValueError naming the option otherwise."""
+    parts = text.split(",")
+    try:
+        x, y, yaw = (float(v) for v in parts)
+    except ValueError:
+        raise ValueError(f"--start-pose={text!r}: expected X,Y,YAW_DEG (three numbers)") from None
+    return x, y, math.radians(yaw)
+
+
+def run(args: argparse.Namespace) -> int:
+    """Run `dockpilot run`; see the module docstring for exit codes."""
+    from bridge.links import open_link
+    from controller.clock import MonotonicClock
+    from controller.runner import FixedRateRunner
+    from controller.step import DockingController
+    from controller.types import Phase, Pose2D
+    from firmware_sim.scenario import ScenarioError, load_scenario
+    from tools.controller_config import ConfigError, controller_config_from_scenario
+
+    try:
+        scenario = load_scenario(args.scenario, vehicle_type=args.vehicle)
+        cfg = controller_config_from_scenario(scenario, rate_hz=args.rate)
+        if args.start_pose:
+            x, y, yaw = _parse_pose(args.start_pose)
+        else:
+            st = scenario.start
+            x, y, yaw = st.x_m, st.y_m, math.radians(st.yaw_deg)
+        clock = MonotonicClock()
+        link = open_link(args.link, clock_now=clock.now, mode="notifier",
+                         log_path=args.can_log)
+    except (ScenarioError, ConfigError, ValueError, NotImplementedError) as exc:
+        print(f"dockpilot run: error: {exc}")
+        return 2
+    except Exception as exc:  # the bus could not be opened (no server, no vcan0, ...)
+        print(f"dockpilot run: error: cannot open link {args.link!r}: {exc}")
+        return 2
+
+    ctrl = DockingController(cfg)
+    ctrl.initialise_pose(Pose2D(x, y, yaw), args.prior_std, math.radians(5.0))
+    ctrl.request_dock()
+    writer = None
+    if args.log:
+        from tools.mcap_log import McapLogWriter
+
+        writer = McapLogWriter(args.log, {"link": args.link, "controller": cfg.to_dict()})
+    state: dict[str, Any] = {"t_docked": None, "t0": None, "done": False}
+
+    def tick(t_s: float, dt_s: float) -> None:
+        if state["t0"] is None:
+            state["t0"] = t_s
+        meas = link.read(t_s)
+        out = ctrl.step(meas, t_s, dt_s)
+        for cmd in out.commands:
+            link.write(cmd)
+        if writer is not None:
+            writer.put("/tick", out.telemetry.to_record())
+            for ev in out.events:
+                writer.put("/event", {"t_s": t_s, **ev})
+        if out.telemetry.phase == Phase.DOCKED and state["t_docked"] is None:
+            state["t_docked"] = t_s - state["t0"]
+            state["done"] = True
+        if out.telemetry.phase == Phase.ABORTED:
+            state["done"] = True
+
+    runner = FixedRateRunner(clock, cfg.rate_hz, tick, realtime=args.realtime)
+    previous = {s: signal.getsignal(s) for s in (signal.SIGINT, signal.SIGTERM)}
+    interrupted = []
+
+    def _stop(signum: int, _frame: Any) -> None:
+        interrupted.append(signal.Signals(signum).name)
+        runner.stop()
+
+    for s in previous:
+        signal.signal(s, _stop)
+    try:
+        stats = runner.run(duration_s=args.max_time, stop_when=lambda: state["done"])
+        # hold the vehicle still for a moment after docking: zero commands, then close
+        if state["t_docked"] is not None:
+            runner.run(duration_s=0.3)
+    finally:
+        for s, h in previous.items():
+            signal.signal(s, h)
+        link.close()
+        if writer is not None:
+            writer.close()
+    summary = ctrl.summary()
+    loop = stats.summary()
+    result = {
+        "docked": summary["docked"],
+        "reason": summary["reason"] or ("interrupted by " + interrupted[0] if interrupted
+                                        else ("" if summary["docked"] else "timed out")),
+        "time_to_dock_s": state["t_docked"],
+        "retries": summary["retries"],
+        "direction_changes": summary["direction_changes"],
+        "lateness_p99_us": loop["lateness_p99_us"],
+        "tick_compute_p99_us": loop["tick_compute_p99_us"],
+        "ticks": loop["ticks"], "overruns": loop["overruns"], "skipped": loop["skipped"],
+        "realtime": loop["realtime"],
+        "est_final_position_error_m": summary.get("est_final_position_error_m"),
+        "est_final_lateral_error_m": summary.get("est_final_lateral_error_m"),
+        "est_final_heading_error_deg": summary.get("est_final_heading_error_deg"),
+        "safe_stops": summary["safe_stops"],
+        "link": link.stats(),
+    }
+    if args.json:
+        print(json.dumps(result, default=str))
+    else:
+        status = "DOCKED" if result["docked"] else f"NOT DOCKED ({result['reason']})"
+        print(f"dockpilot run over {args.link}: {status}")
+        if result["time_to_dock_s"] is not None:
+            print(f"  time to dock {result['time_to_dock_s']:.2f} s, retries {result['retries']}")
+        if result["est_final_lateral_error_m"] is not None:
+            lat_mm = result["est_final_lateral_error_m"] * 1e3
+            print(f"  estimated final error: lateral {lat_mm:.2f} mm, heading "
+                  f"{result['est_final_heading_error_deg']:.3f} deg")
+        print("  " + stats.format().replace("\n", "\n  "))
+    return 0 if result["docked"] else 1
