@@ -14,7 +14,10 @@ Predict (exact arc of constant v, omega over dt; h = omega*dt/2, chord s = v*dt*
 
     x += s*cos(psi + h)    y += s*sin(psi + h)    psi += omega*dt    (v, omega, bias: random walk)
 
-Updates, each gated by its Mahalanobis distance (NIS = y' S^-1 y) against a chi-square bound:
+Updates, each gated by its Mahalanobis distance (NIS = y' S^-1 y) against a chi-square bound
+(dock pose 3 dof at gate_probability, rates at rate_gate_probability). filterpy applies the
+update (Joseph form) and the gate uses filterpy's own y and S^-1; a rejected update is rolled
+back, so S is computed once per update:
 
 - wheel odometry: raw uint16 tick deltas (signed, modulo 65536) over vehicle-timestamp deltas
   give v = (d_r + d_l) / (2 dt) and omega = (d_r - d_l) / (track * dt) with the nominal wheel
@@ -31,10 +34,17 @@ Updates, each gated by its Mahalanobis distance (NIS = y' S^-1 y) against a chi-
   (an odometry-delta / delayed-state update: O(1), no re-filtering of the history).
 - steering (Ackermann, when wheelbase_m > 0): pseudo-measurement 0 = omega - v tan(delta) / L.
 
+Rate sensors: when odometry AND gyro both disagree with the prior (a manoeuvre faster than the
+process noise), the prior is wrong, not the sensors: the v/omega covariance is reset
+(`rate_resyncs`). When only one disagrees for `fault_after_rejections` samples, or the encoder
+yaw rate and the bias-corrected gyro differ by more than 5 sigma + a floor, it is a fault
+(frozen encoder, stuck gyro) reported in `faults`.
+
 The first valid, good-quality dock pose initialises x, y, psi (before that `initialised` is
 False and the pose is unknown), unless `initialise_pose` gave a prior. A long run of rejected
 dock poses (the filter has diverged from what the camera sees) re-initialises from the camera.
 Staleness: each stream has a maximum age; `stale` lists the streams older than that.
+A non-finite state or covariance is reported as a fault and stays so until `reset()`.
 """
 
 from __future__ import annotations
