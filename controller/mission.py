@@ -56,6 +56,7 @@ from controller.pose_regulator import (
     PoseRegulator,
     PoseRegulatorParams,
     PoseRegulatorStatus,
+    saturate_twist,
     to_goal_frame,
 )
 from controller.pure_pursuit import PurePursuit, PurePursuitParams, PursuitStatus
@@ -74,6 +75,7 @@ _V_SIGN_EPS_MPS = 1e-6
 """|v| [m/s] below which the commanded speed has no direction (for direction-change counts)."""
 
 _ZERO = Twist(0.0, 0.0)
+_TickResult = tuple[Twist, PoseRegulatorStatus | None, PursuitStatus | None]
 _TWO_PI = 2.0 * math.pi
 
 
@@ -214,6 +216,31 @@ def straight_path(a: tuple[float, float], b: tuple[float, float], step_m: float 
     return Path(xs, ys, name="straight")
 
 
+def dock_axis_twist(
+    local: Pose2D, approach: PoseRegulatorParams, k_y_1pm2: float, k_yaw_1pm: float
+) -> Twist:
+    """Final-centimetres law along the dock axis (diff drive), pose in the dock goal frame.
+
+    The polar regulator is singular at its goal: 1 mm of estimate noise at 2 cm range is 3 deg
+    of bearing, and it steers after it. Along the axis the error dynamics in arc length s,
+    y'' = -k_y y - k_yaw y' (y' = sin(yaw)), have no singularity:
+
+        v = clamp(k_rho * (distance to go), v_min, v_max),   omega = -v (k_y y + k_yaw sin(yaw))
+
+    with approach's k_rho, speed floor and limits (common-factor saturation); zero once the
+    distance to go is within approach.position_tolerance_m. Defaults 100 / 20 are a double root
+    at 10 /m (errors shrink e-fold every 10 cm, whatever the speed).
+    """
+    to_go = -local.x_m
+    if to_go <= approach.position_tolerance_m:
+        return _ZERO
+    gains = approach.gains
+    v = min(approach.v_max_mps, max(approach.v_min_mps, gains.k_rho * to_go))
+    omega = -v * (k_y_1pm2 * local.y_m + k_yaw_1pm * math.sin(local.yaw_rad))
+    v, omega, _ = saturate_twist(v, omega, approach.v_max_mps, approach.omega_max_radps)
+    return Twist(v, omega)
+
+
 # --------------------------------------------------------------------------- parameters
 def _default_navigate() -> PoseRegulatorParams:
     """Regulator towards staging: fast, reverse allowed, 2 cm / 2 deg."""
@@ -278,7 +305,10 @@ class MissionParams:
     docked_position_tolerance_m, docked_heading_tolerance_rad, docked_ticks: the pose docked
     check (both must hold for N consecutive ticks). entry_x_m: dock-entry line (x in the dock
     goal frame) past which |y| <= entry_max_lateral_m and |yaw| <= entry_max_heading_rad must
-    hold; overshoot_m: x beyond the goal that counts as an overshoot. dock_lost_timeout_s: dock
+    hold; overshoot_m: x beyond the goal that counts as an overshoot. axis_mode_x_m: diff drive,
+    past this x (and within the entry limits) the final metres follow the dock axis with
+    `dock_axis_twist` gains axis_k_y_1pm2 [1/m^2], axis_k_yaw_1pm [1/m] (None: regulator to
+    the end). dock_lost_timeout_s: dock
     unseen this long in the final approach -> SAFE_STOP + retry. wait_settle_s: stable detection
     this long before the approach. *_timeout_s: per-phase timeouts. fault_clear_s: a fault must
     be clear this long to resume. max_retries: retries before ABORTED.
@@ -306,6 +336,9 @@ class MissionParams:
     entry_max_lateral_m: float = 0.02
     entry_max_heading_rad: float = math.radians(5.0)
     overshoot_m: float = 0.03
+    axis_mode_x_m: float | None = -0.2
+    axis_k_y_1pm2: float = 100.0
+    axis_k_yaw_1pm: float = 20.0
     dock_lost_timeout_s: float = 0.5
     wait_settle_s: float = 0.3
     navigate_timeout_s: float = 60.0
@@ -329,7 +362,8 @@ class MissionParams:
             "navigate_speed_mps", "approach_speed_mps", "backout_speed_mps", "path_step_m",
             "car_staging_tolerance_m", "car_dock_tolerance_m", "docked_position_tolerance_m",
             "docked_heading_tolerance_rad", "entry_max_lateral_m", "entry_max_heading_rad",
-            "overshoot_m", "dock_lost_timeout_s", "navigate_timeout_s",
+            "overshoot_m", "dock_lost_timeout_s", "navigate_timeout_s", "axis_k_y_1pm2",
+            "axis_k_yaw_1pm",
             "wait_detection_timeout_s", "final_approach_timeout_s", "retry_timeout_s",
             "undock_timeout_s", "safe_stop_timeout_s",
         )  # fmt: skip
@@ -341,6 +375,10 @@ class MissionParams:
             value = getattr(self, name)
             if not (math.isfinite(value) and value >= 0.0):
                 raise ValueError(f"{name}={value!r}: expected a finite number >= 0")
+        if self.axis_mode_x_m is not None and not (
+            math.isfinite(self.axis_mode_x_m) and self.axis_mode_x_m < 0.0
+        ):
+            raise ValueError(f"axis_mode_x_m={self.axis_mode_x_m!r}: expected None or < 0")
         if not (math.isfinite(self.entry_x_m) and self.entry_x_m < 0.0):
             raise ValueError(f"entry_x_m={self.entry_x_m!r}: expected a finite number < 0")
         if self.turn_radius_m is not None and not (
@@ -441,7 +479,7 @@ class DockingMission:
         self._pursuit: PurePursuit | None = None
         self._pursuit_reverse = False
         self._steer = 0.0
-        self._in_update = False
+        self._axis_mode = False
 
     # ----------------------------------------------------------------------- properties
     @property
@@ -486,6 +524,7 @@ class DockingMission:
         self._dir_changes = 0
         self._last_v_sign = 0
         self._enter(Phase.NAVIGATE, f"dock() requested in {ph.name}")
+        self._phase_t0 = None  # a command: the phase clock starts at the next update()
         return CommandResult(True, "docking started")
 
     def undock(self) -> CommandResult:
@@ -495,12 +534,14 @@ class DockingMission:
         self._dir_changes = 0
         self._last_v_sign = 0
         self._enter(Phase.UNDOCK, "undock() requested")
+        self._phase_t0 = None
         return CommandResult(True, "undocking started")
 
     def cancel(self) -> CommandResult:
         """Stop whatever the mission is doing and go IDLE (zero twist)."""
         was = self._phase
         self._enter(Phase.IDLE, "cancel() requested")
+        self._phase_t0 = None
         return CommandResult(True, f"cancelled (was {was.name})")
 
     # ----------------------------------------------------------------------- the tick
@@ -535,34 +576,7 @@ class DockingMission:
         ):
             raise ValueError(f"pose_dock={pose_dock!r}: expected finite x_m, y_m, yaw_rad")
         self._last_t = t_s
-        self._in_update = True
-        try:
-            return self._tick(
-                t_s,
-                pose_dock,
-                dock_seen,
-                dock_stable,
-                vehicle_state,
-                contact_docked,
-                fault_reason,
-                speed_mps,
-            )
-        finally:
-            self._in_update = False
-
-    def _tick(
-        self,
-        t_s,
-        pose_dock,
-        dock_seen,
-        dock_stable,
-        vehicle_state,
-        contact_docked,
-        fault_reason,
-        speed_mps,
-    ) -> MissionOutput:
-        """Body of update() (inputs already validated)."""
-        if self._phase_t0 is None:
+        if self._phase_t0 is None:  # phase entered by a command: its clock starts now
             self._phase_t0 = t_s
         speed = abs(self._last_v) if speed_mps is None else abs(speed_mps)
 
@@ -617,13 +631,14 @@ class DockingMission:
         """Switch phase, record the event, reset the per-phase state."""
         self._events.append(f"{self._phase.name}->{phase.name}: {why}")
         self._phase = phase
-        self._phase_t0 = self._last_t if self._in_update else None  # commands: next tick
+        self._phase_t0 = self._last_t
         self._reason = reason
         self._lost_since = None
         self._stable_since = None
         self._docked_count = 0
         self._clear_since = None
         self._pursuit = None
+        self._axis_mode = False
         if phase == Phase.NAVIGATE:
             self._nav_reg.reset()
         elif phase == Phase.FINAL_APPROACH:
@@ -698,7 +713,7 @@ class DockingMission:
         return t_s - self._phase_t0 > limit_s
 
     # ----------------------------------------------------------------------- phases
-    def _navigate_tick(self, t_s: float, pose: Pose2D | None, speed: float):
+    def _navigate_tick(self, t_s: float, pose: Pose2D | None, speed: float) -> _TickResult:
         """Drive to the staging pose (regulator, or pure pursuit along the approach path)."""
         p = self.params
         if self._timed_out(t_s, p.navigate_timeout_s):
@@ -742,7 +757,9 @@ class DockingMission:
         if self._timed_out(t_s, p.wait_detection_timeout_s):
             self._fail(f"no stable dock detection within {p.wait_detection_timeout_s:g} s")
 
-    def _approach_tick(self, t_s, pose, dock_seen, contact_docked, speed):
+    def _approach_tick(
+        self, t_s: float, pose: Pose2D | None, dock_seen: bool, contact_docked: bool, speed: float
+    ) -> _TickResult:
         """Final approach to the dock; docked on contact or pose in tolerance for N ticks."""
         p = self.params
         if contact_docked:
@@ -794,6 +811,20 @@ class DockingMission:
             self._fail(f"overshoot: x = {local.x_m:+.3f} m past the dock without contact")
             return _ZERO, None, None
         if p.vehicle == DIFF_DRIVE:
+            if (
+                not self._axis_mode
+                and p.axis_mode_x_m is not None
+                and local.x_m >= p.axis_mode_x_m
+                and abs(local.y_m) <= p.entry_max_lateral_m
+                and abs(local.yaw_rad) <= p.entry_max_heading_rad
+            ):
+                self._axis_mode = True  # latched for this approach
+            if self._axis_mode:
+                return (
+                    dock_axis_twist(local, p.approach, p.axis_k_y_1pm2, p.axis_k_yaw_1pm),
+                    None,
+                    None,
+                )
             twist, st = self._app_reg.update(pose, p.dock_pose_dock)
             return twist, st, None
         if self._pursuit is None:
@@ -817,7 +848,7 @@ class DockingMission:
         twist, st = self._pursue(pose, speed, ref)
         return twist, None, st
 
-    def _backout_tick(self, t_s: float, pose: Pose2D | None, speed: float):
+    def _backout_tick(self, t_s: float, pose: Pose2D | None, speed: float) -> _TickResult:
         """RETRY / UNDOCK: back out to the staging pose."""
         p = self.params
         retry = self._phase == Phase.RETRY

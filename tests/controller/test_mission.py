@@ -16,6 +16,7 @@ from controller.mission import (
     MissionOutput,
     MissionParams,
     ackermann_approach_path,
+    dock_axis_twist,
     dubins_path_points,
     dubins_words,
 )
@@ -60,6 +61,7 @@ class World:
         self.wheelbase = wheelbase_m
         self.events: list[str] = []
         self.outputs: list[MissionOutput] = []
+        self.noise: tuple[random.Random, float, float] | None = None  # (rng, std_m, std_rad)
 
     def step(self, move: bool = True, **override) -> MissionOutput:
         """One tick: sense, mission.update, then move the plant by the commanded twist."""
@@ -71,7 +73,15 @@ class World:
             contact_docked=self.with_contact and contact(self.pose),
         )
         kw.update(override)
-        out = self.m.update(self.t, self.pose, **kw)
+        est = self.pose
+        if self.noise is not None:
+            rng, sm, sr = self.noise
+            est = Pose2D(
+                est.x_m + rng.gauss(0, sm),
+                est.y_m + rng.gauss(0, sm),
+                est.yaw_rad + rng.gauss(0, sr),
+            )
+        out = self.m.update(self.t, est, **kw)
         self.events.extend(out.events)
         self.outputs.append(out)
         v, w = out.twist.v_mps, out.twist.omega_radps
@@ -138,6 +148,37 @@ def test_closed_loop_unicycle_docks_within_5mm_and_half_degree():
         f"\nworst lateral {worst[0] * 1e3:.3f} mm, heading {worst[1]:.4f} deg, "
         f"time {worst[2]:.1f} s, direction changes {worst[3]}"
     )
+
+
+def test_noisy_estimate_docks_without_retries():
+    """Estimate noise 1 mm / 0.1 deg per tick: the dock-axis law of the last 20 cm does not chase
+    the noise (the polar law is singular at its goal), so 5 starts dock first time, < 5 mm and
+    < 0.5 deg."""
+    rng = random.Random(4)
+    for _ in range(5):
+        d = rng.uniform(1.0, 6.0)
+        b = rng.uniform(-math.pi / 3, math.pi / 3)
+        start = Pose2D(-d * math.cos(b), d * math.sin(b), rng.uniform(-math.pi, math.pi))
+        m = DockingMission()
+        m.dock()
+        w = World(m, start)
+        w.noise = (random.Random(rng.random()), 0.001, math.radians(0.1))
+        out = w.run_until(phase_is(Phase.DOCKED, Phase.ABORTED), 90.0)
+        assert out.phase == Phase.DOCKED and out.retries == 0, (start, w.events)
+        assert abs(w.pose.y_m) < 0.005 and abs(math.degrees(w.pose.yaw_rad)) < 0.5
+
+
+def test_dock_axis_twist_steers_back_to_the_axis():
+    """Left of the axis (y > 0) -> turn right; nose left -> turn right; speed floor; stop."""
+    appr = MissionParams().approach
+    t = dock_axis_twist(Pose2D(-0.1, 0.005, 0.0), appr, 100.0, 20.0)
+    assert t.v_mps == pytest.approx(0.1 * appr.gains.k_rho) and t.omega_radps < 0.0
+    t = dock_axis_twist(Pose2D(-0.1, 0.0, 0.02), appr, 100.0, 20.0)
+    assert t.omega_radps < 0.0
+    t = dock_axis_twist(Pose2D(-0.01, 0.0, 0.0), appr, 100.0, 20.0)
+    assert t.v_mps == appr.v_min_mps
+    t = dock_axis_twist(Pose2D(-0.001, 0.003, 0.01), appr, 100.0, 20.0)
+    assert (t.v_mps, t.omega_radps) == (0.0, 0.0)
 
 
 def test_docked_by_pose_needs_n_ticks_without_contact():
