@@ -16,7 +16,9 @@ own noise from their own random source. Values are clipped to the DBC signal ran
   point on the vehicle axis and sees the fiducial at (fiducial_x_m, 0) in the dock
   frame when min_range <= range <= max_range, |bearing| <= fov_half_deg and the angle
   off the fiducial's normal (-x_dock) <= max_view_angle_deg. An image taken at t is
-  sent at t + latency_s with Latency = latency_s. In view: the vehicle's reference
+  sent at the first substep >= t + latency_s, Latency = that image-to-send time
+  (VehicleSim fills it in; tx fault delays come on top, unknown to the sensor).
+  Images are taken at k / rate_hz (k = 1, 2, ...). In view: the vehicle's reference
   point pose in the dock frame + N(0, noise_xy_std_m) on x and y, N(0, noise_yaw_std)
   on yaw; with probability outlier_prob the position is moved by a distance uniform in
   [outlier_min_m, outlier_max_m] in a uniform random direction; with probability
@@ -169,7 +171,8 @@ class DockCamera:
         self._xy_max = min(spec["X"].maximum, -spec["X"].minimum,
                            spec["Y"].maximum, -spec["Y"].minimum)
         self._yaw_max = min(spec["Yaw"].maximum, -spec["Yaw"].minimum)
-        self._latency_max = spec["Latency"].maximum
+        self.latency_max_s = spec["Latency"].maximum
+        """Largest Latency the DOCK_POSE frame can carry [s]."""
         self._last: dict[str, float] | None = None
         self.last_outlier = False
         """Whether the latest valid sample was an outlier (side information for tests)."""
@@ -202,7 +205,7 @@ class DockCamera:
         # fixed number of draws per image, whatever the branch: stable random streams
         u_drop, u_out, u_mag, u_dir = rng.uniform(), rng.uniform(), rng.uniform(), rng.uniform()
         nx, ny, nyaw = rng.normal(), rng.normal(), rng.normal()
-        latency = min(p.latency_s, self._latency_max)
+        latency = min(p.latency_s, self.latency_max_s)
         if self._last is not None and self._freeze and _in_any(self._freeze, t_s):
             return self._last
         self.last_outlier = False

@@ -146,7 +146,8 @@ class VehicleSim:
         self._sched_steer = _Schedule(sens.steer.rate_hz)
         self._sched_status = _Schedule(sens.status.rate_hz)
         self._dock_latency_us = round(sens.dock.latency_s * 1e6)
-        self._dock_pending: deque[tuple[int, dict[str, float]]] = deque()
+        self._dock_pending: deque[tuple[int, int, dict[str, float]]] = deque()
+        self._next_sensor_us = 0
         self._ctrl_ids = frozenset(self.wire.ids_sent_by("CTRL"))
         self._docked = dock.docked(st.x_m, st.y_m, math.radians(st.yaw_deg), self.plant.s.press_m)
         self._docked_since_us: int | None = 0 if self._docked else None
@@ -244,8 +245,11 @@ class VehicleSim:
             and t_us - self._docked_since_us >= self._charge_delay_us
         )
         self.battery.update(self.h_s, fw.motors_driving, self.charging)
-        self._sample_sensors(t_us)
-        self._flush_tx(t_us)
+        if t_us >= self._next_sensor_us:
+            self._sample_sensors(t_us)
+        tx = self.tx_faults
+        if not tx.passthrough or tx.pending:
+            self._flush_tx(t_us)
 
     def _sample_sensors(self, t_us: int) -> None:
         t_s = t_us * 1e-6
@@ -258,19 +262,32 @@ class VehicleSim:
         if self.is_car and self._sched_steer.due(t_us):
             push(t_us, "STEER_FB", self.steer_sensor.sample(t_s, s))
         if self._sched_dock.due(t_us):
-            self._dock_pending.append((t_us + self._dock_latency_us, self.camera.sample(t_s, s)))
+            self._dock_pending.append(
+                (t_us + self._dock_latency_us, t_us, self.camera.sample(t_s, s)))
         pending = self._dock_pending
         while pending and pending[0][0] <= t_us:
-            push(t_us, "DOCK_POSE", pending.popleft()[1])
+            _, t_image_us, signals = pending.popleft()
+            # Latency = image time to transmission, as the sensor knows it (substep grid)
+            latency = min((t_us - t_image_us) * 1e-6, self.camera.latency_max_s)
+            push(t_us, "DOCK_POSE", {**signals, "Latency": latency})
         if self._sched_status.due(t_us):
-            fw = self.firmware
-            push(t_us, "VEH_STATUS", {
-                "State": int(fw.state),
-                "DockContact": int(self._docked),
-                "Charging": int(self.charging),
-                "BatteryVoltage": min(self.battery.measure(t_s), 655.35),
-                "ErrorFlags": fw.status_flags(self.battery.voltage_v < self.battery.low_v),
-            })
+            self._emit_status(t_us, t_s)
+        self._next_sensor_us = min(
+            self._sched_odom.next_us, self._sched_imu.next_us, self._sched_dock.next_us,
+            self._sched_steer.next_us if self.is_car else self._sched_status.next_us,
+            self._sched_status.next_us, pending[0][0] if pending else self._sched_dock.next_us,
+        )
+
+    def _emit_status(self, t_us: int, t_s: float) -> None:
+        """Encode the VEH_STATUS frame: state, dock contact, charging, battery, error flags."""
+        fw = self.firmware
+        self._emit(t_us, "VEH_STATUS", {
+            "State": int(fw.state),
+            "DockContact": int(self._docked),
+            "Charging": int(self.charging),
+            "BatteryVoltage": min(self.battery.measure(t_s), 655.35),
+            "ErrorFlags": fw.status_flags(self.battery.voltage_v < self.battery.low_v),
+        })
 
     def _emit(self, t_us: int, name: str, signals: dict[str, float]) -> None:
         arb_id, data = self._sender.encode(name, signals)

@@ -73,6 +73,10 @@ def test_watchdog_zeroes_setpoint_in_time_and_wheels_stop_at_the_decel_limit(h: 
     for (_, a), (_, b) in zip(speeds, speeds[1:], strict=False):
         assert a - b <= decel * TICK * (1 + 1e-6)
     assert FirmwareState.WATCHDOG in {FirmwareState(s) for s in _states(h)}
+    print(f"\nwatchdog: trip {(trip - t_last) * 1e3:.1f} ms after the last command (target 0 at "
+          f"{(t_target_zero - t_last) * 1e3:.1f} ms), ramp at zero {t_sp_zero - trip:.3f} s after "
+          f"the trip (v0/decel = {v0 / decel:.3f} s), wheels at rest {t_rest - trip:.3f} s after "
+          f"(bound v0/decel + 2 tau = {v0 / decel + 2 * tau:.3f} s)")
 
 
 def test_replayed_old_commands_never_restart_motion(h: Harness) -> None:

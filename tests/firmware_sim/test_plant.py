@@ -65,6 +65,10 @@ def test_longitudinal_plant_terminal_speed_and_time_constant() -> None:
     # time constant: first time v >= (1 - 1/e) u/k
     t63 = t[np.argmax(v >= (1.0 - math.exp(-1.0)) * u / k)]
     assert t63 == pytest.approx(tau, rel=0.005)
+    print(f"\n(5.8): terminal {terminal:.6f} vs u/k {u / k:.6f} "
+          f"({abs(terminal / (u / k) - 1) * 100:.2e} %), time constant {t63:.4f} s vs m/k "
+          f"{tau:.4f} s ({abs(t63 / tau - 1) * 100:.3f} %), max |v - closed form| "
+          f"{np.max(np.abs(v - closed)):.1e} m/s")
 
 
 def test_slope_reduces_terminal_speed_by_m_g_sin_over_k() -> None:
@@ -79,6 +83,8 @@ def test_slope_reduces_terminal_speed_by_m_g_sin_over_k() -> None:
     drop = flat.speed_cg_mps - up.speed_cg_mps
     predicted = m * G_MPS2 * math.sin(math.radians(grade)) / k
     assert drop == pytest.approx(predicted, rel=0.005)
+    print(f"\nslope {grade} deg: terminal speed drop {drop:.6f} m/s vs m g sin/k "
+          f"{predicted:.6f} m/s ({abs(drop / predicted - 1) * 100:.2e} %)")
     assert up.speed_cg_mps == pytest.approx((u - m * G_MPS2 * math.sin(math.radians(grade))) / k,
                                            rel=0.005)
 
@@ -92,6 +98,8 @@ def test_slope_on_diff_drive_shifts_wheel_speed_by_tau_g_sin() -> None:
         dd.step(v_set, v_set)
     predicted = v_set - tau * G_MPS2 * math.sin(math.radians(grade))
     assert dd.left.speed_mps == pytest.approx(predicted, rel=0.005)
+    print(f"\ndiff-drive slope {grade} deg: wheel speed {dd.left.speed_mps:.6f} vs "
+          f"v_set - tau g sin {predicted:.6f} m/s")
     assert dd.s.v_mps == pytest.approx(predicted, rel=0.005)
 
 
@@ -103,9 +111,12 @@ def test_wheel_motor_step_response_is_first_order() -> None:
     n = round(6 * tau / H)
     v = np.array([mot.step(target, 0.0, H) for _ in range(n)])
     t = (np.arange(n) + 1) * H
-    assert np.max(np.abs(v - target * (1.0 - np.exp(-t / tau)))) < 1e-12
+    err = np.max(np.abs(v - target * (1.0 - np.exp(-t / tau))))
+    assert err < 1e-12
     t63 = t[np.argmax(v >= (1.0 - math.exp(-1.0)) * target)]
     assert t63 == pytest.approx(tau, rel=0.02)  # 1 ms grid on 80 ms
+    print(f"\nwheel motor step: max |v - v_set(1 - e^-t/tau)| {err:.1e} m/s, 63 % at {t63:.3f} s "
+          f"(tau {tau} s)")
 
 
 def test_wheel_motor_accel_limit_speed_limit_and_deadband() -> None:
@@ -152,6 +163,7 @@ def test_constant_wheel_speeds_give_the_analytic_circle() -> None:
                         abs(wrap_angle(dd.s.yaw_rad - yaw)))
             assert math.hypot(dd.s.x_m - cx, dd.s.y_m - cy) == pytest.approx(radius, abs=1e-9)
     assert worst < 1e-9
+    print(f"\ncircle R = {radius:.4f} m over 20 s: worst pose error {worst:.1e} (m / rad)")
 
 
 def test_ackermann_constant_steer_gives_rear_axle_circle() -> None:

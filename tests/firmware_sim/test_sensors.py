@@ -44,6 +44,8 @@ def test_imu_yaw_rate_and_accel_noise_std_within_10_percent() -> None:
     assert np.mean(yaw) == pytest.approx(p.yaw_rate_bias_radps, abs=4 * 0.002 / math.sqrt(N))
     assert np.std(ax) == pytest.approx(p.accel_noise_std_mps2, rel=0.1)
     assert np.std(ay) == pytest.approx(p.accel_noise_std_mps2, rel=0.1)
+    print(f"\nIMU over {N}: yaw-rate std {np.std(yaw):.6f} (set {p.yaw_rate_noise_std_radps}), "
+          f"accel std {np.std(ax):.4f}/{np.std(ay):.4f} (set {p.accel_noise_std_mps2})")
 
 
 def test_imu_bias_random_walk_increment_std_within_10_percent() -> None:
@@ -55,7 +57,9 @@ def test_imu_bias_random_walk_increment_std_within_10_percent() -> None:
     s = PlantState()
     yaw = np.array([imu.sample(i * 0.01, s)["YawRate"] for i in range(N)])
     # the wire resolution (1e-5 rad/s) is far below rw*sqrt(0.01) = 1e-4; values are not quantised
-    assert np.std(np.diff(yaw)) == pytest.approx(rw * math.sqrt(1.0 / p.rate_hz), rel=0.1)
+    inc = float(np.std(np.diff(yaw)))
+    assert inc == pytest.approx(rw * math.sqrt(1.0 / p.rate_hz), rel=0.1)
+    print(f"\nIMU bias walk increments std {inc:.3e} (set {rw * math.sqrt(1.0 / p.rate_hz):.3e})")
 
 
 def _dock_samples(cam: DockCamera, pose: tuple[float, float, float], n: int) -> np.ndarray:
@@ -76,6 +80,9 @@ def test_dock_sensor_noise_std_within_10_percent() -> None:
     assert np.std(rows[:, 1] - pose[0]) == pytest.approx(0.003, rel=0.1)
     assert np.std(rows[:, 2] - pose[1]) == pytest.approx(0.003, rel=0.1)
     assert np.std(rows[:, 3] - pose[2]) == pytest.approx(math.radians(0.3), rel=0.1)
+    print(f"\ndock over {N}: x std {np.std(rows[:, 1] - pose[0]) * 1e3:.3f} mm, y std "
+          f"{np.std(rows[:, 2] - pose[1]) * 1e3:.3f} mm (set 3), yaw std "
+          f"{math.degrees(np.std(rows[:, 3] - pose[2])):.4f} deg (set 0.3)")
 
 
 @pytest.mark.parametrize(("prob", "n"), [(0.10, N), (0.01, 10 * N)])
@@ -91,6 +98,7 @@ def test_dock_sensor_outlier_rate_within_10_percent(prob: float, n: int) -> None
     err = np.hypot(rows[:, 1] - pose[0], rows[:, 2] - pose[1])
     rate = float(np.mean(err > 0.014))
     assert rate == pytest.approx(prob, rel=0.1)
+    print(f"\ndock outliers over {n}: rate {rate:.5f} (set {prob})")
     assert np.max(err) <= 0.030 + 5 * 0.003
 
 
@@ -98,7 +106,9 @@ def test_dock_sensor_dropout_rate_within_10_percent() -> None:
     """Dropouts (Valid = 0 while in view) at the configured rate over 10,000 samples."""
     cam = _camera(seed=6, dropout_prob=0.2)
     rows = _dock_samples(cam, (-1.0, 0.0, 0.0), N)
-    assert float(np.mean(rows[:, 0] == 0)) == pytest.approx(0.2, rel=0.1)
+    rate = float(np.mean(rows[:, 0] == 0))
+    assert rate == pytest.approx(0.2, rel=0.1)
+    print(f"\ndock dropouts over {N}: rate {rate:.4f} (set 0.2)")
 
 
 def test_dock_sensor_reports_nothing_outside_range_or_field_of_view() -> None:
@@ -124,6 +134,8 @@ def test_dock_sensor_reports_nothing_outside_range_or_field_of_view() -> None:
         else:
             assert d["X"] == d["Y"] == d["Yaw"] == 0.0
     assert valid_count > 500  # the test saw plenty of in-view poses too
+    print(f"\ndock visibility: {valid_count} valid of {N} random poses, none outside "
+          "range/FOV")
 
 
 def test_dock_blackout_and_freeze() -> None:
