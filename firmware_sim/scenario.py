@@ -363,7 +363,11 @@ _EVENT_PARSERS = {"window": _parse_window, "freeze": _parse_freeze, "glitch": _p
 
 @dataclass(frozen=True, slots=True)
 class FaultSpec:
-    """[faults] / --faults SPEC: fault injection on the vehicle side (rates are per frame)."""
+    """[faults] / --faults SPEC: fault injection on the vehicle side.
+
+    Rates are per frame; delay and jitter in seconds; event times (busoff, freeze,
+    encoder_glitch, dock_blackout) are sim time [s] since the start of the run.
+    """
 
     loss: float = _num(0.0, 0.0, 1.0, "probability a frame is lost")
     dup: float = _num(0.0, 0.0, 1.0, "probability a frame is duplicated")
