@@ -49,17 +49,28 @@ def _print_schema() -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    """Run the emulator until SIGINT/SIGTERM; 0 on a clean stop, 2 on a configuration error."""
+    """Run the emulator until SIGINT/SIGTERM; exit 0 clean, 2 bad configuration, 1 link lost."""
     if args.print_schema:
         _print_schema()
         return 0
+    stop = threading.Event()
+
+    def _on_signal(signum: int, _frame: FrameType | None) -> None:
+        stop.set()
+
+    old = {s: signal.signal(s, _on_signal) for s in (signal.SIGINT, signal.SIGTERM)}
+    try:
+        return _run(args, stop)
+    finally:
+        for s, handler in old.items():
+            signal.signal(s, handler)
+
+
+def _run(args: argparse.Namespace, stop: threading.Event) -> int:
+    """Load, open, run; SIGINT/SIGTERM (already routed to `stop`) end the loop cleanly."""
     from bridge.bus import open_bus
     from firmware_sim.realtime import loop_period_s, run_realtime
-    from firmware_sim.scenario import (
-        ScenarioError,
-        load_scenario,
-        with_faults,
-    )
+    from firmware_sim.scenario import ScenarioError, load_scenario, with_faults
     from firmware_sim.vehicle import VehicleSim
 
     try:
@@ -74,12 +85,6 @@ def run(args: argparse.Namespace) -> int:
     except Exception as exc:  # noqa: BLE001 - any backend error is a configuration error here
         print(f"dockpilot emulate: cannot open {args.link}: {exc}", file=sys.stderr)
         return 2
-    stop = threading.Event()
-
-    def _on_signal(signum: int, _frame: FrameType | None) -> None:
-        stop.set()
-
-    old = {s: signal.signal(s, _on_signal) for s in (signal.SIGINT, signal.SIGTERM)}
     try:
         try:
             sim = VehicleSim(scenario, bus, seed=args.seed)
@@ -90,10 +95,15 @@ def run(args: argparse.Namespace) -> int:
         print(f"dockpilot emulate: {scenario.vehicle.type} from {scenario.source}, "
               f"link {args.link}, seed {args.seed}, {1.0 / period:g} Hz, "
               f"faults {args.faults or 'from scenario'}", flush=True)
-        stats = run_realtime(
-            sim, args.rate, stop.is_set, duration_s=args.duration,
-            emit=lambda line: print(line, flush=True),
-        )
+        try:
+            stats = run_realtime(
+                sim, args.rate, stop.is_set, duration_s=args.duration,
+                emit=lambda line: print(line, flush=True),
+            )
+        except Exception as exc:  # noqa: BLE001 - a dead link ends the run with a message
+            print(f"dockpilot emulate: link {args.link} failed at t={sim.t_s:.2f}s: "
+                  f"{type(exc).__name__}: {exc}", file=sys.stderr)
+            return 1
         print(f"dockpilot emulate: stopped at t={sim.t_s:.2f}s after {stats.cycles} cycles, "
               f"{stats.missed} missed, worst lateness {stats.worst_late_s * 1e3:.1f} ms",
               flush=True)
@@ -102,6 +112,4 @@ def run(args: argparse.Namespace) -> int:
         try:
             bus.shutdown()
         except Exception:  # noqa: BLE001 - shutting down a dead link must not change the exit
-            pass
-        for s, handler in old.items():
-            signal.signal(s, handler)
+            bus._is_shutdown = True  # python-can would retry (and fail loudly) in __del__
