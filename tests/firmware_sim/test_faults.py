@@ -5,6 +5,9 @@ from __future__ import annotations
 import dataclasses
 import math
 
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
 from bridge.e2e import E2EStatus
 from bridge.wire import ErrorFlag, Wire
 from firmware_sim.faults import FrameFaults
@@ -162,3 +165,32 @@ def test_window_contains() -> None:
     """Window is half-open [start, start + duration)."""
     w = Window(1.0, 0.5)
     assert w.contains(1.0) and w.contains(1.49) and not w.contains(1.5) and not w.contains(0.99)
+
+
+@settings(max_examples=25, deadline=None)
+@given(loss=st.floats(0, 0.5), dup=st.floats(0, 0.5), corrupt=st.floats(0, 0.5),
+       reorder=st.floats(0, 0.5), delay=st.floats(0, 0.02), jitter=st.floats(0, 0.02),
+       seed=st.integers(0, 2**32 - 1), n=st.integers(1, 200))
+def test_fault_injector_conserves_frames(loss: float, dup: float, corrupt: float,
+                                         reorder: float, delay: float, jitter: float,
+                                         seed: int, n: int) -> None:
+    """Whatever the rates: delivered = offered - lost + duplicated, never early, never invented."""
+    spec = FaultSpec(loss=loss, dup=dup, corrupt=corrupt, reorder=reorder, delay=delay,
+                     jitter=jitter)
+    ff = FrameFaults(spec, RandomStreams(seed).get("faults_rx"), "rx")
+    frames = _frames(n)
+    originals = {d for _, d in frames}
+    out = []
+    for i, (a, d) in enumerate(frames):
+        ff.push(i * 1000, a, d)
+        out.extend(ff.pop_due(i * 1000))
+    out.extend(ff.pop_due(10**12))
+    st_ = ff.stats
+    assert ff.pending == 0
+    assert len(out) == st_.offered - st_.lost + st_.duplicated == st_.delivered
+    changed = [d for _, d in out if d not in originals]
+    assert len(changed) <= st_.corrupted * 2  # a corrupted frame may also be duplicated
+    if reorder == 0.0:  # delay and jitter keep the queue order (duplicates are adjacent)
+        index = {d: i for i, (_, d) in enumerate(frames)}
+        seen = [index[d] for _, d in out if d in index]
+        assert seen == sorted(seen)
