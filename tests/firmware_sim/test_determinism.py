@@ -60,3 +60,21 @@ def test_a_different_seed_gives_a_different_run() -> None:
     truth_c, frames_c = _run(43, seconds=5.0)
     assert frames_a != frames_c
     assert truth_a[-1] != truth_c[-1]
+
+
+def test_caller_dt_does_not_change_the_run() -> None:
+    """step(0.01) and ten step(0.001) give the same truth and frames (commands every 10 ms)."""
+    runs = []
+    for sub in (1, 10):
+        h = Harness(with_faults(Scenario(), "loss=0.05,jitter=0.003"), seed=9)
+        try:
+            truths = []
+            for i in range(500):
+                h.dd(0.3, 0.3 + 0.1 * math.sin(0.01 * i))
+                for _ in range(sub):
+                    h.sim.step(0.01 / sub)
+                truths.append(h.sim.truth)
+            runs.append((truths, list(h.frames)))
+        finally:
+            h.close()
+    assert runs[0] == runs[1]
