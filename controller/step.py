@@ -18,6 +18,7 @@ returned as dicts so the log can keep them.
 from __future__ import annotations
 
 import math
+import re
 from dataclasses import asdict, dataclass, field
 from typing import Any
 
@@ -37,6 +38,8 @@ from controller.types import (
     WheelSpeeds,
 )
 
+_NUMBERS = re.compile(r"[-+]?\d+(\.\d+)?")
+
 FAULT_CODES = {"": 0, "stale": 1, "estimator": 2, "link": 3, "vehicle": 4, "no_estimate": 5}
 """Fault code sent in the controller heartbeat (0 = none)."""
 
@@ -50,7 +53,9 @@ class ControllerConfig:
     geometry; max_wheel_speed_mps [m/s]: mixer saturation; accel_limit_mps2 [m/s^2]: command
     slew limit; status_max_age_s [s]: vehicle status older than this is a fault;
     dock_seen_max_age_s [s]: a dock detection this recent counts as "seen"; dock_stable_count:
-    consecutive accepted dock poses for a "stable" detection; heartbeat_period_s [s].
+    consecutive accepted dock poses for a "stable" detection; heartbeat_period_s [s];
+    encoder_frozen_after_s [s], encoder_frozen_min_speed_mps [m/s]: a wheel commanded at least
+    this fast whose encoder counter has not moved for this long is a frozen-encoder fault.
     """
 
     vehicle: str = DIFF_DRIVE
@@ -66,6 +71,8 @@ class ControllerConfig:
     dock_seen_max_age_s: float = 0.3
     dock_stable_count: int = 5
     heartbeat_period_s: float = 0.1
+    encoder_frozen_after_s: float = 0.3
+    encoder_frozen_min_speed_mps: float = 0.05
     estimator: EstimatorParams = field(default_factory=EstimatorParams)
     mission: MissionParams = field(default_factory=MissionParams)
 
@@ -82,6 +89,7 @@ class ControllerConfig:
             "steer_limit_rad": (0.01, 1.5), "max_wheel_speed_mps": (0.01, 50.0),
             "accel_limit_mps2": (0.01, 50.0), "status_max_age_s": (0.01, 60.0),
             "dock_seen_max_age_s": (0.01, 60.0), "heartbeat_period_s": (0.01, 10.0),
+            "encoder_frozen_after_s": (0.05, 60.0), "encoder_frozen_min_speed_mps": (0.001, 10.0),
         }
         for name, (lo, hi) in checks.items():
             v = getattr(self, name)
@@ -175,6 +183,43 @@ def _slew(target: float, current: float, max_step: float) -> float:
     return target
 
 
+class EncoderWatch:
+    """Detects a frozen wheel encoder: commanded to move, counter unchanged for too long."""
+
+    __slots__ = ("after_s", "min_speed_mps", "_ticks", "_changed_t", "_cmd_since", "_last_t")
+
+    def __init__(self, after_s: float, min_speed_mps: float) -> None:
+        """after_s [s]: how long unchanged; min_speed_mps [m/s]: commanded speed that counts."""
+        self.after_s = after_s
+        self.min_speed_mps = min_speed_mps
+        self._ticks: list[int | None] = [None, None]
+        self._changed_t = [-math.inf, -math.inf]
+        self._cmd_since: list[float | None] = [None, None]
+        self._last_t = -math.inf
+
+    def update(self, meas: Measurements, commanded_mps: tuple[float, float], t_s: float) -> str:
+        """Feed this tick's odometry and the wheel speeds commanded so far; "" or a fault text."""
+        for o in meas.odometry:
+            self._last_t = o.t_s
+            for i, ticks in enumerate((o.left_ticks, o.right_ticks)):
+                if ticks != self._ticks[i]:
+                    self._ticks[i] = ticks
+                    self._changed_t[i] = o.t_s
+        frozen = []
+        for i, name in enumerate(("left", "right")):
+            if abs(commanded_mps[i]) < self.min_speed_mps:
+                self._cmd_since[i] = None
+                continue
+            if self._cmd_since[i] is None:
+                self._cmd_since[i] = t_s
+            since = max(self._cmd_since[i], self._changed_t[i])
+            # judged on samples that keep arriving (no odometry at all is staleness instead)
+            if self._ticks[i] is not None and self._last_t - since >= self.after_s:
+                frozen.append(f"{name} wheel encoder frozen: counter unchanged for more than "
+                              f"{self.after_s:g} s while commanded to move")
+        return "; ".join(frozen)
+
+
 class DockingController:
     """The whole controller: `step(meas, t_s, dt_s) -> StepOutput`; requests dock()/undock()."""
 
@@ -184,6 +229,8 @@ class DockingController:
         self.estimator = DockEstimator(cfg.estimator)
         self.mission = DockingMission(cfg.mission)
         self.is_car = cfg.vehicle == ACKERMANN
+        self._encoders = EncoderWatch(cfg.encoder_frozen_after_s,
+                                      cfg.encoder_frozen_min_speed_mps)
         self._diff_mixer = DiffDriveMixer(cfg.track_width_m, cfg.max_wheel_speed_mps)
         self._car_mixer = AckermannMixer(cfg.wheelbase_m, cfg.steer_limit_rad)
         self._wheels = WheelSpeeds(0.0, 0.0)
@@ -191,7 +238,9 @@ class DockingController:
         self._status: VehicleStatus | None = None
         self._next_heartbeat = -math.inf
         self._phase_times: dict[str, float] = {}
-        self._safe_stops: list[str] = []
+        self._safe_stops: list[list[str]] = []
+        """Reasons seen during each safe stop, in order (a stop may have several)."""
+        self._stop_reasons: list[str] = []
         self._last_phase = Phase.IDLE
         self._last_out: MissionOutput | None = None
         self._last_estimate: PoseEstimate | None = None
@@ -241,6 +290,12 @@ class DockingController:
             self._status = meas.status[-1]
         status = self._status
         fault, kind = self._fault_reason(meas, est, t_s)
+        commanded = ((self._speed, self._speed) if self.is_car
+                     else (self._wheels.left_mps, self._wheels.right_mps))
+        frozen = self._encoders.update(meas, commanded, t_s)
+        if frozen:
+            fault = f"{fault}; {frozen}" if fault else frozen
+            kind = kind or "estimator"
         pose = est.pose_dock if est.initialised else None
         if self._dock_pending:
             missing = [n for n in self._required
@@ -289,8 +344,15 @@ class DockingController:
         # bookkeeping for the run summary
         name = out.phase.name
         self._phase_times[name] = self._phase_times.get(name, 0.0) + dt_s
-        if out.phase == Phase.SAFE_STOP and self._last_phase != Phase.SAFE_STOP:
-            self._safe_stops.append(out.reason)
+        if out.phase == Phase.SAFE_STOP:
+            if self._last_phase != Phase.SAFE_STOP:
+                self._stop_reasons = []
+                self._stop_keys: set[str] = set()
+                self._safe_stops.append(self._stop_reasons)
+            key = _NUMBERS.sub("#", out.reason)  # "rejected 11 samples" == "rejected 12 ..."
+            if out.reason and key not in self._stop_keys:
+                self._stop_keys.add(key)
+                self._stop_reasons.append(out.reason)
         self._last_phase = out.phase
         self._last_out = out
         self._last_estimate = est
@@ -309,7 +371,7 @@ class DockingController:
             "retries": out.retries if out else 0,
             "direction_changes": out.direction_changes if out else 0,
             "phase_times_s": dict(self._phase_times),
-            "safe_stops": list(self._safe_stops),
+            "safe_stops": [" -> ".join(r) for r in self._safe_stops],
             "outliers_rejected": est.outliers_rejected if est else 0,
         }
         if est is not None and est.initialised:
