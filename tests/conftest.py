@@ -1,4 +1,4 @@
-"""Fixtures for bridge tests: a python-can-remote server on 127.0.0.1 with a virtual bus."""
+"""Shared fixtures: a python-can-remote server on 127.0.0.1 with a virtual bus."""
 
 from __future__ import annotations
 
