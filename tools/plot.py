@@ -40,9 +40,11 @@ def plot_run(
     ex, ey = _column(records, "est", "x_m"), _column(records, "est", "y_m")
     tyaw, eyaw = _column(records, "truth", "yaw_rad"), _column(records, "est", "yaw_rad")
 
-    fig, (ax_xy, ax_err) = plt.subplots(
-        2, 1, figsize=(9, 10), gridspec_kw={"height_ratios": [3, 2]}
-    )
+    fig = plt.figure(figsize=(11, 10))
+    grid = fig.add_gridspec(2, 2, height_ratios=[3, 2], width_ratios=[3, 2])
+    ax_xy = fig.add_subplot(grid[0, 0])
+    ax_zoom = fig.add_subplot(grid[0, 1])
+    ax_err = fig.add_subplot(grid[1, :])
     fig.suptitle(title)
 
     # --- trajectory in the dock frame
@@ -63,6 +65,22 @@ def plot_run(
     ax_xy.grid(True, alpha=0.3)
     ax_xy.legend(loc="best", fontsize=8)
 
+    # --- the last metre: lateral offset [mm] against x [m]
+    near = [i for i, x in enumerate(tx if not all(math.isnan(v) for v in tx) else ex)
+            if not math.isnan(x) and x > -1.0]
+    if near:
+        ax_zoom.plot([tx[i] for i in near], [ty[i] * 1000 for i in near], "-", color="tab:blue",
+                     lw=1.5, label="truth")
+        ax_zoom.plot([ex[i] for i in near], [ey[i] * 1000 for i in near], "--",
+                     color="tab:orange", lw=1, label="estimate")
+        ax_zoom.axhline(0.0, color="black", lw=0.8)
+        ax_zoom.axvline(0.0, color="black", lw=0.8, ls=":")
+        ax_zoom.axhspan(-10, 10, color="tab:green", alpha=0.08, label="contact +-10 mm")
+    ax_zoom.set_xlabel("x_dock [m] (last metre)")
+    ax_zoom.set_ylabel("y_dock [mm]")
+    ax_zoom.grid(True, alpha=0.3)
+    ax_zoom.legend(loc="best", fontsize=8)
+
     # --- errors over time
     dist = [math.hypot(x, y) for x, y in zip(tx, ty, strict=True)]
     if all(math.isnan(v) for v in dist):
@@ -76,12 +94,14 @@ def plot_run(
             t, [max(e, 1e-5) for e in est_err], color="tab:orange", label="|estimate - truth| [m]"
         )
         yaw_err = [
-            abs(math.remainder(a - b, 2 * math.pi)) for a, b in zip(eyaw, tyaw, strict=True)
+            abs(math.degrees(math.remainder(a - b, 2 * math.pi)))
+            for a, b in zip(eyaw, tyaw, strict=True)
         ]
-        ax_err.semilogy(
-            t, [max(math.degrees(e) / 100.0, 1e-5) for e in yaw_err],
-            color="tab:red", lw=0.8, label="|yaw estimate - truth| [deg/100]",
-        )
+        ax_yaw = ax_err.twinx()
+        ax_yaw.semilogy(t, [max(e, 1e-4) for e in yaw_err], color="tab:red", lw=0.7,
+                        label="|yaw estimate - truth| [deg]")
+        ax_yaw.set_ylabel("yaw error [deg]", color="tab:red")
+        ax_yaw.legend(loc="lower left", fontsize=8)
     # phase bands
     phases = [str(r.get("phase", "")) for r in records]
     colors: dict[str, str] = {}
