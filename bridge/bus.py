@@ -10,10 +10,17 @@
 Query values are converted to int, float or bool ("true"/"false") where they look like one;
 keyword options passed to open_bus override the query. The backend is imported lazily by
 python-can's interface registry (can.Bus(interface=...)). No controller import.
+
+FastCopyMessage: a can.Message whose deep copy is cheap. python-can's virtual bus deep-copies
+every sent frame once per receiver; can.Message.__deepcopy__ copies its bytearray payload with
+copy.deepcopy's generic reduce protocol, which is most of the send cost in a lockstep SIL. The
+subclass copies the payload with bytearray(data) instead -- the same independent copy, python-can
+unchanged -- and behaves as a can.Message everywhere else.
 """
 
 from __future__ import annotations
 
+from copy import deepcopy
 from dataclasses import dataclass, field
 from typing import Any
 from urllib.parse import parse_qsl
@@ -31,6 +38,25 @@ class BusSpec:
     interface: str
     channel: str
     options: dict[str, Any] = field(default_factory=dict)
+
+
+class FastCopyMessage(can.Message):
+    """can.Message with a cheap __deepcopy__ (payload copied by bytearray(); see module doc)."""
+
+    __slots__ = ()
+
+    def __deepcopy__(self, memo: dict[int, Any] | None) -> FastCopyMessage:
+        """An independent copy: same fields, new payload bytearray, channel deep-copied."""
+        channel = self.channel
+        if channel is not None and not isinstance(channel, str | int):
+            channel = deepcopy(channel, memo)
+        return FastCopyMessage(
+            timestamp=self.timestamp, arbitration_id=self.arbitration_id,
+            is_extended_id=self.is_extended_id, is_remote_frame=self.is_remote_frame,
+            is_error_frame=self.is_error_frame, channel=channel, dlc=self.dlc,
+            data=bytearray(self.data), is_fd=self.is_fd, is_rx=self.is_rx,
+            bitrate_switch=self.bitrate_switch,
+            error_state_indicator=self.error_state_indicator)
 
 
 def _convert(value: str) -> Any:

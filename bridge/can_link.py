@@ -34,14 +34,16 @@ import math
 import queue
 import threading
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Iterable, Iterator
 from pathlib import Path
 from typing import Any
 
 import can
 
-from bridge.codec import STREAM_OF_MESSAGE, Codec, VehicleTimeUnwrapper
-from bridge.e2e import E2ESender, E2EStatus
+from bridge import e2e
+from bridge.bus import FastCopyMessage
+from bridge.codec import MESSAGE_OF_TYPE, STREAM_OF_MESSAGE, Codec, VehicleTimeUnwrapper
+from bridge.e2e import COUNTER_MODULO, E2EStatus
 from bridge.wire import VEHICLE_NODE, Wire
 from controller.types import (
     STREAMS,
@@ -56,9 +58,12 @@ MODES = ("notifier", "poll")
 """Receive modes of CanLink."""
 UP_TX_ERROR_LIMIT = 5
 """Consecutive send failures after which health.up turns False."""
-_REJECTED = (E2EStatus.REPEATED, E2EStatus.WRONG_SEQUENCE, E2EStatus.CRC_ERROR,
-             E2EStatus.WRONG_LENGTH)
 _EXTENDED_ID_FLAG = 1 << 29  # never a DBC data ID: extended frames classify as UNKNOWN_ID
+_OK = E2EStatus.OK
+_OK_SOME_LOST = E2EStatus.OK_SOME_LOST
+_UNKNOWN_ID = E2EStatus.UNKNOWN_ID
+_COMMANDS = ("DD_CMD", "ACK_CMD", "CTRL_HB")
+_STREAM_INDEX = {s: i for i, s in enumerate(STREAMS)}
 
 Writable = DiffDriveCommand | AckermannCommand | ControllerHeartbeat
 
@@ -97,11 +102,12 @@ class CanLink:
                  wire: Wire | None = None, mode: str = "notifier",
                  log_path: str | Path | None = None, log_channel: str = "can0",
                  send_timeout_s: float = 0.005, rx_queue_size: int = 10000,
-                 own_bus: bool = True) -> None:
+                 own_bus: bool = True, poly: int = e2e.CRC_POLY) -> None:
         """Wrap `bus`; clock_now() [s] stamps receptions; mode "notifier" or "poll".
 
         send_timeout_s bounds each bus.send [s]; rx_queue_size bounds the notifier queue
-        [frames]; own_bus: close() shuts the bus down too.
+        [frames]; own_bus: close() shuts the bus down too; poly: CRC-8 polynomial of both
+        directions (default CRC-8H2F 0x2F; e2e.CRC_POLY_J1850 = 0x1D must match the vehicle).
         """
         if mode not in MODES:
             raise ValueError(f"mode = {mode!r}: expected one of {MODES}")
@@ -111,17 +117,36 @@ class CanLink:
             raise ValueError(f"rx_queue_size = {rx_queue_size!r}: expected an int >= 1")
         if not callable(clock_now):
             raise ValueError(f"clock_now = {clock_now!r}: expected a callable returning seconds")
+        e2e.crc_table(poly)  # validates poly
         self.bus = bus
         self.mode = mode
-        self.codec = Codec(wire)
+        self.poly = poly
+        self.codec = Codec(wire, poly)
         self.wire = self.codec.wire
         self._now = clock_now
-        self._rx = self.wire.receiver(VEHICLE_NODE)
-        self._tx_counters = E2ESender()
+        self._rx = self.wire.receiver(VEHICLE_NODE, poly=poly)
+        self._check = self._rx.e2e.check
+        self._tx_next: dict[int, int] = {}
+        self._tx_ids = {name: self.wire.message(name).arb_id for name in _COMMANDS
+                        if name in self.wire.messages}
         self._unwrap = VehicleTimeUnwrapper()
         self._send_timeout_s = float(send_timeout_s)
         self._own_bus = own_bus
-        self._last_t: dict[str, float] = {}
+        # receive routes: CAN ID -> (stream index, unpacker, field getter, typed builder,
+        # VehicleTime index or None)
+        self._routes: dict[int, tuple[int, Any, Any, Any, int | None]] = {}
+        for arb_id in self._rx.e2e.known_ids:
+            spec = self.wire.message_by_id(arb_id)
+            stream = STREAM_OF_MESSAGE.get(spec.name)
+            if stream is None:  # an accepted frame we do not turn into a measurement
+                continue
+            vt_index = ([x.name for x in spec.signals].index("VehicleTime")
+                        if spec.name == "ODOM" else None)
+            self._routes[arb_id] = (_STREAM_INDEX[stream], self.wire.unpacker(spec.name),
+                                    *self.codec.decoder(spec.name), vt_index)
+        self._last_t = [-math.inf] * len(STREAMS)  # newest accepted frame per stream [s]
+        self._detail_key: tuple[Any, ...] | None = None
+        self._detail = ""
         self._closed = False
         # counters (written by the loop thread, except the _rx_* ones by the notifier thread)
         self._tx_ok = 0
@@ -162,71 +187,86 @@ class CanLink:
         future (blocking at most that long); None or a past time returns at once. Poll mode
         never waits (lockstep: time does not advance inside read).
         """
-        buckets: dict[str, list[Any]] = {s: [] for s in STREAMS}
-        if self._closed:
-            return self._measurements(self._now(), buckets)
-        if self.mode == "poll":
-            t = self._now()
-            while True:
-                try:
-                    msg = self.bus.recv(timeout=0)
-                except (can.CanError, OSError) as exc:
-                    self._rx_errors += 1
-                    self._last_rx_error = f"{type(exc).__name__}: {exc}"
-                    self._rx_error_pending = True
-                    break
-                if msg is None:
-                    break
-                self._rx_error_pending = False
-                self._process(t, msg, buckets)
-        else:
-            q = self._rxq
-            while True:
-                try:
-                    t, msg = q.get_nowait()
-                except queue.Empty:
-                    if until_s is None:
-                        break
-                    remaining = until_s - self._now()
-                    if remaining <= 0:
-                        break
-                    try:
-                        t, msg = q.get(timeout=remaining)
-                    except queue.Empty:
-                        break
-                self._process(t, msg, buckets)
+        buckets: tuple[list[Any], ...] = ([], [], [], [], [])
+        if not self._closed:
+            self._process(self._poll_frames() if self.mode == "poll"
+                          else self._queued_frames(until_s), buckets)
         return self._measurements(self._now(), buckets)
 
-    def _process(self, t_s: float, msg: can.Message, buckets: dict[str, list[Any]]) -> None:
-        if self._log is not None:
-            self._log_frame(t_s, msg, is_rx=True)
-        if msg.is_error_frame:
-            self._error_frames += 1
-            return
-        arb_id = msg.arbitration_id | _EXTENDED_ID_FLAG if msg.is_extended_id \
-            else msg.arbitration_id
-        data = b"" if msg.is_remote_frame else msg.data
-        status, name, signals = self._rx.receive(arb_id, data)
-        if signals is None or name is None:
-            return
-        stream = STREAM_OF_MESSAGE.get(name)
-        if stream is None:  # an accepted frame we do not turn into a measurement
-            return
-        t_vehicle = self._unwrap.update(signals["VehicleTime"]) if name == "ODOM" else None
-        buckets[stream].append(self.codec.decode(name, signals, t_s, t_vehicle))
-        if t_s > self._last_t.get(stream, -math.inf):
-            self._last_t[stream] = t_s
+    def _poll_frames(self) -> Iterator[tuple[float, can.Message]]:
+        """Drain bus.recv(timeout=0), stamping every frame with one clock_now() [s]."""
+        t = self._now()
+        recv = self.bus.recv
+        while True:
+            try:
+                msg = recv(timeout=0)
+            except (can.CanError, OSError) as exc:
+                self._rx_errors += 1
+                self._last_rx_error = f"{type(exc).__name__}: {exc}"
+                self._rx_error_pending = True
+                return
+            if msg is None:
+                return
+            self._rx_error_pending = False
+            yield t, msg
 
-    def _measurements(self, now: float, buckets: dict[str, list[Any]]) -> Measurements:
-        ages = {s: (now - self._last_t[s]) if s in self._last_t else math.inf for s in STREAMS}
+    def _queued_frames(self, until_s: float | None) -> Iterator[tuple[float, can.Message]]:
+        """Drain the notifier queue (frames stamped on arrival); wait until until_s [s]."""
+        q = self._rxq
+        while True:
+            try:
+                yield q.get_nowait()
+            except queue.Empty:
+                if until_s is None:
+                    return
+                remaining = until_s - self._now()
+                if remaining <= 0:
+                    return
+                try:
+                    yield q.get(timeout=remaining)
+                except queue.Empty:
+                    return
+
+    def _process(self, frames: Iterable[tuple[float, can.Message]],
+                 buckets: tuple[list[Any], ...]) -> None:
+        """E2E-check, decode and bucket every (receive time [s], frame) of `frames`."""
+        check = self._check
+        routes = self._routes
+        last_t = self._last_t
+        for t_s, msg in frames:
+            if self._log is not None:
+                self._log_frame(t_s, msg, is_rx=True)
+            if msg.is_error_frame:
+                self._error_frames += 1
+                continue
+            arb_id = msg.arbitration_id
+            if msg.is_extended_id:
+                arb_id |= _EXTENDED_ID_FLAG
+            data = b"" if msg.is_remote_frame else msg.data
+            status = check(arb_id, data)
+            if status is not _OK and status is not _OK_SOME_LOST:
+                continue
+            route = routes.get(arb_id)
+            if route is None:
+                continue
+            k, unpack, get, build, vt_index = route
+            values = unpack(data)
+            buckets[k].append(build(get(values), t_s, None if vt_index is None
+                                    else self._unwrap.update(values[vt_index])))
+            if t_s > last_t[k]:
+                last_t[k] = t_s
+
+    def _measurements(self, now: float, buckets: tuple[list[Any], ...]) -> Measurements:
+        lt = self._last_t  # now - (-inf) = inf: no frame yet
         return Measurements(
             t_s=now,
-            odometry=tuple(buckets["odometry"]),
-            imu=tuple(buckets["imu"]),
-            dock_pose=tuple(buckets["dock_pose"]),
-            steering=tuple(buckets["steering"]),
-            status=tuple(buckets["status"]),
-            ages_s=ages,
+            odometry=tuple(buckets[0]),
+            imu=tuple(buckets[1]),
+            dock_pose=tuple(buckets[2]),
+            steering=tuple(buckets[3]),
+            status=tuple(buckets[4]),
+            ages_s={STREAMS[0]: now - lt[0], STREAMS[1]: now - lt[1], STREAMS[2]: now - lt[2],
+                    STREAMS[3]: now - lt[3], STREAMS[4]: now - lt[4]},
             health=self.health,
         )
 
@@ -236,18 +276,20 @@ class CanLink:
 
         ValueError if a field is outside its DBC range (a caller bug).
         """
-        name = self.codec.message_name(cmd)
-        if name not in ("DD_CMD", "ACK_CMD", "CTRL_HB"):
+        name = MESSAGE_OF_TYPE.get(type(cmd))
+        arb_id = self._tx_ids.get(name) if name is not None else None
+        if arb_id is None:
+            self.codec.message_name(cmd)  # ValueError for a type the codec does not know
             raise ValueError(f"cmd of type {type(cmd).__name__}: expected DiffDriveCommand, "
                              "AckermannCommand or ControllerHeartbeat")
-        name, signals = self.codec.to_signals(cmd)
-        arb_id = self.wire.message(name).arb_id
-        _, data = self.wire.encode(name, signals, self._tx_counters.next_counter(arb_id))
+        counter = self._tx_next.get(arb_id, 0)
+        _, data = self.codec.encode(cmd, counter)  # ValueError (naming the field) before counting
+        self._tx_next[arb_id] = (counter + 1) % COUNTER_MODULO
         if self._closed:
             self._tx_errors += 1
             self._last_tx_error = "link closed"
             return False
-        msg = can.Message(arbitration_id=arb_id, data=data, is_extended_id=False)
+        msg = FastCopyMessage(arbitration_id=arb_id, data=data, is_extended_id=False)
         try:
             self.bus.send(msg, timeout=self._send_timeout_s)
         except (can.CanError, OSError) as exc:
@@ -282,10 +324,24 @@ class CanLink:
     def health(self) -> LinkHealth:
         """Link counters now (see module docstring)."""
         c = self._rx.counts
-        rx_ok = c[E2EStatus.OK] + c[E2EStatus.OK_SOME_LOST]
-        rejected = sum(c[s] for s in _REJECTED)
-        up = (not self._closed and not self._rx_error_pending
+        ok, some_lost, unknown = c[_OK], c[_OK_SOME_LOST], c[_UNKNOWN_ID]
+        total = sum(c.values())
+        pending = self._rx_error_pending
+        # every counter in the detail text only grows, so their sum changes iff one does
+        key = (total - ok + self._rx_overflow + self._rx_errors + self._error_frames
+               + self._unwrap.backsteps, self._last_tx_error, pending and self._last_rx_error,
+               self._closed)
+        if key != self._detail_key:  # rebuilt only when a non-OK counter changed
+            self._detail_key = key
+            self._detail = self._detail_text()
+        up = (not self._closed and not pending
               and self._tx_consecutive_errors < UP_TX_ERROR_LIMIT)
+        return LinkHealth(up=up, rx_ok=ok + some_lost,
+                          rx_rejected=total - ok - some_lost - unknown, tx_ok=self._tx_ok,
+                          tx_errors=self._tx_errors, detail=self._detail)
+
+    def _detail_text(self) -> str:
+        c = self._rx.counts
         parts = [f"{s.name.lower()}={c[s]}" for s in E2EStatus
                  if s is not E2EStatus.OK and c[s]]
         for label, n in (("rx_overflow", self._rx_overflow), ("rx_errors", self._rx_errors),
@@ -299,8 +355,7 @@ class CanLink:
             parts.append(f"last_rx_error={self._last_rx_error!r}")
         if self._closed:
             parts.append("closed")
-        return LinkHealth(up=up, rx_ok=rx_ok, rx_rejected=rejected, tx_ok=self._tx_ok,
-                          tx_errors=self._tx_errors, detail=" ".join(parts))
+        return " ".join(parts)
 
     def stats(self) -> dict[str, Any]:
         """All counters as a plain dict (for logs and JSON summaries)."""

@@ -13,9 +13,11 @@ unwrapped by VehicleTimeUnwrapper (the link keeps one).
 from __future__ import annotations
 
 import math
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping, Sequence
+from operator import itemgetter
 from typing import Any
 
+from bridge.e2e import CRC_POLY
 from bridge.wire import VEHICLE_TIME_PERIOD_S, Wire, wrap_vehicle_time_s
 from controller.types import (
     AckermannCommand,
@@ -120,11 +122,30 @@ def _finite(value: float, what: str, allowed: str) -> float:
 
 
 class Codec:
-    """controller.types <-> (arb_id, data) through a Wire (default: the packaged DBC)."""
+    """controller.types <-> (arb_id, data) through a Wire (default: the packaged DBC).
 
-    def __init__(self, wire: Wire | None = None) -> None:
-        """Use `wire` (or a Wire on the packaged DBC)."""
+    Hot path: encode() packs a typed value with a compiled packer (bridge.fastpack) straight
+    from its fields, and decode_values() builds a typed value from a compiled unpacker's tuple;
+    both fall back to the checked dict path for anything unusual, with the same results.
+    """
+
+    def __init__(self, wire: Wire | None = None, poly: int = CRC_POLY) -> None:
+        """Use `wire` (or a Wire on the packaged DBC); `poly` = CRC-8 polynomial of encode()."""
         self.wire = wire if wire is not None else Wire()
+        self.poly = poly
+        # fast encode per type: (arb_id, typed value -> values tuple | None, compiled packer)
+        self._encoders: dict[type, tuple[int, Callable[[Any], Any], Any]] = {}
+        self._value_getters: dict[str, Callable[[Sequence[Any]], Sequence[Any]]] = {}
+        for typ, name in MESSAGE_OF_TYPE.items():
+            if name in _ENC_ORDER and name in self.wire.messages:
+                pack = self.wire.packer(name, _ENC_ORDER[name], poly)
+                if pack is not None:
+                    self._encoders[typ] = (self.wire.message(name).arb_id, _VALUES_OF[name],
+                                           pack)
+        for name, fields in _DEC_FIELDS.items():
+            if name in self.wire.messages:
+                index = {s.name: i for i, s in enumerate(self.wire.message(name).signals)}
+                self._value_getters[name] = _getter(tuple(index[f] for f in fields))
 
     # ------------------------------------------------------------------ typed -> signals
     @staticmethod
@@ -148,10 +169,22 @@ class Codec:
 
     def encode(self, obj: object, counter: int) -> tuple[int, bytes]:
         """Encode a typed value with alive `counter` (0..15) -> (arb_id, 8 bytes)."""
+        enc = self._encoders.get(type(obj))
+        if enc is not None:
+            arb_id, values_of, pack = enc
+            values = values_of(obj)
+            if values is not None:
+                data = pack(counter, *values)
+                if data is not None:
+                    return arb_id, data
+        return self.encode_checked(obj, counter)
+
+    def encode_checked(self, obj: object, counter: int) -> tuple[int, bytes]:
+        """Codec.encode through the signal dict, the full checks and cantools (no fast path)."""
         name = self.message_name(obj)
         signals = _SIGNALS_OF[name](obj)
         try:
-            return self.wire.encode(name, signals, counter)
+            return self.wire.encode_checked(name, signals, counter, self.poly)
         except ValueError as exc:
             raise self._field_error(obj, name, exc) from None
 
@@ -175,12 +208,42 @@ class Codec:
         except KeyError:
             raise ValueError(f"message = {name!r}: expected one of {sorted(_DECODERS)}") \
                 from None
-        return fn(signals, t_s, t_vehicle_s)
+        return fn(tuple(signals[f] for f in _DEC_FIELDS[name]), t_s, t_vehicle_s)
+
+    def decode_values(self, name: str, values: Sequence[Any], t_s: float = 0.0,
+                      t_vehicle_s: float | None = None) -> Any:
+        """Typed value from `values`, every signal of `name` in DBC order (Wire.unpacker).
+
+        Same result as decode(name, dict(zip(signal names, values)), t_s, t_vehicle_s).
+        """
+        try:
+            get = self._value_getters[name]
+        except KeyError:
+            raise ValueError(f"message = {name!r}: expected one of {sorted(_DECODERS)}") \
+                from None
+        return _DECODERS[name](get(values), t_s, t_vehicle_s)
+
+    def decoder(self, name: str) -> tuple[Callable[[Sequence[Any]], Sequence[Any]],
+                                          Callable[[Sequence[Any], float, float | None], Any]]:
+        """(get, build) with build(get(values), t_s, t_vehicle_s) == decode_values(name, ...)."""
+        try:
+            return self._value_getters[name], _DECODERS[name]
+        except KeyError:
+            raise ValueError(f"message = {name!r}: expected one of {sorted(_DECODERS)}") \
+                from None
 
     def decode_frame(self, arb_id: int, data: bytes | bytearray, t_s: float = 0.0) -> Any:
         """Decode one frame without E2E check into its typed value (tests and tools)."""
         name, signals = self.wire.decode(arb_id, data)
         return self.decode(name, signals, t_s)
+
+
+def _getter(keys: tuple[Any, ...]) -> Callable[[Any], tuple[Any, ...]]:
+    """itemgetter that always returns a tuple (also for a single key)."""
+    if len(keys) == 1:
+        k = keys[0]
+        return lambda x: (x[k],)
+    return itemgetter(*keys)
 
 
 # ---------------------------------------------------------------------- per-message mappings
@@ -236,6 +299,48 @@ _SIGNALS_OF = {
     "IMU": _sig_imu, "DOCK_POSE": _sig_dock, "STEER_FB": _sig_steer, "VEH_STATUS": _sig_status,
 }
 
+# Fast encode: the same values as _SIGNALS_OF, as a tuple in _ENC_ORDER; None sends the value
+# down the checked path (which raises the precise error or handles the unusual case).
+_ENC_ORDER: dict[str, tuple[str, ...]] = {
+    "DD_CMD": ("Mode", "LeftSpeed", "RightSpeed"),
+    "ACK_CMD": ("Mode", "LongType", "Longitudinal", "SteerAngle"),
+    "CTRL_HB": ("Phase", "FaultCode", "ClearWatchdog"),
+    "IMU": ("YawRate", "AccelX", "AccelY"),
+    "DOCK_POSE": ("X", "Y", "Yaw", "Quality", "Valid", "Latency"),
+    "STEER_FB": ("SteerAngle",),
+    "VEH_STATUS": ("State", "DockContact", "Charging", "BatteryVoltage", "ErrorFlags"),
+}  # ODOM (vehicle time wrapping) always takes the checked path
+
+
+def _val_ack(c: AckermannCommand) -> tuple[Any, ...] | None:
+    if c.is_speed:
+        v = c.longitudinal
+        if v.__class__ is not float or not -SPEED_LIMIT_MPS <= v <= SPEED_LIMIT_MPS:
+            return None
+        return int(c.mode), 0, v, c.steer_rad
+    return int(c.mode), 1, c.longitudinal, c.steer_rad
+
+
+def _val_dock(d: DockPoseSample) -> tuple[Any, ...]:
+    p = d.pose_dock
+    return p.x_m, p.y_m, p.yaw_rad, d.quality, 1 if d.valid else 0, d.latency_s
+
+
+def _val_status(s: VehicleStatus) -> tuple[Any, ...]:
+    return (int(s.state), 1 if s.dock_contact else 0, 1 if s.charging else 0, s.battery_v,
+            s.error_flags)
+
+
+_VALUES_OF: dict[str, Callable[[Any], tuple[Any, ...] | None]] = {
+    "DD_CMD": lambda c: (int(c.mode), c.left_mps, c.right_mps),
+    "ACK_CMD": _val_ack,
+    "CTRL_HB": lambda h: (int(h.phase), h.fault_code, 1 if h.clear_watchdog else 0),
+    "IMU": lambda m: (m.yaw_rate_radps, m.accel_x_mps2, m.accel_y_mps2),
+    "DOCK_POSE": _val_dock,
+    "STEER_FB": lambda s: (s.steer_rad,),
+    "VEH_STATUS": _val_status,
+}
+
 
 def _enum(cls: type, value: float, where: str) -> Any:
     try:
@@ -245,45 +350,69 @@ def _enum(cls: type, value: float, where: str) -> Any:
                          f"{[(int(m), m.name) for m in cls]}") from None
 
 
-def _dec_dd(s: Mapping[str, float], t_s: float, tv: float | None) -> DiffDriveCommand:
-    return DiffDriveCommand(_enum(DriveMode, s["Mode"], "DD_CMD.Mode"),
-                            float(s["LeftSpeed"]), float(s["RightSpeed"]))
+# Decoders take the signal values in _DEC_FIELDS order, the receive time t_s [s] and the
+# unwrapped vehicle time tv [s] (ODOM only; None = use the wrapped field).
+_DEC_FIELDS: dict[str, tuple[str, ...]] = {
+    "DD_CMD": ("Mode", "LeftSpeed", "RightSpeed"),
+    "ACK_CMD": ("Mode", "Longitudinal", "SteerAngle", "LongType"),
+    "CTRL_HB": ("Phase", "FaultCode", "ClearWatchdog"),
+    "ODOM": ("VehicleTime", "LeftTicks", "RightTicks"),
+    "IMU": ("YawRate", "AccelX", "AccelY"),
+    "DOCK_POSE": ("Latency", "X", "Y", "Yaw", "Quality", "Valid"),
+    "STEER_FB": ("SteerAngle",),
+    "VEH_STATUS": ("State", "DockContact", "Charging", "BatteryVoltage", "ErrorFlags"),
+}
+
+_DRIVE_MODES = {int(m): m for m in DriveMode}
+_VEHICLE_STATES = {int(m): m for m in VehicleState}
 
 
-def _dec_ack(s: Mapping[str, float], t_s: float, tv: float | None) -> AckermannCommand:
-    return AckermannCommand(_enum(DriveMode, s["Mode"], "ACK_CMD.Mode"),
-                            float(s["Longitudinal"]), float(s["SteerAngle"]),
-                            is_speed=int(s["LongType"]) == 0)
+def _member(table: dict[int, Any], cls: type, value: Any, where: str) -> Any:
+    m = table.get(value)
+    return m if m is not None else _enum(cls, value, where)
 
 
-def _dec_hb(s: Mapping[str, float], t_s: float, tv: float | None) -> ControllerHeartbeat:
-    return ControllerHeartbeat(_enum(Phase, s["Phase"], "CTRL_HB.Phase"), int(s["FaultCode"]),
-                               bool(s["ClearWatchdog"]))
+def _dec_dd(f: Sequence[Any], t_s: float, tv: float | None) -> DiffDriveCommand:
+    mode, left, right = f
+    return DiffDriveCommand(_member(_DRIVE_MODES, DriveMode, mode, "DD_CMD.Mode"),
+                            float(left), float(right))
 
 
-def _dec_odom(s: Mapping[str, float], t_s: float, tv: float | None) -> WheelOdometry:
-    return WheelOdometry(t_s, float(s["VehicleTime"]) if tv is None else tv,
-                         int(s["LeftTicks"]), int(s["RightTicks"]))
+def _dec_ack(f: Sequence[Any], t_s: float, tv: float | None) -> AckermannCommand:
+    mode, lon, steer, long_type = f
+    return AckermannCommand(_member(_DRIVE_MODES, DriveMode, mode, "ACK_CMD.Mode"),
+                            float(lon), float(steer), is_speed=int(long_type) == 0)
 
 
-def _dec_imu(s: Mapping[str, float], t_s: float, tv: float | None) -> ImuSample:
-    return ImuSample(t_s, float(s["YawRate"]), float(s["AccelX"]), float(s["AccelY"]))
+def _dec_hb(f: Sequence[Any], t_s: float, tv: float | None) -> ControllerHeartbeat:
+    phase, fault, clear = f
+    return ControllerHeartbeat(_enum(Phase, phase, "CTRL_HB.Phase"), int(fault), bool(clear))
 
 
-def _dec_dock(s: Mapping[str, float], t_s: float, tv: float | None) -> DockPoseSample:
-    return DockPoseSample(t_s, float(s["Latency"]),
-                          Pose2D(float(s["X"]), float(s["Y"]), float(s["Yaw"])),
-                          int(s["Quality"]), bool(s["Valid"]))
+def _dec_odom(f: Sequence[Any], t_s: float, tv: float | None) -> WheelOdometry:
+    vt, left, right = f
+    return WheelOdometry(t_s, float(vt) if tv is None else tv, int(left), int(right))
 
 
-def _dec_steer(s: Mapping[str, float], t_s: float, tv: float | None) -> SteeringFeedback:
-    return SteeringFeedback(t_s, float(s["SteerAngle"]))
+def _dec_imu(f: Sequence[Any], t_s: float, tv: float | None) -> ImuSample:
+    yaw_rate, ax, ay = f
+    return ImuSample(t_s, float(yaw_rate), float(ax), float(ay))
 
 
-def _dec_status(s: Mapping[str, float], t_s: float, tv: float | None) -> VehicleStatus:
-    return VehicleStatus(t_s, _enum(VehicleState, s["State"], "VEH_STATUS.State"),
-                         bool(s["DockContact"]), bool(s["Charging"]),
-                         float(s["BatteryVoltage"]), int(s["ErrorFlags"]))
+def _dec_dock(f: Sequence[Any], t_s: float, tv: float | None) -> DockPoseSample:
+    latency, x, y, yaw, quality, valid = f
+    return DockPoseSample(t_s, float(latency), Pose2D(float(x), float(y), float(yaw)),
+                          int(quality), bool(valid))
+
+
+def _dec_steer(f: Sequence[Any], t_s: float, tv: float | None) -> SteeringFeedback:
+    return SteeringFeedback(t_s, float(f[0]))
+
+
+def _dec_status(f: Sequence[Any], t_s: float, tv: float | None) -> VehicleStatus:
+    state, contact, charging, battery, flags = f
+    st = _member(_VEHICLE_STATES, VehicleState, state, "VEH_STATUS.State")
+    return VehicleStatus(t_s, st, bool(contact), bool(charging), float(battery), int(flags))
 
 
 _DECODERS = {

@@ -1,4 +1,4 @@
-"""End-to-end protection of CAN frames, in the spirit of AUTOSAR E2E Profile 1.
+"""End-to-end protection of CAN frames, in the spirit of AUTOSAR E2E Profiles 1 and 2.
 
 Frame layout (every dockpilot frame, DLC 8)::
 
@@ -6,21 +6,23 @@ Frame layout (every dockpilot frame, DLC 8)::
     byte 1      bits 0..3: alive counter 0..15, bits 4..7: payload
     bytes 2..7  payload
 
-CRC: CRC-8 SAE J1850 -- polynomial 0x1D (x^8 + x^4 + x^3 + x^2 + 1), init 0xFF,
-xor-out 0xFF, no reflection (check value of b"123456789" is 0x4B). This is the
-plain J1850 parameterisation of the AUTOSAR CRC library's Crc_CalculateCRC8.
-(AUTOSAR E2E Profile 1 itself feeds that routine so that the effective start
-and xor values are 0x00; we keep the standard J1850 values, which in addition
-make an all-zero frame invalid.) The CRC covers the 2-byte data ID -- the
-11-bit CAN ID, low byte first then high byte (Profile 1 "DATAID_BOTH") --
-followed by bytes 1..7 of the frame, i.e. everything but the CRC byte itself.
+CRC (default): CRC-8H2F -- polynomial 0x2F (x^8 + x^5 + x^3 + x^2 + x + 1), init 0xFF,
+xor-out 0xFF, no reflection (check value of b"123456789" is 0xDF). This is the CRC of the
+AUTOSAR CRC library's Crc_CalculateCRC8H2F, the one AUTOSAR E2E Profile 2 uses. The CRC covers
+the 2-byte data ID -- the 11-bit CAN ID, low byte first then high byte (like Profile 1's
+"DATAID_BOTH"; Profile 2 would instead pick one data ID byte per counter value) -- followed by
+bytes 1..7 of the frame, i.e. everything but the CRC byte itself. Init 0xFF also makes an
+all-zero frame invalid.
 
-Detection power (measured exhaustively in tests/bridge/test_e2e.py): every
-1-bit and 2-bit error in the 64 frame bits is detected; 0x1D is a primitive
-polynomial, so the code has Hamming distance 3 and 198 of the 41,664 3-bit
-error patterns (0.48 %) pass the CRC. CRC-8H2F (poly 0x2F, AUTOSAR Profile 2)
-would detect all 1..3-bit errors at this length; pass `poly=0x2F` to both
-ends if that matters more than J1850 compatibility.
+Detection power (measured exhaustively in tests/bridge/test_e2e.py over the 64 frame bits):
+every 1-, 2- and 3-bit error is detected (0x2F has Hamming distance 4 at this length), so a
+frame with up to 3 flipped bits never reaches the application. A random frame passes any
+8-bit CRC with probability 1/256; that residual is inherent (tests/bridge/test_robustness.py).
+
+Alternative: CRC-8 SAE J1850 -- poly 0x1D, init 0xFF, xor-out 0xFF (check value 0x4B), the
+plain J1850 parameterisation of the AUTOSAR Crc_CalculateCRC8 -- is selectable with
+`poly=CRC_POLY_J1850` (0x1D) at both ends. It detects every 1- and 2-bit error, but 0x1D is
+primitive (Hamming distance 3 here): 198 of the 41,664 3-bit patterns (0.48 %) pass it.
 
 Alive counter: 4 bits, 0..15, +1 per frame and message, 15 wraps to 0 (unlike
 Profile 1 we use the value 15 too). The receiver compares each frame's counter
@@ -47,12 +49,16 @@ from __future__ import annotations
 from collections.abc import Iterable, Mapping
 from enum import IntEnum
 
-CRC_POLY = 0x1D
-"""CRC-8 SAE J1850 generator polynomial (without the x^8 term)."""
+CRC_POLY_H2F = 0x2F
+"""CRC-8H2F generator polynomial (AUTOSAR E2E Profile 2), without the x^8 term."""
+CRC_POLY_J1850 = 0x1D
+"""CRC-8 SAE J1850 generator polynomial, without the x^8 term (selectable alternative)."""
+CRC_POLY = CRC_POLY_H2F
+"""Default generator polynomial of every frame: CRC-8H2F."""
 CRC_INIT = 0xFF
-"""CRC start value (SAE J1850)."""
+"""CRC start value (both CRC-8H2F and SAE J1850)."""
 CRC_XOR_OUT = 0xFF
-"""Final xor value (SAE J1850)."""
+"""Final xor value (both CRC-8H2F and SAE J1850)."""
 COUNTER_MODULO = 16
 """Alive counter range: 0..15, wraps to 0."""
 MAX_DELTA_COUNTER = 3
@@ -89,21 +95,26 @@ def _make_table(poly: int) -> tuple[int, ...]:
     return tuple(table)
 
 
-_TABLES: dict[int, tuple[int, ...]] = {CRC_POLY: _make_table(CRC_POLY)}
+_TABLES: dict[int, tuple[int, ...]] = {
+    p: _make_table(p) for p in (CRC_POLY_H2F, CRC_POLY_J1850)}
 
 
-def _table(poly: int) -> tuple[int, ...]:
+def crc_table(poly: int = CRC_POLY) -> tuple[int, ...]:
+    """The 256-entry lookup table of CRC-8 polynomial `poly` (MSB first, no reflection)."""
     table = _TABLES.get(poly)
     if table is None:
-        if not 0 < poly < 256:
+        if not isinstance(poly, int) or not 0 < poly < 256:
             raise ValueError(f"poly = {poly!r}: expected an 8-bit polynomial 1..255")
         table = _TABLES[poly] = _make_table(poly)
     return table
 
 
+_table = crc_table
+
+
 def crc8(data: bytes | bytearray | Iterable[int], poly: int = CRC_POLY,
          init: int = CRC_INIT, xor_out: int = CRC_XOR_OUT) -> int:
-    """CRC-8 of `data` (default SAE J1850: poly 0x1D, init 0xFF, xor-out 0xFF); 0..255."""
+    """CRC-8 of `data` (default CRC-8H2F: poly 0x2F, init 0xFF, xor-out 0xFF); 0..255."""
     table = _table(poly)
     crc = init
     for b in data:
@@ -111,11 +122,16 @@ def crc8(data: bytes | bytearray | Iterable[int], poly: int = CRC_POLY,
     return crc ^ xor_out
 
 
+def crc_start(data_id: int, poly: int = CRC_POLY) -> int:
+    """CRC register after the 2 data ID bytes (low, high) of `data_id`; before xor-out."""
+    table = _table(poly)
+    return table[table[CRC_INIT ^ (data_id & 0xFF)] ^ ((data_id >> 8) & 0xFF)]
+
+
 def compute_crc(data_id: int, frame: bytes | bytearray, poly: int = CRC_POLY) -> int:
     """CRC byte of an 8-byte frame: CRC-8 over data ID (low, high byte) + frame[1:]."""
     table = _table(poly)
-    crc = table[CRC_INIT ^ (data_id & 0xFF)]
-    crc = table[crc ^ ((data_id >> 8) & 0xFF)]
+    crc = crc_start(data_id, poly)
     for b in frame[1:]:
         crc = table[crc ^ b]
     return crc ^ CRC_XOR_OUT
@@ -179,12 +195,15 @@ class E2EReceiver:
         self._lengths = dict(expected_lengths)
         self._max_delta = max_delta_counter
         self._poly = poly
+        self._crc_table = _table(poly)
         self._last: dict[int, int] = {}
         self.counts: dict[E2EStatus, int] = {s: 0 for s in E2EStatus}
         """Frames seen per status since construction."""
         self.counts_by_id: dict[int, dict[E2EStatus, int]] = {
             i: {s: 0 for s in E2EStatus} for i in self._lengths}
         """Frames seen per known data ID and status (UNKNOWN_ID frames only in `counts`)."""
+        self._cfg = {i: (n, crc_start(i, poly), self.counts_by_id[i])
+                     for i, n in self._lengths.items()}
 
     @property
     def known_ids(self) -> frozenset[int]:
@@ -200,31 +219,49 @@ class E2EReceiver:
 
     def check(self, data_id: int, frame: bytes | bytearray) -> E2EStatus:
         """Classify one frame, update the counter state and the counts; never raises."""
-        status = self._classify(data_id, frame)
+        cfg = self._cfg.get(data_id)
+        if cfg is None:
+            self.counts[_UNKNOWN_ID] += 1
+            return _UNKNOWN_ID
+        length, c0, per_id = cfg
+        if len(frame) != length:
+            status = _WRONG_LENGTH
+        else:
+            t = self._crc_table
+            if length == 8:  # unrolled: every dockpilot frame
+                c = t[t[t[t[t[t[t[c0 ^ frame[1]] ^ frame[2]] ^ frame[3]] ^ frame[4]]
+                              ^ frame[5]] ^ frame[6]] ^ frame[7]]
+            else:
+                c = c0
+                for b in frame[1:]:
+                    c = t[c ^ b]
+            if frame[0] != c ^ CRC_XOR_OUT:
+                status = _CRC_ERROR
+            else:
+                counter = frame[1] & 0x0F
+                last = self._last.get(data_id)
+                self._last[data_id] = counter  # WRONG_SEQUENCE resynchronises on it too
+                if last is None:
+                    status = _OK
+                else:
+                    delta = (counter - last) % COUNTER_MODULO
+                    if delta == 1:
+                        status = _OK
+                    elif delta == 0:
+                        status = _REPEATED
+                    elif delta <= self._max_delta:
+                        status = _OK_SOME_LOST
+                    else:
+                        status = _WRONG_SEQUENCE
         self.counts[status] += 1
-        per_id = self.counts_by_id.get(data_id)
-        if per_id is not None:
-            per_id[status] += 1
+        per_id[status] += 1
         return status
 
-    def _classify(self, data_id: int, frame: bytes | bytearray) -> E2EStatus:
-        length = self._lengths.get(data_id)
-        if length is None:
-            return E2EStatus.UNKNOWN_ID
-        if len(frame) != length:
-            return E2EStatus.WRONG_LENGTH
-        if frame[CRC_BYTE] != compute_crc(data_id, frame, self._poly):
-            return E2EStatus.CRC_ERROR
-        counter = frame[COUNTER_BYTE] & 0x0F
-        last = self._last.get(data_id)
-        self._last[data_id] = counter
-        if last is None:
-            return E2EStatus.OK
-        delta = (counter - last) % COUNTER_MODULO
-        if delta == 1:
-            return E2EStatus.OK
-        if delta == 0:
-            return E2EStatus.REPEATED
-        if delta <= self._max_delta:
-            return E2EStatus.OK_SOME_LOST
-        return E2EStatus.WRONG_SEQUENCE  # resynchronised on this counter (stored above)
+
+_OK = E2EStatus.OK
+_REPEATED = E2EStatus.REPEATED
+_WRONG_SEQUENCE = E2EStatus.WRONG_SEQUENCE
+_OK_SOME_LOST = E2EStatus.OK_SOME_LOST
+_CRC_ERROR = E2EStatus.CRC_ERROR
+_WRONG_LENGTH = E2EStatus.WRONG_LENGTH
+_UNKNOWN_ID = E2EStatus.UNKNOWN_ID

@@ -15,7 +15,8 @@ from typing import Any, Protocol, runtime_checkable
 
 from controller.types import LinkHealth, Measurements
 
-LINK_OPTIONS = ("mode", "log_path", "log_channel", "send_timeout_s", "rx_queue_size", "wire")
+LINK_OPTIONS = ("mode", "log_path", "log_channel", "send_timeout_s", "rx_queue_size", "wire",
+                "poly")
 """open_link keyword options consumed by the link; all others go to the python-can bus."""
 
 
@@ -45,7 +46,7 @@ def open_link(link: str, *, clock_now: Callable[[], float], **opts: Any) -> Vehi
     """Open the vehicle link named by `link`; clock_now() [s] timestamps receptions.
 
     Link options (LINK_OPTIONS: mode="notifier"|"poll", log_path, log_channel,
-    send_timeout_s, rx_queue_size, wire) go to CanLink; every other keyword goes to the
+    send_timeout_s, rx_queue_size, wire, poly) go to CanLink; every other keyword goes to the
     python-can bus (e.g. bitrate=500000), overriding the link string's query.
     """
     if not isinstance(link, str):

@@ -7,6 +7,13 @@ values, no E2E check, choices as ints). `WireReceiver.receive(arb_id, data)` com
 check (bridge.e2e) and decode -> RxResult(status, name, signals or None). Cycle times come from
 the DBC attribute GenMsgCycleTime. No controller import (firmware_sim uses this module).
 
+Hot path: at start-up every message is compiled into a packer and an unpacker (bridge.fastpack)
+from the loaded cantools database, so encode/decode cost one shift/mask per signal instead of a
+cantools call; values the compiled packer declines (unusual types, anything out of range) go
+through encode_checked, the range checks + cantools reference path, which accepts or raises
+exactly as before. The CRC is CRC-8H2F by default (bridge.e2e); pass poly=e2e.CRC_POLY_J1850
+to encode/receiver/sender at both ends for SAE J1850.
+
 Bit layout (classic CAN, 11-bit IDs, DLC 8, Intel byte order; bit n = bit n % 8 of byte n // 8;
 "s" = signed two's complement). Every frame: bits 0-7 CRC, bits 8-11 Counter (bridge.e2e).
 
@@ -54,12 +61,13 @@ from collections.abc import Mapping
 from dataclasses import dataclass
 from enum import IntFlag
 from pathlib import Path
-from typing import NamedTuple
+from typing import Any, NamedTuple
 
 import cantools
 
 from bridge import e2e
 from bridge.e2e import ACCEPTED, E2EReceiver, E2ESender, E2EStatus
+from bridge.fastpack import Packer, Unpacker, compile_packer, compile_unpacker
 
 DEFAULT_DBC_PATH = Path(__file__).resolve().parent / "dbc" / "dockpilot.dbc"
 """The packaged DBC, the single source of truth for every frame."""
@@ -169,6 +177,17 @@ class Wire:
         self.messages: dict[str, MessageSpec] = specs
         """Message specs by name, in DBC order."""
         self._by_id = {s.arb_id: s for s in specs.values()}
+        # compiled fast paths (bridge.fastpack), checked against cantools in the tests
+        self._packers: dict[tuple[str, tuple[str, ...], int], Packer | None] = {}
+        self._unpackers: dict[str, Unpacker] = {}
+        self._decode_by_id: dict[int, tuple[str, int, tuple[str, ...], Unpacker]] = {}
+        self._encode_by_name: dict[str, tuple[int, tuple[str, ...], Packer | None]] = {}
+        for name, spec in specs.items():
+            unpack = self.unpacker(name)
+            self._decode_by_id[spec.arb_id] = (name, spec.length,
+                                               tuple(x.name for x in spec.signals), unpack)
+            order = tuple(x.name for x in spec.user_signals)
+            self._encode_by_name[name] = (spec.arb_id, order, self.packer(name, order))
 
     @staticmethod
     def _spec(m: cantools.database.Message) -> MessageSpec:
@@ -215,8 +234,11 @@ class Wire:
         try:
             return self._by_id[arb_id]
         except KeyError:
-            known = ", ".join(f"{i:#x}" for i in sorted(self._by_id))
-            raise ValueError(f"arb_id = {arb_id:#x}: not in the DBC (known: {known})") from None
+            raise self._unknown_id(arb_id) from None
+
+    def _unknown_id(self, arb_id: int) -> ValueError:
+        known = ", ".join(f"{i:#x}" for i in sorted(self._by_id))
+        return ValueError(f"arb_id = {arb_id:#x}: not in the DBC (known: {known})")
 
     def cycle_time_s(self, name: str) -> float:
         """Nominal cycle time of message `name` [s] (GenMsgCycleTime)."""
@@ -274,6 +296,25 @@ class Wire:
     def encode(self, name: str, signals: Mapping[str, float], counter: int,
                poly: int = e2e.CRC_POLY) -> tuple[int, bytes]:
         """Encode message `name` with alive `counter` (0..15) -> (arb_id, 8 bytes incl. CRC)."""
+        entry = self._encode_by_name.get(name)
+        if entry is not None:
+            arb_id, order, pack = entry
+            if poly != e2e.CRC_POLY:
+                pack = self.packer(name, order, poly)
+            if pack is not None and len(signals) == len(order):
+                try:
+                    values = [signals[n] for n in order]
+                except KeyError:
+                    values = None
+                if values is not None:
+                    data = pack(counter, *values)
+                    if data is not None:
+                        return arb_id, data
+        return self.encode_checked(name, signals, counter, poly)
+
+    def encode_checked(self, name: str, signals: Mapping[str, float], counter: int,
+                       poly: int = e2e.CRC_POLY) -> tuple[int, bytes]:
+        """Wire.encode through the full checks and cantools (the reference; no fast path)."""
         spec = self.message(name)
         values = self._checked_values(spec, signals)
         values["CRC"] = 0
@@ -283,11 +324,55 @@ class Wire:
 
     def decode(self, arb_id: int, data: bytes | bytearray) -> tuple[str, dict[str, float]]:
         """Decode a frame, no E2E check -> (name, {signal: physical value, incl. CRC, Counter})."""
+        entry = self._decode_by_id.get(arb_id)
+        if entry is None:
+            raise self._unknown_id(arb_id)
+        name, length, names, unpack = entry
+        if len(data) != length:
+            raise ValueError(f"{name}: data length = {len(data)}: expected {length}")
+        return name, dict(zip(names, unpack(data), strict=True))
+
+    def decode_checked(self, arb_id: int, data: bytes | bytearray
+                       ) -> tuple[str, dict[str, float]]:
+        """Wire.decode through cantools (the reference; no fast path)."""
         spec = self.message_by_id(arb_id)
         if len(data) != spec.length:
             raise ValueError(f"{spec.name}: data length = {len(data)}: expected {spec.length}")
         values = self._cmsg[spec.name].decode(bytes(data), decode_choices=False, scaling=True)
         return spec.name, dict(values)  # type: ignore[arg-type]
+
+    # ------------------------------------------------------------------ compiled fast paths
+    def packer(self, name: str, order: tuple[str, ...] | None = None,
+               poly: int = e2e.CRC_POLY) -> Packer | None:
+        """Compiled encoder of `name` (bridge.fastpack): f(counter, *values in `order`).
+
+        Returns 8 bytes, or None when a value needs encode_checked (which accepts it or
+        raises the ValueError). None instead of a function if the message is not compiled.
+        """
+        order = tuple(order) if order is not None else tuple(
+            s.name for s in self.message(name).user_signals)
+        key = (name, order, poly)
+        if key not in self._packers:
+            self.message(name)
+            self._packers[key] = compile_packer(self._cmsg[name], order, poly)
+        return self._packers[key]
+
+    def unpacker(self, name: str) -> Unpacker:
+        """Decoder of `name`: f(data) -> physical values of every signal, in DBC order."""
+        unpack = self._unpackers.get(name)
+        if unpack is None:
+            self.message(name)
+            unpack = compile_unpacker(self._cmsg[name])
+            if unpack is None:  # not compilable: cantools, same result
+                cmsg = self._cmsg[name]
+                names = [s.name for s in cmsg.signals]
+
+                def unpack(data: bytes | bytearray) -> tuple[Any, ...]:
+                    d = cmsg.decode(bytes(data), decode_choices=False, scaling=True)
+                    return tuple(d[n] for n in names)  # type: ignore[index]
+
+            self._unpackers[name] = unpack
+        return unpack
 
     # ------------------------------------------------------------------ E2E endpoints
     def receiver(self, sender: str | None = None,

@@ -13,8 +13,10 @@ from pathlib import Path
 import can
 import pytest
 
+from bridge import e2e
 from bridge.can_link import UP_TX_ERROR_LIMIT, CanLink
 from bridge.codec import Codec
+from bridge.e2e import E2EStatus
 from bridge.links import VehicleLink, open_link
 from bridge.wire import DEFAULT_DBC_PATH, Wire, wrap_vehicle_time_s
 from controller.types import (
@@ -357,3 +359,45 @@ def test_blf_log_round_trips_through_python_can(channel: str, tmp_path: Path) ->
     assert [m.is_rx for m in msgs] == [True, True, True, False, False]
     name, sig = Wire().decode(msgs[3].arbitration_id, msgs[3].data)
     assert name == "DD_CMD" and sig["LeftSpeed"] == pytest.approx(0.25)
+
+
+def test_j1850_link_talks_to_a_j1850_vehicle_and_rejects_default_crc_frames(
+        channel: str, clock: FakeClock, vehicle: Vehicle) -> None:
+    j1850 = e2e.CRC_POLY_J1850
+    vcodec = Codec(poly=j1850)
+    with open_link(f"can:virtual:{channel}", clock_now=clock.now, mode="poll",
+                   poly=j1850) as link:
+        vehicle.raw(*vcodec.encode(ImuSample(0, 0.1, 0, 0), 0))  # J1850: OK
+        vehicle.raw(*CODEC.encode(ImuSample(0, 0.2, 0, 0), 1))  # CRC-8H2F: CRC_ERROR here
+        m = link.read()
+        assert [round(s.yaw_rate_radps, 3) for s in m.imu] == [0.1]
+        assert link.e2e_counts["crc_error"] == 1
+        assert link.write(DiffDriveCommand(DriveMode.DRIVE, 0.5, 0.5))
+        (sent,) = vehicle.recv_all()
+        rx_j, rx_h = Wire().receiver("CTRL", poly=j1850), Wire().receiver("CTRL")
+        assert rx_j.receive(sent.arbitration_id, sent.data).status is E2EStatus.OK
+        assert rx_h.receive(sent.arbitration_id, sent.data).status is E2EStatus.CRC_ERROR
+    bus = can.Bus(interface="virtual", channel=channel)
+    try:
+        with pytest.raises(ValueError, match="poly = 256"):
+            CanLink(bus, clock_now=clock.now, mode="poll", poly=256)
+    finally:
+        bus.shutdown()
+
+
+def test_health_detail_follows_every_counter_change(
+        channel: str, clock: FakeClock, vehicle: Vehicle) -> None:
+    """The cached detail text is rebuilt whenever a counter in it changes."""
+    with open_link(f"can:virtual:{channel}", clock_now=clock.now, mode="poll") as link:
+        arb, good = CODEC.encode(ImuSample(0, 0.1, 0, 0), 0)
+        vehicle.raw(arb, good)
+        assert link.read().health.detail == ""
+        vehicle.raw(arb, good)  # REPEATED
+        assert link.read().health.detail == "repeated=1"
+        vehicle.raw(arb, good)
+        assert link.read().health.detail == "repeated=2"
+        vehicle.raw(0x123, bytes(8))
+        h = link.read().health
+        assert h.detail == "repeated=2 unknown_id=1" and h.rx_rejected == 2 and h.rx_ok == 1
+        link.close()
+        assert link.health.detail.endswith("closed") and not link.health.up

@@ -1,4 +1,4 @@
-"""E2E protection: CRC-8 SAE J1850, alive counter, receiver classification and error detection."""
+"""E2E protection: CRC-8H2F (default) and SAE J1850, alive counter, receiver, error detection."""
 
 from __future__ import annotations
 
@@ -21,15 +21,39 @@ def frame(counter: int, payload: bytes = b"\x00\x11\x22\x33\x44\x55\x66", data_i
     return protect(data_id, b"\x00" + payload, counter, poly)
 
 
-def test_crc8_sae_j1850_check_value() -> None:
-    # CRC-8/SAE-J1850 catalogue check value (poly 0x1D, init 0xFF, xorout 0xFF)
-    assert crc8(b"123456789") == 0x4B
+def test_default_crc_is_crc8h2f_with_its_check_value() -> None:
+    # AUTOSAR CRC-8H2F (CRC-8/AUTOSAR in the catalogue): poly 0x2F, init 0xFF, xorout 0xFF
+    assert e2e.CRC_POLY == e2e.CRC_POLY_H2F == 0x2F
+    assert crc8(b"123456789") == 0xDF
     assert crc8(b"") == 0x00  # init ^ xorout
+
+
+def test_crc8_sae_j1850_alternative_check_value() -> None:
+    # CRC-8/SAE-J1850 catalogue check value (poly 0x1D, init 0xFF, xorout 0xFF)
+    assert crc8(b"123456789", poly=e2e.CRC_POLY_J1850) == 0x4B
+    assert crc8(b"", poly=e2e.CRC_POLY_J1850) == 0x00
+
+
+@pytest.mark.parametrize("poly", [e2e.CRC_POLY_H2F, e2e.CRC_POLY_J1850])
+def test_receiver_unrolled_crc_equals_the_reference_for_every_length(poly: int) -> None:
+    rnd = random.Random(poly)
+    for length in range(2, 9):
+        r = E2EReceiver({ID: length}, poly=poly)
+        for c in range(16):
+            body = bytearray(rnd.randbytes(length))
+            body[1] = (body[1] & 0xF0) | c
+            body[0] = crc8(bytes([ID & 0xFF, ID >> 8]) + bytes(body[1:]), poly=poly)
+            assert r.check(ID, bytes(body)) is E2EStatus.OK
+            body[0] ^= 1
+            assert r.check(ID, bytes(body)) is E2EStatus.CRC_ERROR
 
 
 def test_crc_covers_data_id_low_byte_first_and_payload_without_crc_byte() -> None:
     f = bytearray(frame(5))
     assert f[0] == crc8(bytes([ID & 0xFF, ID >> 8]) + bytes(f[1:]))
+    fj = frame(5, poly=e2e.CRC_POLY_J1850)
+    assert fj[0] == crc8(bytes([ID & 0xFF, ID >> 8]) + fj[1:], poly=e2e.CRC_POLY_J1850)
+    assert fj[0] != f[0]
     assert f[0] != compute_crc(0x210, f)  # same payload under another ID fails
     f[0] ^= 0xFF  # the CRC byte itself is not an input
     assert compute_crc(ID, f) == compute_crc(ID, frame(5))
@@ -121,16 +145,20 @@ def _undetected(poly: int, weight: int) -> int:
     return n
 
 
-def test_every_single_and_double_bit_error_is_detected_exhaustively() -> None:
+def test_default_crc_detects_every_1_2_and_3_bit_error_exhaustively() -> None:
+    """CRC-8H2F (0x2F): Hamming distance 4 over the 64 frame bits; all 64 + 2016 + 41,664
+    patterns of weight 1..3 are CRC_ERROR. Documented in bridge/e2e.py."""
     assert _undetected(e2e.CRC_POLY, 1) == 0  # all 64
     assert _undetected(e2e.CRC_POLY, 2) == 0  # all 2016
+    assert _undetected(e2e.CRC_POLY, 3) == 0  # all 41,664
 
 
-def test_triple_bit_errors_residual_of_j1850_and_h2f() -> None:
-    """J1850 (primitive poly, Hamming distance 3) misses 198 of 41,664 3-bit patterns (0.48 %);
-    CRC-8H2F (0x2F) misses none at this frame length. Documented in bridge/e2e.py."""
-    assert _undetected(e2e.CRC_POLY, 3) == 198
-    assert _undetected(0x2F, 3) == 0
+def test_j1850_alternative_detects_1_and_2_bit_errors_and_misses_198_triples() -> None:
+    """J1850 (primitive poly, Hamming distance 3) detects all 1- and 2-bit errors and misses
+    198 of the 41,664 3-bit patterns (0.48 %): why it is not the default."""
+    assert _undetected(e2e.CRC_POLY_J1850, 1) == 0
+    assert _undetected(e2e.CRC_POLY_J1850, 2) == 0
+    assert _undetected(e2e.CRC_POLY_J1850, 3) == 198
 
 
 def test_accepted_set_is_ok_and_ok_some_lost() -> None:

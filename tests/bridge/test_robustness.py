@@ -2,9 +2,11 @@
 
 100,000 random frames (random 11-bit IDs, lengths 0-8, random payloads) and 100,000 valid
 frames with 1-3 random bit flips: no exception escapes, every frame is classified and counted,
-100 % of 1-bit (and 2-bit) flips are detected and none of them produces a measurement. 3-bit
-flips: CRC-8 SAE J1850 has Hamming distance 3, so 198 of the 41,664 possible 3-bit patterns
-(0.475 %) pass the CRC (see test_e2e.py); the test measures that residual and prints it.
+and with the default CRC-8H2F (Hamming distance 4 at 64 bits) 100 % of the 1-, 2- and 3-bit
+flips are detected as CRC_ERROR and none produces a measurement. The J1850 alternative
+(poly 0x1D, Hamming distance 3) would let 198 of the 41,664 3-bit patterns (0.475 %) through:
+the same test run with it measures that residual (~27 frames, some of which became
+measurements) and is kept to document why it is not the default.
 """
 
 from __future__ import annotations
@@ -14,6 +16,7 @@ import random
 
 import can
 
+from bridge import e2e
 from bridge.can_link import CanLink
 from bridge.wire import Wire
 
@@ -71,11 +74,13 @@ def test_random_frames_never_raise_are_all_counted_and_produce_no_measurement() 
     link.close()
 
 
-def test_bit_flipped_valid_frames_are_detected_counted_and_rejected() -> None:
+def _bit_flip_run(poly: int) -> tuple[dict[int, collections.Counter], dict[str, int]]:
+    """N valid vehicle frames with 1-3 random bit flips through a poll-mode CanLink using
+    CRC polynomial `poly` at both ends -> per flip count {status/"frames"/"measurements": n}."""
     rng = random.Random(7)
-    sender = WIRE.sender()
+    sender = WIRE.sender(poly=poly)
     bus = ReplayBus()
-    link = CanLink(bus, clock_now=lambda: 0.0, mode="poll")
+    link = CanLink(bus, clock_now=lambda: 0.0, mode="poll", poly=poly)
     per_k = {k: collections.Counter() for k in (1, 2, 3)}
     for i in range(N):
         spec = VEH_MESSAGES[i % len(VEH_MESSAGES)]
@@ -93,22 +98,36 @@ def test_bit_flipped_valid_frames_are_detected_counted_and_rejected() -> None:
         per_k[k][status] += 1
         per_k[k]["measurements"] += got
     counts = link.e2e_counts
-    print(f"\nbit-flipped frames: {N}, classes: {counts}")
+    print(f"\nbit-flipped frames (poly {poly:#04x}): {N}, classes: {counts}")
     for k, c in per_k.items():
         detected = c["frames"] - c["ok"] - c["ok_some_lost"]
         print(f"  {k}-bit: {c['frames']} frames, detected {detected} "
               f"({100.0 * detected / c['frames']:.3f} %), crc_error {c['crc_error']}, "
               f"measurements {c['measurements']}")
+    link.close()
+    return per_k, counts
+
+
+def test_bit_flipped_valid_frames_are_all_detected_and_none_becomes_a_measurement() -> None:
+    per_k, counts = _bit_flip_run(e2e.CRC_POLY)  # the default: CRC-8H2F
     assert sum(counts.values()) == N  # every corrupted frame classified and counted
-    for k in (1, 2):
+    for k in (1, 2, 3):
+        assert per_k[k]["frames"] > 30_000
         assert per_k[k]["crc_error"] == per_k[k]["frames"]  # 100 % detected
+        assert per_k[k]["measurements"] == 0
+
+
+def test_j1850_alternative_lets_its_3_bit_residual_through() -> None:
+    per_k, counts = _bit_flip_run(e2e.CRC_POLY_J1850)
+    assert sum(counts.values()) == N
+    for k in (1, 2):
+        assert per_k[k]["crc_error"] == per_k[k]["frames"]
         assert per_k[k]["measurements"] == 0
     c3 = per_k[3]
     undetected = c3["frames"] - c3["crc_error"]
     expected = c3["frames"] * 198 / 41664  # J1850 residual for 3-bit patterns
     assert abs(undetected - expected) < 5 * expected ** 0.5 + 5
-    assert c3["measurements"] <= undetected
-    link.close()
+    assert 0 < c3["measurements"] <= undetected
 
 
 def test_random_payloads_on_our_ids_residual_acceptance_is_the_crc_8_bound() -> None:

@@ -1,0 +1,206 @@
+"""Compiled packers/unpackers (bridge.fastpack) against cantools, the source of truth.
+
+Properties (hypothesis): for every DBC message, the compiled unpacker returns exactly what
+cantools decodes (same values, same int/float types) for arbitrary 8 bytes; the compiled
+encoder produces exactly the bytes of the checked cantools path for arbitrary in-range values
+and counters, for both CRC polynomials; the typed Codec fast path equals its checked path.
+Anything the fast path declines (wrong type, out of range, non-finite, non-integral, bad
+counter) goes to the checked path, so errors and unusual-but-valid inputs behave as before.
+"""
+
+from __future__ import annotations
+
+import copy
+import math
+import re
+from pathlib import Path
+
+import cantools
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from bridge import e2e
+from bridge.bus import FastCopyMessage, open_bus
+from bridge.codec import Codec
+from bridge.fastpack import compile_packer, compile_unpacker
+from bridge.wire import DEFAULT_DBC_PATH, MessageSpec, SignalSpec, Wire
+from tests.bridge.test_codec import VALUES
+
+WIRE = Wire()
+CODEC = Codec(WIRE)
+PLAIN = cantools.database.load_file(str(DEFAULT_DBC_PATH))
+NAMES = sorted(WIRE.messages)
+
+
+def _value(sig: SignalSpec) -> st.SearchStrategy[float | int]:
+    """Any value the DBC allows for `sig` (edges included)."""
+    if sig.is_integer:
+        return st.integers(int(sig.minimum), int(sig.maximum))
+    return st.floats(sig.minimum, sig.maximum, allow_nan=False)
+
+
+def _signals(spec: MessageSpec) -> st.SearchStrategy[dict[str, float | int]]:
+    return st.fixed_dictionaries({s.name: _value(s) for s in spec.user_signals})
+
+
+@pytest.mark.parametrize("name", NAMES)
+def test_every_packaged_message_is_compiled(name: str) -> None:
+    assert compile_unpacker(PLAIN.get_message_by_name(name)) is not None
+    assert compile_packer(PLAIN.get_message_by_name(name)) is not None
+
+
+@settings(max_examples=400, deadline=None)
+@given(st.sampled_from(NAMES), st.binary(min_size=8, max_size=8))
+def test_unpacker_equals_cantools_decode_for_any_bytes(name: str, data: bytes) -> None:
+    ref = PLAIN.get_message_by_name(name).decode(data, decode_choices=False, scaling=True)
+    got = WIRE.unpacker(name)(data)
+    assert got == tuple(ref.values())
+    assert [type(v) for v in got] == [type(v) for v in ref.values()]
+    arb_id = WIRE.message(name).arb_id
+    assert WIRE.decode(arb_id, data) == WIRE.decode_checked(arb_id, data)
+    assert WIRE.decode(arb_id, bytearray(data)) == WIRE.decode_checked(arb_id, data)
+
+
+@settings(max_examples=300, deadline=None)
+@given(st.data(), st.sampled_from(NAMES), st.integers(0, 15),
+       st.sampled_from([e2e.CRC_POLY_H2F, e2e.CRC_POLY_J1850]))
+def test_packer_equals_the_checked_cantools_path_for_any_valid_values(
+        data: st.DataObject, name: str, counter: int, poly: int) -> None:
+    spec = WIRE.message(name)
+    signals = data.draw(_signals(spec))
+    ref = WIRE.encode_checked(name, signals, counter, poly)
+    order = [s.name for s in spec.user_signals]
+    pack = WIRE.packer(name, tuple(order), poly)
+    assert pack is not None
+    fast = pack(counter, *[signals[n] for n in order])
+    assert fast is not None  # every valid plain int/float takes the fast path
+    assert (spec.arb_id, fast) == ref == WIRE.encode(name, signals, counter, poly)
+    rev = WIRE.packer(name, tuple(reversed(order)), poly)  # any argument order
+    assert rev is not None and rev(counter, *[signals[n] for n in reversed(order)]) == fast
+
+
+@settings(max_examples=200, deadline=None)
+@given(VALUES, st.integers(0, 15))
+def test_codec_fast_encode_equals_checked_encode(value: object, counter: int) -> None:
+    assert Codec().encode(value, counter) == CODEC.encode_checked(value, counter)
+    assert CODEC.encode(value, counter) == CODEC.encode_checked(value, counter)
+
+
+@settings(max_examples=200, deadline=None)
+@given(st.sampled_from(NAMES), st.binary(min_size=8, max_size=8),
+       st.floats(0, 1e6, allow_nan=False))
+def test_codec_decode_values_equals_decode_of_the_signal_dict(name: str, data: bytes,
+                                                              t_s: float) -> None:
+    arb_id = WIRE.message(name).arb_id
+    _, signals = WIRE.decode_checked(arb_id, data)
+    try:
+        ref = CODEC.decode(name, signals, t_s)
+    except ValueError as exc:  # e.g. CTRL_HB Phase 9..15 is not a mission phase
+        with pytest.raises(ValueError, match=re.escape(str(exc))):
+            CODEC.decode_values(name, WIRE.unpacker(name)(data), t_s)
+        return
+    assert CODEC.decode_values(name, WIRE.unpacker(name)(data), t_s) == ref
+
+
+@pytest.mark.parametrize("value", [
+    math.nan, math.inf, -math.inf, 10.0005, -10.01, 11, "1.0", None, b"\x01", [1.0],
+])
+def test_invalid_values_decline_the_fast_path_and_raise_the_checked_error(value: object) -> None:
+    pack = WIRE.packer("DD_CMD")
+    assert pack is not None and pack(0, 1, value, 0.0) is None
+    signals = {"Mode": 1, "LeftSpeed": value, "RightSpeed": 0.0}
+    with pytest.raises(ValueError) as checked:
+        WIRE.encode_checked("DD_CMD", signals, 0)
+    with pytest.raises(ValueError, match=re.escape(str(checked.value))):
+        WIRE.encode("DD_CMD", signals, 0)
+    assert "DD_CMD.LeftSpeed" in str(checked.value)
+
+
+@pytest.mark.parametrize("value", [2.5, 3, -1, math.nan, "2"])
+def test_integer_signal_refusals_match_the_checked_path(value: object) -> None:
+    signals = {"Mode": value, "LeftSpeed": 0.0, "RightSpeed": 0.0}
+    with pytest.raises(ValueError) as checked:
+        WIRE.encode_checked("DD_CMD", signals, 0)
+    with pytest.raises(ValueError, match=re.escape(str(checked.value))):
+        WIRE.encode("DD_CMD", signals, 0)
+
+
+@pytest.mark.parametrize("counter", [-1, 16, 1.0, None])
+def test_bad_counter_declines_and_raises_the_e2e_error(counter: object) -> None:
+    pack = WIRE.packer("DD_CMD")
+    assert pack is not None and pack(counter, 1, 0.0, 0.0) is None
+    with pytest.raises(ValueError, match="counter"):
+        WIRE.encode("DD_CMD", {"Mode": 1, "LeftSpeed": 0.0, "RightSpeed": 0.0},
+                    counter)  # type: ignore[arg-type]
+
+
+def test_unusual_but_valid_values_take_the_checked_path_with_the_same_bytes() -> None:
+    """numpy scalars, bools and integral floats on integer signals are still accepted."""
+    ref = WIRE.encode_checked("DD_CMD", {"Mode": 1, "LeftSpeed": 0.5, "RightSpeed": -0.25}, 7)
+    for signals in ({"Mode": np.int64(1), "LeftSpeed": np.float64(0.5), "RightSpeed": -0.25},
+                    {"Mode": True, "LeftSpeed": 0.5, "RightSpeed": np.float32(-0.25)},
+                    {"Mode": 1.0, "LeftSpeed": 0.5, "RightSpeed": -0.25}):
+        assert WIRE.encode("DD_CMD", signals, 7) == ref
+    assert WIRE.encode("DD_CMD", {"Mode": 1, "LeftSpeed": 0.5, "RightSpeed": -0.25}, True) \
+        == WIRE.encode_checked("DD_CMD", {"Mode": 1, "LeftSpeed": 0.5, "RightSpeed": -0.25}, 1)
+
+
+def test_missing_and_extra_signals_raise_as_before() -> None:
+    with pytest.raises(ValueError, match="missing signal 'RightSpeed'"):
+        WIRE.encode("DD_CMD", {"Mode": 1, "LeftSpeed": 0.0}, 0)
+    with pytest.raises(ValueError, match="unknown signal"):
+        WIRE.encode("DD_CMD", {"Mode": 1, "LeftSpeed": 0.0, "RightSpeed": 0.0, "CRC": 3}, 0)
+    with pytest.raises(ValueError, match="missing signal 'Mode'"):
+        WIRE.encode("DD_CMD", {"Modus": 1, "LeftSpeed": 0.0, "RightSpeed": 0.0}, 0)
+
+
+def test_packer_order_must_name_every_user_signal_once() -> None:
+    with pytest.raises(ValueError, match="order"):
+        WIRE.packer("DD_CMD", ("Mode", "LeftSpeed"))
+    with pytest.raises(ValueError, match="order"):
+        WIRE.packer("DD_CMD", ("Mode", "LeftSpeed", "LeftSpeed"))
+
+
+def test_a_big_endian_message_is_not_compiled_and_falls_back_to_cantools(tmp_path: Path) -> None:
+    text = DEFAULT_DBC_PATH.read_text()
+    text = text.replace(" SG_ RightTicks : 48|16@1+", " SG_ RightTicks : 55|16@0+")
+    dbc = tmp_path / "motorola.dbc"
+    dbc.write_text(text)
+    wire = Wire(dbc)
+    assert compile_unpacker(wire.db.get_message_by_name("ODOM")) is None
+    assert wire.packer("ODOM") is None
+    signals = {"VehicleTime": 1.5, "LeftTicks": 10, "RightTicks": 0x1234}
+    arb_id, data = wire.encode("ODOM", signals, 3)
+    assert data[6:8] == b"\x12\x34"  # big-endian bytes
+    assert (arb_id, data) == wire.encode_checked("ODOM", signals, 3)
+    assert wire.decode(arb_id, data) == wire.decode_checked(arb_id, data)
+    assert wire.unpacker("ODOM")(data) == tuple(wire.decode_checked(arb_id, data)[1].values())
+    rx = wire.receiver("VEH")
+    assert rx.receive(arb_id, data).signals["RightTicks"] == 0x1234
+
+
+def test_fast_copy_message_deepcopy_is_an_independent_equal_copy() -> None:
+    m = FastCopyMessage(timestamp=1.5, arbitration_id=0x100, data=b"\x01\x02", channel="c0",
+                        is_extended_id=False)
+    c = copy.deepcopy(m)
+    assert isinstance(c, FastCopyMessage) and c.equals(m, timestamp_delta=None)
+    assert c.data == m.data and c.data is not m.data
+    c.data[0] = 9
+    assert m.data[0] == 1
+    ch = {"name": "x"}
+    m2 = FastCopyMessage(arbitration_id=1, data=b"", channel=ch)  # type: ignore[arg-type]
+    assert copy.deepcopy(m2).channel == ch and copy.deepcopy(m2).channel is not ch
+
+
+def test_fast_copy_message_travels_the_virtual_bus_like_a_message() -> None:
+    a, b = open_bus("can:virtual:fastcopy-test"), open_bus("can:virtual:fastcopy-test")
+    try:
+        a.send(FastCopyMessage(arbitration_id=0x110, data=bytes(range(8)), is_extended_id=False))
+        got = b.recv(timeout=1.0)
+        assert got is not None and got.arbitration_id == 0x110 and bytes(got.data) == bytes(
+            range(8)) and got.is_rx and got.dlc == 8
+    finally:
+        a.shutdown()
+        b.shutdown()
