@@ -77,6 +77,7 @@ _V_SIGN_EPS_MPS = 1e-6
 _ZERO = Twist(0.0, 0.0)
 _TickResult = tuple[Twist, PoseRegulatorStatus | None, PursuitStatus | None]
 _TWO_PI = 2.0 * math.pi
+_HALF_PI = 0.5 * math.pi
 
 
 # --------------------------------------------------------------------------- Dubins paths
@@ -180,6 +181,12 @@ def dubins_path_points(
     return poses
 
 
+LEAD_IN_FACTORS = (1.0, 0.5, 0.25, 0.0, 1.5, 2.0, 3.0)
+"""Lead-in lengths tried by ackermann_approach_path, as multiples of lead_in_m."""
+SHORT_LEAD_IN_PENALTY = 4.0
+"""Path metres charged per metre of lead-in below lead_in_m when choosing among them."""
+
+
 def ackermann_approach_path(
     start: Pose2D,
     staging: Pose2D,
@@ -189,17 +196,31 @@ def ackermann_approach_path(
 ) -> Path:
     """Forward path for a car from start to the staging pose [dock frame, m].
 
-    A Dubins curve (radius turn_radius_m [m]) to the lead-in pose lead_in_m [m] before staging
-    on the staging axis, then the straight lead-in, so the car arrives aligned with the dock.
+    A Dubins curve (radius turn_radius_m [m]) to a lead-in pose on the staging axis, then the
+    straight lead-in, so the car arrives aligned with the dock. The lead-in length is chosen
+    among lead_in_m x LEAD_IN_FACTORS to minimise the path length plus SHORT_LEAD_IN_PENALTY
+    per metre below lead_in_m: a start near the axis gets an S-curve onto a shorter lead-in
+    instead of a full loop back to the nominal one.
     """
     if not (math.isfinite(lead_in_m) and lead_in_m >= 0.0):
         raise ValueError(f"lead_in_m={lead_in_m!r}: expected a finite number >= 0")
     c, s = math.cos(staging.yaw_rad), math.sin(staging.yaw_rad)
-    lead = Pose2D(staging.x_m - lead_in_m * c, staging.y_m - lead_in_m * s, staging.yaw_rad)
+    best: tuple[float, float, Pose2D] | None = None
+    for f in LEAD_IN_FACTORS:
+        length = f * lead_in_m
+        lead = Pose2D(staging.x_m - length * c, staging.y_m - length * s, staging.yaw_rad)
+        words = dubins_words(start, lead, turn_radius_m)
+        if not words:
+            continue
+        cost = words[0][1] + length + SHORT_LEAD_IN_PENALTY * max(0.0, lead_in_m - length)
+        if best is None or cost < best[0] - 1e-9:
+            best = (cost, length, lead)
+    assert best is not None  # LSL or RSR is always feasible
+    _, length, lead = best
     poses = dubins_path_points(start, lead, turn_radius_m, step_m)
     xs = [p.x_m for p in poses]
     ys = [p.y_m for p in poses]
-    n = max(1, math.ceil(lead_in_m / step_m)) if lead_in_m > 0.0 else 0
+    n = max(1, math.ceil(length / step_m)) if length > 0.0 else 0
     for i in range(1, n + 1):
         f = i / n
         xs.append(lead.x_m + f * (staging.x_m - lead.x_m))
@@ -228,8 +249,11 @@ def dock_axis_twist(
         v = clamp(k_rho * (distance to go), v_min, v_max),   omega = -v (k_y y + k_yaw sin(yaw))
 
     with approach's k_rho, speed floor and limits (common-factor saturation); zero once the
-    distance to go is within approach.position_tolerance_m. Defaults 100 / 20 are a double root
-    at 10 /m (errors shrink e-fold every 10 cm, whatever the speed).
+    distance to go is within approach.position_tolerance_m. The defaults 25 / 25 put
+    the roots at 1.0 and 24 /m: the heading lines up within a few cm while the lateral error
+    (already ~1 mm from the polar law) is only trimmed, so the heading left at the dock is about
+    1 /m x the lateral offset (1 mm -> 0.06 deg). In SIL sweeps this halved the heading p95
+    against a 10 /m double root (100 / 20).
     """
     to_go = -local.x_m
     if to_go <= approach.position_tolerance_m:
@@ -301,7 +325,12 @@ class MissionParams:
     pursuit parameters (car); navigate_speed_mps, approach_speed_mps, backout_speed_mps: car
     speed references [m/s]; turn_radius_m: Dubins radius (None: 1.25 L / tan(steer limit));
     lead_in_m: straight run before staging [m]; path_step_m: path vertex spacing [m];
-    car_staging_tolerance_m / car_dock_tolerance_m: pursuit end tolerances [m].
+    car_staging_tolerance_m / car_dock_tolerance_m: pursuit end tolerances [m];
+    car_staging_lateral_tolerance_m [m], car_staging_heading_tolerance_rad [rad]: the car is at
+    staging only if also this well aligned (else re-planned); car_replan_cross_track_m [m]:
+    re-plan when this far off the path or heading away from it (at most every
+    car_replan_interval_s [s]) or at once when the estimate jumps by more than driving explains
+    plus car_replan_jump_m [m]; car_max_replans plans per phase, then a failed attempt.
     docked_position_tolerance_m, docked_heading_tolerance_rad, docked_ticks: the pose docked
     check (both must hold for N consecutive ticks). entry_x_m: dock-entry line (x in the dock
     goal frame) past which |y| <= entry_max_lateral_m and |yaw| <= entry_max_heading_rad must
@@ -328,6 +357,15 @@ class MissionParams:
     lead_in_m: float = 1.0
     path_step_m: float = 0.05
     car_staging_tolerance_m: float = 0.03
+    car_staging_lateral_tolerance_m: float = 0.05
+    car_staging_heading_tolerance_rad: float = math.radians(8.0)
+    car_replan_cross_track_m: float = 0.15
+    car_replan_jump_m: float = 0.05
+    car_final_law: str = "axis"
+    car_k_y_1pm2: float = 100.0
+    car_k_yaw_1pm: float = 20.0
+    car_replan_interval_s: float = 2.0
+    car_max_replans: int = 6
     car_dock_tolerance_m: float = 0.003
     docked_position_tolerance_m: float = 0.004
     docked_heading_tolerance_rad: float = math.radians(0.4)
@@ -337,8 +375,8 @@ class MissionParams:
     entry_max_heading_rad: float = math.radians(5.0)
     overshoot_m: float = 0.03
     axis_mode_x_m: float | None = -0.2
-    axis_k_y_1pm2: float = 100.0
-    axis_k_yaw_1pm: float = 20.0
+    axis_k_y_1pm2: float = 25.0
+    axis_k_yaw_1pm: float = 25.0
     dock_lost_timeout_s: float = 0.5
     wait_settle_s: float = 0.3
     navigate_timeout_s: float = 60.0
@@ -352,6 +390,8 @@ class MissionParams:
 
     def __post_init__(self) -> None:
         """Validate every field; errors name the field, its value and what is expected."""
+        if self.car_final_law not in ("axis", "pursuit"):
+            raise ValueError(f"car_final_law={self.car_final_law!r}: expected 'axis' or 'pursuit'")
         if self.vehicle not in VEHICLES:
             raise ValueError(f"vehicle={self.vehicle!r}: expected one of {VEHICLES}")
         for name in ("staging_pose_dock", "dock_pose_dock"):
@@ -361,6 +401,9 @@ class MissionParams:
         positive = (
             "navigate_speed_mps", "approach_speed_mps", "backout_speed_mps", "path_step_m",
             "car_staging_tolerance_m", "car_dock_tolerance_m", "docked_position_tolerance_m",
+            "car_staging_lateral_tolerance_m", "car_staging_heading_tolerance_rad",
+            "car_replan_cross_track_m", "car_replan_interval_s", "car_replan_jump_m",
+            "car_k_y_1pm2", "car_k_yaw_1pm",
             "docked_heading_tolerance_rad", "entry_max_lateral_m", "entry_max_heading_rad",
             "overshoot_m", "dock_lost_timeout_s", "navigate_timeout_s", "axis_k_y_1pm2",
             "axis_k_yaw_1pm",
@@ -385,12 +428,10 @@ class MissionParams:
             math.isfinite(self.turn_radius_m) and self.turn_radius_m > 0.0
         ):
             raise ValueError(f"turn_radius_m={self.turn_radius_m!r}: expected None or > 0")
-        for name in ("docked_ticks", "max_retries"):
+        for name, low in (("docked_ticks", 1), ("max_retries", 0), ("car_max_replans", 1)):
             value = getattr(self, name)
-            if not isinstance(value, int) or value < (1 if name == "docked_ticks" else 0):
-                raise ValueError(
-                    f"{name}={value!r}: expected an int >= {1 if name == 'docked_ticks' else 0}"
-                )
+            if not isinstance(value, int) or value < low:
+                raise ValueError(f"{name}={value!r}: expected an int >= {low}")
         if self.approach.allow_reverse:
             raise ValueError("approach.allow_reverse=True: expected False (dock driving forward)")
         if self.docked_position_tolerance_m < self.approach.position_tolerance_m:
@@ -480,6 +521,10 @@ class DockingMission:
         self._pursuit_reverse = False
         self._steer = 0.0
         self._axis_mode = False
+        self._car_leg = ""
+        self._replans = 0
+        self._last_plan_t = -math.inf
+        self._car_last_pose: tuple[float, Pose2D] | None = None
 
     # ----------------------------------------------------------------------- properties
     @property
@@ -639,6 +684,10 @@ class DockingMission:
         self._clear_since = None
         self._pursuit = None
         self._axis_mode = False
+        self._car_leg = ""
+        self._replans = 0
+        self._last_plan_t = -math.inf
+        self._car_last_pose: tuple[float, Pose2D] | None = None
         if phase == Phase.NAVIGATE:
             self._nav_reg.reset()
         elif phase == Phase.FINAL_APPROACH:
@@ -729,13 +778,8 @@ class DockingMission:
                 self._enter(Phase.WAIT_DETECTION, "staging reached")
                 return _ZERO, st, None
             return twist, st, None
-        if self._pursuit is None:
-            path = ackermann_approach_path(
-                pose, p.staging_pose_dock, p.car_turn_radius_m, p.lead_in_m, p.path_step_m
-            )
-            self._start_pursuit(path, p.car_staging_tolerance_m, reverse=False)
-        twist, st = self._pursue(pose, speed, p.navigate_speed_mps)
-        if st.at_end:
+        twist, st, done = self._car_to_staging(t_s, pose, speed, p.navigate_speed_mps)
+        if done:
             self._enter(Phase.WAIT_DETECTION, "staging reached")
             return _ZERO, None, st
         return twist, None, st
@@ -827,6 +871,22 @@ class DockingMission:
                 )
             twist, st = self._app_reg.update(pose, p.dock_pose_dock)
             return twist, st, None
+        to_go = -local.x_m - p.car_dock_tolerance_m
+        if p.car_final_law == "axis":
+            if to_go <= 0.0:  # at the dock line: hold still, wait for contact / docked check
+                return _ZERO, None, None
+            near = p.axis_mode_x_m is not None and local.x_m >= p.axis_mode_x_m
+            k_y, k_yaw = (
+                (p.axis_k_y_1pm2, p.axis_k_yaw_1pm) if near else (p.car_k_y_1pm2, p.car_k_yaw_1pm)
+            )
+            kappa = -(k_y * local.y_m + k_yaw * math.sin(local.yaw_rad))
+            lim = p.pursuit.steer_limit_rad
+            self._steer = max(-lim, min(lim, math.atan(p.pursuit.wheelbase_m * kappa)))
+            v = min(
+                p.approach_speed_mps,
+                max(p.pursuit.speed_min_mps, math.sqrt(2.0 * p.pursuit.decel_mps2 * to_go)),
+            )
+            return Twist(v, v * math.tan(self._steer) / p.pursuit.wheelbase_m), None, None
         if self._pursuit is None:
             # The dock axis from staging (or from here, if farther out) to lookahead_max_m past
             # the dock: the target stays on the line, so pure pursuit never enters its
@@ -840,7 +900,6 @@ class DockingMission:
             self._start_pursuit(
                 straight_path(a, b, p.path_step_m), p.car_dock_tolerance_m, reverse=False
             )
-        to_go = -local.x_m - p.car_dock_tolerance_m
         if to_go <= 0.0:  # at the dock line: hold still, wait for contact / the docked check
             return _ZERO, None, None
         floor = p.pursuit.speed_min_mps
@@ -874,33 +933,108 @@ class DockingMission:
                 self._enter(done_phase, done_why)
                 return _ZERO, st, None
             return twist, st, None
-        if self._pursuit is None:
+        # Car: first back straight out towards staging when in the approach corridor (between
+        # staging and the dock, roughly aligned), then - RETRY only - drive forward to the
+        # staging pose (re-planned Dubins) unless already there and aligned.
+        if self._car_leg == "":
             local = to_goal_frame(pose, p.staging_pose_dock)
             in_corridor = (
-                local.x_m > -p.car_staging_tolerance_m
+                local.x_m > p.car_staging_tolerance_m
                 and abs(local.y_m) < 0.3
                 and abs(local.yaw_rad) < math.radians(30.0)
             )
-            if in_corridor:  # between staging and the dock, roughly aligned: back straight out
+            self._car_leg = "reverse" if in_corridor or not retry else "forward"
+            if self._car_leg == "reverse":
                 path = straight_path(
                     (pose.x_m, pose.y_m),
                     (p.staging_pose_dock.x_m, p.staging_pose_dock.y_m),
                     p.path_step_m,
                 )
                 self._start_pursuit(path, p.car_staging_tolerance_m, reverse=True)
-            else:
-                path = ackermann_approach_path(
-                    pose, p.staging_pose_dock, p.car_turn_radius_m, p.lead_in_m, p.path_step_m
-                )
-                self._start_pursuit(path, p.car_staging_tolerance_m, reverse=False)
-        ref = p.backout_speed_mps if not self._pursuit_reverse else -p.backout_speed_mps
-        twist, st = self._pursue(pose, speed, ref)
-        if st.at_end:
+        if self._car_leg == "reverse":
+            assert self._pursuit is not None
+            twist, st = self._pursue(pose, speed, -p.backout_speed_mps)
+            if not st.at_end and abs(st.cross_track_m) <= p.car_replan_cross_track_m:
+                return twist, None, st
+            if not retry:
+                self._enter(done_phase, done_why)
+                return _ZERO, None, st
+            self._car_leg = "forward"
+            self._pursuit = None
+        twist, st2, done = self._car_to_staging(t_s, pose, speed, p.backout_speed_mps)
+        if done:
             self._enter(done_phase, done_why)
-            return _ZERO, None, st
-        return twist, None, st
+            return _ZERO, None, st2
+        return twist, None, st2
 
     # ----------------------------------------------------------------------- car helpers
+    def _pose_jumped(self, t_s: float, pose: Pose2D, speed: float) -> bool:
+        """True if the estimate moved more than driving can explain since the last call
+        (e.g. corrected by the first dock sighting): car_replan_jump_m / 3 deg of slack."""
+        last = self._car_last_pose
+        self._car_last_pose = (t_s, pose)
+        if last is None:
+            return False
+        t0, p0 = last
+        reach = max(speed, abs(self._last_v)) * max(t_s - t0, 0.0) + self.params.car_replan_jump_m
+        moved = math.hypot(pose.x_m - p0.x_m, pose.y_m - p0.y_m)
+        turned = abs(wrap_angle(pose.yaw_rad - p0.yaw_rad))
+        max_turn = math.radians(3.0) + 2.0 * max(t_s - t0, 0.0)  # 2 rad/s is beyond any car here
+        return moved > reach or turned > max_turn
+
+    def _car_at_staging(self, pose: Pose2D) -> bool:
+        """Car within the staging tolerances (position along and across, heading)."""
+        p = self.params
+        local = to_goal_frame(pose, p.staging_pose_dock)
+        return (
+            abs(local.x_m) <= p.car_staging_tolerance_m
+            and abs(local.y_m) <= p.car_staging_lateral_tolerance_m
+            and abs(local.yaw_rad) <= p.car_staging_heading_tolerance_rad
+        )
+
+    def _car_to_staging(
+        self, t_s: float, pose: Pose2D, speed: float, speed_ref: float
+    ) -> tuple[Twist, PursuitStatus | None, bool]:
+        """Pure pursuit along a Dubins approach path to staging, re-planned when the car is
+        off it (e.g. the estimate jumped at the first dock sighting) or arrives misaligned.
+
+        Returns (twist, pursuit status, done); fails the phase after car_max_replans.
+        """
+        p = self.params
+        replan = self._pursuit is None
+        st = None
+        jumped = self._pose_jumped(t_s, pose, speed)
+        if not replan:
+            twist, st = self._pursue(pose, speed, speed_ref)
+            assert self._pursuit is not None
+            off_heading = abs(
+                wrap_angle(pose.yaw_rad - self._pursuit.path.heading_at(st.progress_m))
+            )
+            if st.at_end:
+                if self._car_at_staging(pose):
+                    return _ZERO, st, True
+                replan = True
+            elif jumped or (
+                (abs(st.cross_track_m) > p.car_replan_cross_track_m or off_heading > _HALF_PI)
+                and t_s - self._last_plan_t >= p.car_replan_interval_s
+            ):
+                replan = True
+            else:
+                return twist, st, False
+        elif self._car_at_staging(pose):
+            return _ZERO, None, True
+        if self._replans >= p.car_max_replans:
+            self._fail(f"staging pose not reached aligned after {self._replans} path plans")
+            return _ZERO, st, False
+        self._replans += 1
+        self._last_plan_t = t_s
+        path = ackermann_approach_path(
+            pose, p.staging_pose_dock, p.car_turn_radius_m, p.lead_in_m, p.path_step_m
+        )
+        self._start_pursuit(path, p.car_staging_tolerance_m, reverse=False)
+        twist, st = self._pursue(pose, speed, speed_ref)
+        return twist, st, False
+
     def _start_pursuit(self, path: Path, tolerance_m: float, reverse: bool) -> None:
         """Begin following path with pure pursuit, end tolerance tolerance_m [m]."""
         params = replace(self.params.pursuit, goal_tolerance_m=tolerance_m)

@@ -5,6 +5,7 @@ from __future__ import annotations
 import math
 import random
 
+import numpy as np
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
@@ -502,13 +503,24 @@ def test_dubins_words_end_at_the_goal():
 @settings(max_examples=30, deadline=None)
 @given(st.floats(1.0, 6.0), st.floats(-math.pi / 3, math.pi / 3), st.floats(-math.pi, math.pi))
 def test_ackermann_approach_path_ends_aligned_at_staging(d, b, h):
-    """The car path starts at the vehicle and ends at staging, its last metre on the dock axis."""
+    """The car path starts at the vehicle and ends at staging heading along the dock axis."""
     start = Pose2D(-d * math.cos(b), d * math.sin(b), h)
     path = ackermann_approach_path(start, STAGING, 1.3, lead_in_m=1.0)
     assert path.vertex(0) == pytest.approx((start.x_m, start.y_m), abs=1e-9)
     assert path.vertex(path.n_vertices - 1) == pytest.approx((-0.7, 0.0), abs=1e-6)
-    x, y = path.point_at(path.length_m - 1.0)
-    assert abs(y) < 1e-6 and x == pytest.approx(-1.7, abs=1e-6)
+    assert abs(path.heading_at(path.length_m)) < 0.05 / 1.3 + 1e-9  # one step of arc at most
+
+
+def test_ackermann_approach_path_prefers_an_s_curve_to_a_loop():
+    """Start 2.5 m short of the nominal lead-in and 2.2 m off the axis: the nominal lead-in
+    needs an 11 m loop (RSL infeasible at R = 1.3 m); a shorter lead-in gives an S-curve."""
+    start = Pose2D(-4.232, 2.214, math.radians(8.3))
+    lead = Pose2D(-1.7, 0.0, 0.0)
+    assert dubins_words(start, lead, 1.3)[0][1] > 10.0
+    path = ackermann_approach_path(start, STAGING, 1.3, lead_in_m=1.0)
+    assert path.length_m < 6.0
+    steps = [abs(path.curvature_at(s_)) for s_ in np.linspace(0, path.length_m, 200)]
+    assert max(steps) <= 1 / 1.3 * 1.05
 
 
 def test_closed_loop_ackermann_docks():
