@@ -37,10 +37,14 @@ exception, so an operator request can never crash the control loop; cancel() -> 
 
 Controllers: diff drive uses the pose regulator (controller.pose_regulator) towards the staging
 pose (reverse allowed, latched) and, forward only with a speed floor above the motor deadband,
-towards the dock. A car follows pure pursuit (controller.pure_pursuit) along
-`ackermann_approach_path`: a Dubins curve (forward only, turn radius >= the car's minimum) to a
-lead-in point on the dock axis, then straight through the staging pose; the final approach is
-the straight line staging -> dock, and backing out is pure pursuit in reverse.
+towards the dock; for the last 20 cm it switches to `dock_axis_twist`, a line law along the dock
+axis, because the polar law is singular at its goal and steers after estimate noise there.
+A car follows pure pursuit (controller.pure_pursuit) along `ackermann_approach_path`: a Dubins
+curve (forward only, turn radius >= the car's minimum) to a lead-in point on the dock axis, then
+straight to the staging pose, re-planned when the car gets off it (estimate jumps at the first
+dock sighting); its final approach steers the same axis law as a curvature (car_final_law
+"axis", stiffer gains until the last 20 cm; "pursuit" = pure pursuit on the axis line, whose
+heading error at the dock is ~2 y / lookahead), and backing out is pure pursuit in reverse.
 
 Units: m, s, rad, m/s, rad/s.
 """
@@ -331,14 +335,17 @@ class MissionParams:
     re-plan when this far off the path or heading away from it (at most every
     car_replan_interval_s [s]) or at once when the estimate jumps by more than driving explains
     plus car_replan_jump_m [m]; car_max_replans plans per phase, then a failed attempt.
+    car_final_law: "axis" (curvature -(k_y y + k_yaw sin(yaw)) with car_k_y_1pm2 [1/m^2],
+    car_k_yaw_1pm [1/m], the axis_* gains past axis_mode_x_m) or "pursuit" (pure pursuit on
+    the dock axis line).
     docked_position_tolerance_m, docked_heading_tolerance_rad, docked_ticks: the pose docked
     check (both must hold for N consecutive ticks). entry_x_m: dock-entry line (x in the dock
     goal frame) past which |y| <= entry_max_lateral_m and |yaw| <= entry_max_heading_rad must
     hold; overshoot_m: x beyond the goal that counts as an overshoot. axis_mode_x_m: diff drive,
     past this x (and within the entry limits) the final metres follow the dock axis with
     `dock_axis_twist` gains axis_k_y_1pm2 [1/m^2], axis_k_yaw_1pm [1/m] (None: regulator to
-    the end). dock_lost_timeout_s: dock
-    unseen this long in the final approach -> SAFE_STOP + retry. wait_settle_s: stable detection
+    the end). dock_lost_timeout_s: dock unseen this long in the final approach -> SAFE_STOP +
+    retry. wait_settle_s: stable detection
     this long before the approach. *_timeout_s: per-phase timeouts. fault_clear_s: a fault must
     be clear this long to resume. max_retries: retries before ABORTED.
     """
