@@ -63,6 +63,7 @@ class World:
         self.events: list[str] = []
         self.outputs: list[MissionOutput] = []
         self.noise: tuple[random.Random, float, float] | None = None  # (rng, std_m, std_rad)
+        self.est_offset = (0.0, 0.0, 0.0)  # estimate - truth (x_m, y_m, yaw_rad)
 
     def step(self, move: bool = True, **override) -> MissionOutput:
         """One tick: sense, mission.update, then move the plant by the commanded twist."""
@@ -74,7 +75,8 @@ class World:
             contact_docked=self.with_contact and contact(self.pose),
         )
         kw.update(override)
-        est = self.pose
+        ox, oy, oyaw = self.est_offset
+        est = Pose2D(self.pose.x_m + ox, self.pose.y_m + oy, self.pose.yaw_rad + oyaw)
         if self.noise is not None:
             rng, sm, sr = self.noise
             est = Pose2D(
@@ -546,3 +548,25 @@ def test_closed_loop_ackermann_docks():
     out = w.run_until(phase_is(Phase.IDLE, Phase.ABORTED), 30.0)
     assert out.phase == Phase.IDLE
     assert min(o.twist.v_mps for o in w.outputs if o.phase == Phase.UNDOCK) < 0.0
+
+
+def test_car_replans_when_the_estimate_jumps_and_pursuit_final_law_docks():
+    """A 25 cm estimate correction mid-navigation re-plans the path from the corrected pose at
+    once; the alternative final law (pure pursuit on the axis) docks too."""
+    m = DockingMission(MissionParams(vehicle=ACKERMANN, car_final_law="pursuit"))
+    m.dock()
+    w = World(m, Pose2D(-4.0, 2.0, 0.5))
+    w.run_until(lambda o: w.t > 3.0, 5.0)
+    before = m.path
+    assert before is not None and m.phase == Phase.NAVIGATE
+    w.step()
+    assert m.path is before  # no jump, no re-plan
+    w.est_offset = (0.25, -0.1, 0.0)  # the first dock sighting corrects the estimate
+    w.step()
+    after = m.path
+    assert after is not before
+    assert after.vertex(0) == pytest.approx((w.pose.x_m + 0.25, w.pose.y_m - 0.1), abs=0.02)
+    w.est_offset = (0.0, 0.0, 0.0)  # and back (the next correction): re-planned again
+    out = w.run_until(phase_is(Phase.DOCKED, Phase.ABORTED), 90.0)
+    assert out.phase == Phase.DOCKED, (out.reason, w.events)
+    assert abs(w.pose.y_m) < 0.02 and abs(math.degrees(w.pose.yaw_rad)) < 2.0
