@@ -134,8 +134,8 @@ def _python_can_costs(a: can.BusABC, b: can.BusABC, plain: can.Message,
     return best[0] * 1e6, best[1] * 1e6, best[2] * 1e6, best[3] * 1e6
 
 
-def bench_codec(wire: Wire) -> None:
-    """Section 1 and 2."""
+def bench_codec(wire: Wire) -> float:
+    """Section 1 and 2; returns the cantools encode baseline [us]."""
     codec = Codec(wire)
     odom = {"VehicleTime": 12.3456, "LeftTicks": 1234, "RightTicks": 54321}
     dd = {"Mode": 1, "LeftSpeed": 0.512, "RightSpeed": -0.25}
@@ -176,10 +176,11 @@ def bench_codec(wire: Wire) -> None:
     print(f"{'operation':52s} {'us/op':>8s} {'x cantools encode':>18s}")
     for label, us in rows:
         print(f"{label:52s} {us:8.2f} {us / base:18.2f}")
+    return base
 
 
-def bench_link(wire: Wire) -> float:
-    """Section 3; returns the bridge-only tick cost [us]."""
+def bench_link(wire: Wire, base_us: float) -> float:
+    """Section 3 (base_us = cantools encode baseline [us]); returns the bridge tick cost [us]."""
     frames = _vehicle_frames(wire, 16)
     mem = MemoryBus()
     link = CanLink(mem, clock_now=time.perf_counter, wire=wire, mode="poll")
@@ -221,7 +222,8 @@ def bench_link(wire: Wire) -> float:
           f"of a bridge.bus.FastCopyMessage: {send_fast:.2f} us")
     verdict = "met" if r_mem + w_mem <= TARGET_TICK_US else "NOT met"
     print(f"target: bridge read(3) + write(1) <= {TARGET_TICK_US:g} us: {verdict} "
-          f"({r_mem + w_mem:.1f} us)")
+          f"({r_mem + w_mem:.1f} us = {(r_mem + w_mem) / base_us:.1f} cantools encodes of "
+          f"this run; under other load both scale together)")
     return r_mem + w_mem
 
 
@@ -264,8 +266,8 @@ def bench_sil_share() -> None:
 def main() -> int:
     """Print every section; 0 always (figures, not a pass/fail gate)."""
     wire = Wire()
-    bench_codec(wire)
-    bench_link(wire)
+    base = bench_codec(wire)
+    bench_link(wire, base)
     bench_sil_share()
     return 0
 

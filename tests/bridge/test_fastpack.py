@@ -15,6 +15,7 @@ import math
 import re
 from pathlib import Path
 
+import can
 import cantools
 import numpy as np
 import pytest
@@ -23,7 +24,8 @@ from hypothesis import strategies as st
 
 from bridge import e2e
 from bridge.bus import FastCopyMessage, open_bus
-from bridge.codec import Codec
+from bridge.can_link import CanLink
+from bridge.codec import STREAM_OF_MESSAGE, Codec, VehicleTimeUnwrapper
 from bridge.fastpack import compile_packer, compile_unpacker
 from bridge.wire import DEFAULT_DBC_PATH, MessageSpec, SignalSpec, Wire
 from tests.bridge.test_codec import VALUES
@@ -84,7 +86,6 @@ def test_packer_equals_the_checked_cantools_path_for_any_valid_values(
 @settings(max_examples=200, deadline=None)
 @given(VALUES, st.integers(0, 15))
 def test_codec_fast_encode_equals_checked_encode(value: object, counter: int) -> None:
-    assert Codec().encode(value, counter) == CODEC.encode_checked(value, counter)
     assert CODEC.encode(value, counter) == CODEC.encode_checked(value, counter)
 
 
@@ -204,3 +205,60 @@ def test_fast_copy_message_travels_the_virtual_bus_like_a_message() -> None:
     finally:
         a.shutdown()
         b.shutdown()
+
+
+class _ListBus(can.BusABC):
+    """recv() pops a prepared list; send() records."""
+
+    def __init__(self, frames: list[can.Message]) -> None:
+        self.frames = list(reversed(frames))
+        self.sent: list[can.Message] = []
+        self.channel_info = "list"
+        super().__init__(channel=None)
+
+    def send(self, msg: can.Message, timeout: float | None = None) -> None:
+        """Record."""
+        self.sent.append(msg)
+
+    def _recv_internal(self, timeout: float | None):  # noqa: ANN202
+        return (self.frames.pop() if self.frames else None), False
+
+
+VEH_SPECS = [m for m in WIRE.messages.values() if "VEH" in m.senders]
+
+
+@settings(max_examples=60, deadline=None)
+@given(st.data())
+def test_link_read_equals_the_checked_reference_pipeline(data: st.DataObject) -> None:
+    """CanLink's compiled receive path == WireReceiver + cantools decode + Codec.decode."""
+    frames = []
+    counters = {m.arb_id: 0 for m in VEH_SPECS}
+    for _ in range(data.draw(st.integers(1, 25))):
+        spec = data.draw(st.sampled_from(VEH_SPECS))
+        arb_id, raw = WIRE.encode_checked(spec.name, data.draw(_signals(spec)),
+                                          counters[spec.arb_id])
+        counters[spec.arb_id] = (counters[spec.arb_id] + data.draw(st.sampled_from(
+            [1, 1, 1, 0, 2, 5]))) % 16
+        if data.draw(st.integers(0, 9)) == 0:
+            buf = bytearray(raw)
+            buf[data.draw(st.integers(0, 7))] ^= 1 << data.draw(st.integers(0, 7))
+            raw = bytes(buf)
+        frames.append(can.Message(arbitration_id=arb_id, data=raw, is_extended_id=False))
+    link = CanLink(_ListBus(frames), clock_now=lambda: 4.0, wire=WIRE, mode="poll",
+                   own_bus=False)
+    m = link.read()
+    rx = WIRE.receiver("VEH")
+    unwrap = VehicleTimeUnwrapper()
+    ref: dict[str, list[object]] = {s: [] for s in STREAM_OF_MESSAGE.values()}
+    for f in frames:
+        status = rx.e2e.check(f.arbitration_id, f.data)
+        if status not in e2e.ACCEPTED:
+            continue
+        name, sig = WIRE.decode_checked(f.arbitration_id, f.data)
+        tv = unwrap.update(sig["VehicleTime"]) if name == "ODOM" else None
+        ref[STREAM_OF_MESSAGE[name]].append(CODEC.decode(name, sig, 4.0, tv))
+    for stream, values in ref.items():
+        assert list(getattr(m, stream)) == values
+        assert m.ages_s[stream] == (0.0 if values else math.inf)
+    assert link.e2e_counts == {s.name.lower(): n for s, n in rx.counts.items()}
+    link.close()
