@@ -23,6 +23,7 @@ from dataclasses import asdict, dataclass, field
 from typing import Any
 
 from controller.estimator import DockEstimator, EstimatorParams, PoseEstimate
+from controller.longitudinal import PIController, PIParams
 from controller.mission import ACKERMANN, DIFF_DRIVE, DockingMission, MissionOutput, MissionParams
 from controller.mixers import AckermannMixer, DiffDriveMixer
 from controller.types import (
@@ -33,11 +34,14 @@ from controller.types import (
     Measurements,
     Phase,
     Pose2D,
+    Twist,
     VehicleState,
     VehicleStatus,
     WheelSpeeds,
 )
 
+_MOVING = frozenset((Phase.NAVIGATE, Phase.FINAL_APPROACH, Phase.RETRY, Phase.UNDOCK))
+_PHASE_NAMES = {p: p.name for p in Phase}
 _NUMBERS = re.compile(r"[-+]?\d+(\.\d+)?")
 
 FAULT_CODES = {"": 0, "stale": 1, "estimator": 2, "link": 3, "vehicle": 4, "no_estimate": 5}
@@ -55,7 +59,10 @@ class ControllerConfig:
     dock_seen_max_age_s [s]: a dock detection this recent counts as "seen"; dock_stable_count:
     consecutive accepted dock poses for a "stable" detection; heartbeat_period_s [s];
     encoder_frozen_after_s [s], encoder_frozen_min_speed_mps [m/s]: a wheel commanded at least
-    this fast whose encoder counter has not moved for this long is a frozen-encoder fault.
+    this fast whose encoder counter has not moved for this long is a frozen-encoder fault;
+    wheel_kp [-], wheel_ki_per_s [1/s]: the PI wheel-speed loop (diff drive) around the vehicle's
+    own motor loop, with the desired speed as feed-forward: it removes what a stiff-less motor
+    loop loses on a slope or at the dock spring, and pushes through the motor deadband.
     """
 
     vehicle: str = DIFF_DRIVE
@@ -73,6 +80,8 @@ class ControllerConfig:
     heartbeat_period_s: float = 0.1
     encoder_frozen_after_s: float = 0.3
     encoder_frozen_min_speed_mps: float = 0.05
+    wheel_kp: float = 0.3
+    wheel_ki_per_s: float = 4.0
     estimator: EstimatorParams = field(default_factory=EstimatorParams)
     mission: MissionParams = field(default_factory=MissionParams)
 
@@ -90,6 +99,7 @@ class ControllerConfig:
             "accel_limit_mps2": (0.01, 50.0), "status_max_age_s": (0.01, 60.0),
             "dock_seen_max_age_s": (0.01, 60.0), "heartbeat_period_s": (0.01, 10.0),
             "encoder_frozen_after_s": (0.05, 60.0), "encoder_frozen_min_speed_mps": (0.001, 10.0),
+            "wheel_kp": (0.0, 10.0), "wheel_ki_per_s": (0.0, 100.0),
         }
         for name, (lo, hi) in checks.items():
             v = getattr(self, name)
@@ -199,25 +209,31 @@ class EncoderWatch:
 
     def update(self, meas: Measurements, commanded_mps: tuple[float, float], t_s: float) -> str:
         """Feed this tick's odometry and the wheel speeds commanded so far; "" or a fault text."""
+        ticks = self._ticks
+        changed = self._changed_t
         for o in meas.odometry:
             self._last_t = o.t_s
-            for i, ticks in enumerate((o.left_ticks, o.right_ticks)):
-                if ticks != self._ticks[i]:
-                    self._ticks[i] = ticks
-                    self._changed_t[i] = o.t_s
+            if o.left_ticks != ticks[0]:
+                ticks[0] = o.left_ticks
+                changed[0] = o.t_s
+            if o.right_ticks != ticks[1]:
+                ticks[1] = o.right_ticks
+                changed[1] = o.t_s
         frozen = []
-        for i, name in enumerate(("left", "right")):
+        cmd_since = self._cmd_since
+        for i in (0, 1):
             if abs(commanded_mps[i]) < self.min_speed_mps:
-                self._cmd_since[i] = None
+                cmd_since[i] = None
                 continue
-            if self._cmd_since[i] is None:
-                self._cmd_since[i] = t_s
-            since = max(self._cmd_since[i], self._changed_t[i])
+            since_cmd = cmd_since[i]
+            if since_cmd is None:
+                cmd_since[i] = since_cmd = t_s
+            since = max(since_cmd, changed[i])
             # judged on samples that keep arriving (no odometry at all is staleness instead)
-            if self._ticks[i] is not None and self._last_t - since >= self.after_s:
-                frozen.append(f"{name} wheel encoder frozen: counter unchanged for more than "
-                              f"{self.after_s:g} s while commanded to move")
-        return "; ".join(frozen)
+            if ticks[i] is not None and self._last_t - since >= self.after_s:
+                frozen.append(f"{('left', 'right')[i]} wheel encoder frozen: counter unchanged "
+                              f"for more than {self.after_s:g} s while commanded to move")
+        return "; ".join(frozen) if frozen else ""
 
 
 class DockingController:
@@ -234,6 +250,10 @@ class DockingController:
         self._diff_mixer = DiffDriveMixer(cfg.track_width_m, cfg.max_wheel_speed_mps)
         self._car_mixer = AckermannMixer(cfg.wheelbase_m, cfg.steer_limit_rad)
         self._wheels = WheelSpeeds(0.0, 0.0)
+        wheel_pi = PIParams(k_p=cfg.wheel_kp, k_i=cfg.wheel_ki_per_s, k_ff=1.0,
+                            u_min=-cfg.max_wheel_speed_mps, u_max=cfg.max_wheel_speed_mps,
+                            rate_max=cfg.accel_limit_mps2)
+        self._wheel_pi = (PIController(wheel_pi), PIController(wheel_pi))
         self._speed = 0.0
         self._status: VehicleStatus | None = None
         self._next_heartbeat = -math.inf
@@ -319,8 +339,9 @@ class DockingController:
         )
         if vstate != VehicleState.OK and not kind:
             kind = "vehicle"
-        moving = out.phase in (Phase.NAVIGATE, Phase.FINAL_APPROACH, Phase.RETRY, Phase.UNDOCK)
-        mode = DriveMode.DRIVE if (moving or self._wheels != WheelSpeeds(0.0, 0.0)
+        w = self._wheels
+        moving = out.phase in _MOVING
+        mode = DriveMode.DRIVE if (moving or w.left_mps != 0.0 or w.right_mps != 0.0
                                    or self._speed != 0.0) else DriveMode.IDLE
         max_dv = cfg.accel_limit_mps2 * dt_s
         cmd: DiffDriveCommand | AckermannCommand
@@ -330,10 +351,7 @@ class DockingController:
                 self._car_mixer.mix(out.twist).steer_rad
             cmd = AckermannCommand(mode, self._speed, steer, True)
         else:
-            target = self._diff_mixer.mix(out.twist).wheels
-            w = self._wheels
-            self._wheels = WheelSpeeds(_slew(target.left_mps, w.left_mps, max_dv),
-                                       _slew(target.right_mps, w.right_mps, max_dv))
+            self._wheels = self._wheel_loop(out.twist, est, moving, dt_s)
             cmd = DiffDriveCommand(mode, self._wheels.left_mps, self._wheels.right_mps)
 
         commands: list[Any] = [cmd]
@@ -342,7 +360,7 @@ class DockingController:
             commands.append(ControllerHeartbeat(out.phase, FAULT_CODES.get(kind, 0),
                                                 out.clear_watchdog))
         # bookkeeping for the run summary
-        name = out.phase.name
+        name = _PHASE_NAMES[out.phase]
         self._phase_times[name] = self._phase_times.get(name, 0.0) + dt_s
         if out.phase == Phase.SAFE_STOP:
             if self._last_phase != Phase.SAFE_STOP:
@@ -356,9 +374,32 @@ class DockingController:
         self._last_phase = out.phase
         self._last_out = out
         self._last_estimate = est
-        events = tuple({"event": e, "phase": name, "reason": out.reason} for e in out.events)
+        events = tuple({"event": e, "phase": name, "reason": out.reason}
+                       for e in out.events) if out.events else ()
         tel = Telemetry(t_s, dt_s, est, out, cmd, fault)
         return StepOutput(tuple(commands), tel, events)
+
+    def _wheel_loop(self, twist: Twist, est: PoseEstimate, moving: bool,
+                    dt_s: float) -> WheelSpeeds:
+        """Wheel setpoints [m/s]: mixer, then a PI loop on the estimated wheel speeds.
+
+        Not moving (or a zero twist): ramp to zero at the acceleration limit, integrators reset.
+        """
+        w = self._wheels
+        pl, pr = self._wheel_pi
+        if not moving or (twist.v_mps == 0.0 and twist.omega_radps == 0.0):
+            max_dv = self.config.accel_limit_mps2 * dt_s
+            out = WheelSpeeds(_slew(0.0, w.left_mps, max_dv), _slew(0.0, w.right_mps, max_dv))
+            pl.reset(out.left_mps)
+            pr.reset(out.right_mps)
+            return out
+        target = self._diff_mixer.mix(twist).wheels
+        half_b = 0.5 * self.config.track_width_m
+        meas_l = est.v_mps - est.omega_radps * half_b
+        meas_r = est.v_mps + est.omega_radps * half_b
+        ul, _ = pl.step(target.left_mps, meas_l, dt_s)
+        ur, _ = pr.step(target.right_mps, meas_r, dt_s)
+        return WheelSpeeds(ul, ur)
 
     # ------------------------------------------------------------------ summary
     def summary(self) -> dict[str, Any]:

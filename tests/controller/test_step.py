@@ -73,7 +73,7 @@ def test_stale_odometry_is_a_safe_stop_that_decelerates_within_the_limit():
     ages = {"odometry": 1.0, "imu": 0.0, "status": 0.0, "dock_pose": math.inf}
     prev = moving
     steps = []
-    for k in range(100):
+    for k in range(200):  # from up to 1 m/s at 1 m/s^2: at rest within 1 s
         t = 1.5 + k * DT
         out = c.step(_meas(t, ages=ages, odo=False), t, DT)
         cmd = out.commands[0]
