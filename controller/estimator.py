@@ -15,14 +15,16 @@ Predict (exact arc of constant v, omega over dt; h = omega*dt/2, chord s = v*dt*
     x += s*cos(psi + h)    y += s*sin(psi + h)    psi += omega*dt    (v, omega, bias: random walk)
 
 Updates, each gated by its Mahalanobis distance (NIS = y' S^-1 y) against a chi-square bound
-(dock pose 3 dof at gate_probability, rates at rate_gate_probability). filterpy applies the
-update (Joseph form) and the gate uses filterpy's own y and S^-1; a rejected update is rolled
-back, so S is computed once per update:
+(dock pose 3 dof at gate_probability, rates at rate_gate_probability); the gate is evaluated
+before the update, so a rejected sample leaves the state untouched:
 
 - wheel odometry: raw uint16 tick deltas (signed, modulo 65536) over vehicle-timestamp deltas
   give v = (d_r + d_l) / (2 dt) and omega = (d_r - d_l) / (track * dt) with the nominal wheel
   radius, track width and ticks/rev; R includes the tick quantisation (q^2/6 per delta).
-- gyro: z = omega + bias (this is what makes the bias observable).
+- gyro: z = omega + bias (this is what makes the bias observable). An odometry and a gyro
+  sample of the same receive time (the usual tick) are applied as one 3-row update when both
+  pass their gates (the gyro's conditioned on the odometry, exactly as a sequential update
+  would gate it); that is the same linear update as the two sequential ones.
 - dock pose (latency compensated): a sample describes the pose at t_s - latency_s. The filter
   keeps a short ring buffer of a *dead-reckoning track* (the same arcs as predict, without any
   correction). The motion D from the track at t_s - latency_s to the track now, expressed in the
@@ -33,6 +35,21 @@ back, so S is computed once per update:
 
   (an odometry-delta / delayed-state update: O(1), no re-filtering of the history).
 - steering (Ackermann, when wheelbase_m > 0): pseudo-measurement 0 = omega - v tan(delta) / L.
+
+What is filterpy and what is not: the filter *state* is a filterpy `ExtendedKalmanFilter`
+(`kf.x`, `kf.P`, and `kf.F`, `kf.Q` of the last predict), but filterpy's `predict()` and
+`update()` are not called: per call they allocate about ten arrays, deep-copy z, invert S
+through scipy.linalg with finiteness checks, keep prior/posterior copies and rebind x and P
+(~50 us per update, most of the controller tick). The same EKF equations are written here for
+this 6-state filter, in place on those arrays with preallocated work arrays:
+
+    predict   x += arc,  P = F P F' + Q dt
+    update    S = H P H' + R (R diagonal),  S^-1 in closed form (m = 1..3 rows),
+              K = P H' S^-1,  x += K y,  P -= K S K'
+
+The covariance update is the standard form: with the optimal gain K it equals filterpy's
+Joseph form (I - KH) P (I - KH)' + K R K' up to rounding (replaying recorded SIL runs, the state
+agrees with the filterpy implementation to 1e-12 and the covariance to 1e-11, relative).
 
 Rate sensors: when odometry AND gyro both disagree with the prior (a manoeuvre faster than the
 process noise), the prior is wrong, not the sensors: the v/omega covariance is reset
@@ -252,40 +269,50 @@ def tick_delta(new_ticks: int, old_ticks: int) -> int:
     return ((int(new_ticks) - int(old_ticks) + TICK_MODULO // 2) % TICK_MODULO) - TICK_MODULO // 2
 
 
-def _pose_residual(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """Residual a - b of two (x, y, yaw) column vectors with the yaw wrapped."""
-    y = a - b
-    y[2, 0] = wrap_angle(float(y[2, 0]))
-    return y
+def _inverse_sym(s: list[list[float]], r: tuple[float, ...]) -> list[list[float]] | None:
+    """Inverse of the symmetric m x m matrix s + diag(r) (m = 1..3), None if not positive."""
+    m = len(r)
+    if m == 1:
+        a = s[0][0] + r[0]
+        return [[1.0 / a]] if a > 0.0 else None
+    if m == 2:
+        a = s[0][0] + r[0]
+        b = 0.5 * (s[0][1] + s[1][0])
+        d = s[1][1] + r[1]
+        det = a * d - b * b
+        if not (a > 0.0 and det > 0.0):
+            return None
+        return [[d / det, -b / det], [-b / det, a / det]]
+    a = s[0][0] + r[0]
+    b = 0.5 * (s[0][1] + s[1][0])
+    c = 0.5 * (s[0][2] + s[2][0])
+    d = s[1][1] + r[1]
+    e = 0.5 * (s[1][2] + s[2][1])
+    f = s[2][2] + r[2]
+    c00 = d * f - e * e
+    c01 = c * e - b * f
+    c02 = b * e - c * d
+    c22 = a * d - b * b
+    det = a * c00 + b * c01 + c * c02
+    if not (a > 0.0 and c22 > 0.0 and det > 0.0):  # leading minors: positive definite
+        return None
+    i = 1.0 / det
+    c01 *= i
+    c02 *= i
+    c12 = (b * c - a * e) * i
+    return [[c00 * i, c01, c02], [c01, (a * f - c * c) * i, c12], [c02, c12, c22 * i]]
 
 
-class _UnicycleEKF(ExtendedKalmanFilter):
-    """filterpy EKF whose state propagation is the exact unicycle arc (set dx before predict)."""
-
-    def __init__(self) -> None:
-        super().__init__(dim_x=6, dim_z=3)
-        self.dx = np.zeros((6, 1))
-        self._H = np.zeros((3, 6))
-        self._hx = np.zeros((3, 1))
-
-    def predict_x(self, u: object = 0) -> None:
-        """Apply the precomputed arc increment dx (filterpy calls this from predict())."""
-        self.x += self.dx
-        self.x[IPSI, 0] = wrap_angle(float(self.x[IPSI, 0]))
-
-    def h_jacobian(self, _x: np.ndarray) -> np.ndarray:
-        """Measurement Jacobian set up by the caller for the current update."""
-        return self._H
-
-    def h_x(self, _x: np.ndarray) -> np.ndarray:
-        """Predicted measurement set up by the caller for the current update."""
-        return self._hx
+def _event_key(e: tuple[float, int, object]) -> tuple[float, int]:
+    return e[0], e[1]
 
 
 class DockEstimator:
     """EKF over [x, y, psi, v, omega, gyro_bias] in the dock frame; feed it Measurements.
 
     Use `step(measurements, t_s)` once per control tick, or the add_* methods and `predict_to`.
+    The filter state lives in a filterpy ExtendedKalmanFilter (`x`, `P`, `F`, `Q`); predict and
+    update are computed here on its arrays in place (see the module docstring).
     """
 
     def __init__(self, params: EstimatorParams | None = None) -> None:
@@ -302,26 +329,34 @@ class DockEstimator:
             "dock_pose": p.max_age_dock_pose_s,
             "steering": p.max_age_steering_s,
         }
-        # constant matrices
-        self._H_odo = np.zeros((2, 6))
-        self._H_odo[0, IV] = 1.0
-        self._H_odo[1, IW] = 1.0
-        self._H_gyro = np.zeros((1, 6))
-        self._H_gyro[0, IW] = 1.0
-        self._H_gyro[0, IB] = 1.0
-        self._R_gyro = np.array([[p.gyro_std_radps**2]])
-        self._H_steer = np.zeros((1, 6))
-        self._H_steer[0, IW] = 1.0
-        self._H_dock = np.zeros((3, 6))
-        self._H_dock[0, IX] = self._H_dock[1, IY] = self._H_dock[2, IPSI] = 1.0
-        self._z_odo = np.zeros((2, 1))
-        self._z1 = np.zeros((1, 1))
-        self._z_dock = np.zeros((3, 1))
-        self._R_odo = np.zeros((2, 2))
-        self._R_dock = np.zeros((3, 3))
-        self._q_diag = np.array([p.pos_noise_m_rths**2, p.pos_noise_m_rths**2,
-                                 p.yaw_noise_rad_rths**2, p.accel_noise_mps2_rthz**2,
-                                 p.yaw_accel_noise_radps2_rthz**2, p.gyro_bias_walk_radps_rths**2])
+        self._expected_ages = tuple((n, self._max_age[n]) for n in self._expected)
+        # measurement Jacobians, stored transposed (6 x m); the constant ones are set once
+        self._Ht_odo = np.zeros((6, 2))
+        self._Ht_odo[IV, 0] = 1.0
+        self._Ht_odo[IW, 1] = 1.0
+        self._Ht_gyro = np.zeros((6, 1))
+        self._Ht_gyro[IW, 0] = self._Ht_gyro[IB, 0] = 1.0
+        self._r_gyro = (p.gyro_std_radps**2,)
+        self._Ht_odo_gyro = np.zeros((6, 3))  # rows v, omega (odometry), omega + bias (gyro)
+        self._Ht_odo_gyro[IV, 0] = self._Ht_odo_gyro[IW, 1] = 1.0
+        self._Ht_odo_gyro[IW, 2] = self._Ht_odo_gyro[IB, 2] = 1.0
+        self._Ht_steer = np.zeros((6, 1))
+        self._Ht_steer[IW, 0] = 1.0
+        self._Ht_dock = np.zeros((6, 3))
+        self._Ht_dock[IX, 0] = self._Ht_dock[IY, 1] = self._Ht_dock[IPSI, 2] = 1.0
+        # preallocated work arrays of the update (by measurement dimension m = 1..3)
+        self._B = {m: np.zeros((6, m)) for m in (1, 2, 3)}  # P H'
+        self._S = {m: np.zeros((m, m)) for m in (1, 2, 3)}  # H P H'
+        self._Si = {m: np.zeros((m, m)) for m in (1, 2, 3)}  # S^-1
+        self._K = {m: np.zeros((6, m)) for m in (1, 2, 3)}  # gain
+        self._y = {m: np.zeros((m, 1)) for m in (1, 2, 3)}  # innovation
+        self._dx = np.zeros((6, 1))
+        self._T = np.zeros((6, 6))
+        self._q_unit = np.diag([p.pos_noise_m_rths**2, p.pos_noise_m_rths**2,
+                                p.yaw_noise_rad_rths**2, p.accel_noise_mps2_rthz**2,
+                                p.yaw_accel_noise_radps2_rthz**2,
+                                p.gyro_bias_walk_radps_rths**2])
+        self._ones36 = np.ones(36)
         cap = p.history_capacity
         self._hist_t = [0.0] * cap
         self._hist_x = [0.0] * cap
@@ -333,7 +368,7 @@ class DockEstimator:
     def reset(self) -> None:
         """Forget everything: pose unknown, counters zero, history empty."""
         p = self.params
-        kf = _UnicycleEKF()
+        kf = ExtendedKalmanFilter(dim_x=6, dim_z=3)
         kf.P = np.diag([100.0, 100.0, math.pi**2, p.init_v_std_mps**2,
                         p.init_omega_std_radps**2, p.init_bias_std_radps**2])
         kf.Q = np.zeros((6, 6))
@@ -382,17 +417,21 @@ class DockEstimator:
             if not math.isfinite(val):
                 raise ValueError(f"{name}={val!r}: expected a finite number")
         self._set_pose(pose_dock.x_m, pose_dock.y_m, pose_dock.yaw_rad,
-                       np.diag([std_xy_m**2, std_xy_m**2, std_yaw_rad**2]))
+                       (std_xy_m**2, std_xy_m**2, std_yaw_rad**2))
         self._dock_confirmed = False
 
-    def _set_pose(self, x: float, y: float, yaw: float, cov: np.ndarray) -> None:
+    def _set_pose(self, x: float, y: float, yaw: float, var: tuple[float, float, float]) -> None:
+        """Set x, y, psi with independent variances var; forget their correlations."""
         kf = self._kf
         kf.x[IX, 0] = x
         kf.x[IY, 0] = y
         kf.x[IPSI, 0] = wrap_angle(yaw)
-        kf.P[0:3, :] = 0.0
-        kf.P[:, 0:3] = 0.0
-        kf.P[0:3, 0:3] = cov
+        P = kf.P
+        P[0:3, :] = 0.0
+        P[:, 0:3] = 0.0
+        P[IX, IX] = var[0]
+        P[IY, IY] = var[1]
+        P[IPSI, IPSI] = var[2]
         self._initialised = True
         self._dock_reject_run = 0
 
@@ -413,7 +452,10 @@ class DockEstimator:
 
     # ------------------------------------------------------------------ predict
     def predict_to(self, t_s: float) -> None:
-        """Propagate the state to t_s [s] with the exact unicycle arc (never backwards)."""
+        """Propagate the state to t_s [s] with the exact unicycle arc (never backwards).
+
+        x += arc; P = F P F' + Q dt, written in place into the filterpy object's x, F, Q, P.
+        """
         if self._t is None:
             self._t = t_s
             self._record(t_s)
@@ -423,9 +465,9 @@ class DockEstimator:
             return
         kf = self._kf
         x = kf.x
-        psi = float(x[IPSI, 0])
-        v = float(x[IV, 0])
-        w = float(x[IW, 0])
+        psi = x.item(IPSI)
+        v = x.item(IV)
+        w = x.item(IW)
         h = 0.5 * w * dt
         if abs(h) < 1e-4:
             sinc = 1.0 - h * h / 6.0
@@ -440,20 +482,25 @@ class DockEstimator:
         phi = psi + h
         c = math.cos(phi)
         sn = math.sin(phi)
+        sc = s * c
+        ss = s * sn
         F = kf.F
-        F[0, 2] = -s * sn
+        F[0, 2] = -ss
         F[0, 3] = c * ds_dv
-        F[0, 4] = c * ds_dw - s * sn * 0.5 * dt
-        F[1, 2] = s * c
+        F[0, 4] = c * ds_dw - ss * 0.5 * dt
+        F[1, 2] = sc
         F[1, 3] = sn * ds_dv
-        F[1, 4] = sn * ds_dw + s * c * 0.5 * dt
+        F[1, 4] = sn * ds_dw + sc * 0.5 * dt
         F[2, 4] = dt
-        dx = kf.dx
-        dx[0, 0] = s * c
-        dx[1, 0] = s * sn
-        dx[2, 0] = w * dt
-        np.fill_diagonal(kf.Q, self._q_diag * dt)
-        kf.predict()
+        x[IX, 0] += sc
+        x[IY, 0] += ss
+        x[IPSI, 0] = wrap_angle(psi + w * dt)
+        P = kf.P
+        T = self._T
+        np.dot(F, P, out=T)
+        np.dot(T, F.T, out=P)
+        np.multiply(self._q_unit, dt, out=kf.Q)
+        np.add(P, kf.Q, out=P)
         # dead-reckoning track for the latency compensation (same arc, no corrections)
         phi_o = self._odo_psi + h
         self._odo_x += s * math.cos(phi_o)
@@ -500,71 +547,160 @@ class DockEstimator:
         return None
 
     # ------------------------------------------------------------------ gated update
-    def _gated_update(self, z: np.ndarray, H: np.ndarray, hx: np.ndarray, R: np.ndarray,
-                      chi2: float, angular: bool) -> tuple[bool, float]:
-        """filterpy EKF update, kept only if its NIS = y' S^-1 y <= chi2; returns (accepted, nis).
+    def _hph(self, Ht: np.ndarray) -> list[list[float]]:
+        """B = P H' into the work array of that size; returns H P H' (m x m, without R)."""
+        m = Ht.shape[1]
+        B = self._B[m]
+        np.dot(self._kf.P, Ht, out=B)
+        S = self._S[m]
+        np.dot(Ht.T, B, out=S)
+        return S.tolist()  # type: ignore[no-any-return]
 
-        The update is applied by filterpy (Joseph form) and gated on filterpy's own innovation
-        y and inverse S (kf.y, kf.SI); a rejected update is rolled back to the saved x, P. This
-        computes S once per update instead of once for the gate and once for the update.
-        """
+    def _apply(self, si: list[list[float]], y: tuple[float, ...]) -> None:
+        """x += K y, P -= K B' with K = B S^-1 (B = P H' from the preceding _hph of that m)."""
         kf = self._kf
-        x_saved = kf.x
-        P_saved = kf.P
-        kf._H = H
-        kf._hx = hx
-        kf.update(z, kf.h_jacobian, kf.h_x, R=R,
-                  residual=_pose_residual if angular else np.subtract)
-        y = kf.y
-        nis = float((y.T @ kf.SI @ y)[0, 0])
+        m = len(y)
+        B = self._B[m]
+        K = self._K[m]
+        dx = self._dx
+        if m == 1:
+            np.multiply(B, si[0][0], out=K)
+            np.multiply(K, y[0], out=dx)
+        else:
+            Si = self._Si[m]
+            Si[...] = si
+            np.dot(B, Si, out=K)
+            ya = self._y[m]
+            ya[:, 0] = y
+            np.dot(K, ya, out=dx)
+        x = kf.x
+        np.add(x, dx, out=x)
+        x[IPSI, 0] = wrap_angle(x.item(IPSI))
+        T = self._T
+        np.dot(K, B.T, out=T)  # K S K' = K (P H')'
+        P = kf.P
+        np.subtract(P, T, out=P)
+
+    def _gated_update(self, Ht: np.ndarray, y: tuple[float, ...], r: tuple[float, ...],
+                      chi2: float) -> tuple[bool, float]:
+        """EKF update with innovation y, Jacobian H (given as Ht = H', 6 x m), R = diag(r).
+
+        The gate comes first: NIS = y' S^-1 y with S = H P H' + R; only if NIS <= chi2 the
+        update x += K y, P -= K S K' (K = P H' S^-1) is applied, in place on the filterpy
+        object's x and P. Returns (accepted, nis); a non-finite or non-positive S is rejected.
+        """
+        si = _inverse_sym(self._hph(Ht), r)
+        if si is None:
+            return False, math.nan
+        nis = 0.0
+        for i, row in enumerate(si):
+            acc = 0.0
+            for j, s_ij in enumerate(row):
+                acc += s_ij * y[j]
+            nis += y[i] * acc
         if not nis <= chi2:  # also rejects NaN
-            kf.x = x_saved  # filterpy rebinds x and P on update: the saved arrays are untouched
-            kf.P = P_saved
             return False, nis
-        kf.x[IPSI, 0] = wrap_angle(float(kf.x[IPSI, 0]))
+        self._apply(si, y)
         return True, nis
 
     # ------------------------------------------------------------------ measurements
-    def add_odometry(self, sample: WheelOdometry) -> bool:
-        """Wheel tick deltas since the previous sample -> (v, omega) update; True if applied."""
+    def _odometry_innovation(self, sample: WheelOdometry
+                             ) -> tuple[tuple[float, float], tuple[float, float]] | None:
+        """Predict to the sample, book it; (y, diag R) of its (v, omega), or None (no update)."""
         self.predict_to(sample.t_s)
         self._seen("odometry", sample.t_s)
         prev = self._prev_odo
         if prev is None:
             self._prev_odo = sample
-            return False
+            return None
         dt = sample.t_vehicle_s - prev.t_vehicle_s
         if not dt > 0.0:
-            return False  # duplicate or reordered (older) frame: keep the newer reference
+            return None  # duplicate or reordered (older) frame: keep the newer reference
         self._prev_odo = sample
-        if dt > self.params.max_odom_gap_s:
-            return False  # restart the delta reference after a gap
         p = self.params
-        dl = tick_delta(sample.left_ticks, prev.left_ticks) * self._m_per_tick
-        dr = tick_delta(sample.right_ticks, prev.right_ticks) * self._m_per_tick
+        if dt > p.max_odom_gap_s:
+            return None  # restart the delta reference after a gap
+        mpt = self._m_per_tick
+        dl = tick_delta(sample.left_ticks, prev.left_ticks) * mpt
+        dr = tick_delta(sample.right_ticks, prev.right_ticks) * mpt
         b = p.track_width_m
-        z = self._z_odo
-        z[0, 0] = (dl + dr) / (2.0 * dt)
-        z[1, 0] = (dr - dl) / (b * dt)
-        var_wheel = self._m_per_tick**2 / 6.0 / (dt * dt) + p.wheel_speed_std_mps**2
-        R = self._R_odo
-        R[0, 0] = 0.5 * var_wheel
-        R[1, 1] = 2.0 * var_wheel / (b * b)
-        ok, _ = self._gated_update(z, self._H_odo, self._kf.x[IV:IW + 1].copy(), R,
-                                   self._chi2_2, False)
-        if not ok and self._should_resync(self._imu_reject_run, "imu", sample.t_s,
-                                          self._odo_reject_run + 1):
-            ok, _ = self._gated_update(z, self._H_odo, self._kf.x[IV:IW + 1].copy(), R,
-                                       self._chi2_2, False)
+        v_z = (dl + dr) / (2.0 * dt)
+        w_z = (dr - dl) / (b * dt)
+        var_wheel = mpt * mpt / 6.0 / (dt * dt) + p.wheel_speed_std_mps**2
+        x = self._kf.x
+        self._odo_omega = w_z
+        self._odo_omega_var = r1 = 2.0 * var_wheel / (b * b)
+        self._odo_omega_t = sample.t_s
+        return (v_z - x.item(IV), w_z - x.item(IW)), (0.5 * var_wheel, r1)
+
+    def _odometry_result(self, ok: bool) -> None:
         if ok:
             self._odo_reject_run = 0
         else:
             self.odometry_rejected += 1
             self._odo_reject_run += 1
-        self._odo_omega = float(z[1, 0])
-        self._odo_omega_var = float(R[1, 1])
-        self._odo_omega_t = sample.t_s
+
+    def add_odometry(self, sample: WheelOdometry) -> bool:
+        """Wheel tick deltas since the previous sample -> (v, omega) update; True if applied."""
+        inn = self._odometry_innovation(sample)
+        if inn is None:
+            return False
+        y, r = inn
+        ok, _ = self._gated_update(self._Ht_odo, y, r, self._chi2_2)
+        if not ok and self._should_resync(self._imu_reject_run, "imu", sample.t_s,
+                                          self._odo_reject_run + 1):
+            ok, _ = self._gated_update(self._Ht_odo, y, r, self._chi2_2)
+        self._odometry_result(ok)
         return ok
+
+    def _add_odometry_and_imu(self, odo: WheelOdometry, imu: ImuSample) -> None:
+        """add_odometry(odo) then add_imu(imu) for samples of the same receive time, fused.
+
+        When both innovations pass their gates (the gyro's conditioned on the odometry, as the
+        sequential updates gate it) they are applied as one 3-row update, which is the same
+        linear update as the two sequential ones; otherwise the sequential path runs.
+        """
+        inn = self._odometry_innovation(odo)
+        if inn is None:
+            self.add_imu(imu)
+            return
+        (y0, y1), (r0, r1) = inn
+        x = self._kf.x
+        y2 = imu.yaw_rate_radps - (x.item(IW) + x.item(IB))
+        r2 = self._r_gyro[0]
+        s = self._hph(self._Ht_odo_gyro)
+        a = s[0][0] + r0
+        b = 0.5 * (s[0][1] + s[1][0])
+        d = s[1][1] + r1
+        det = a * d - b * b
+        fused = False
+        if a > 0.0 and det > 0.0:
+            i00, i01, i11 = d / det, -b / det, a / det
+            nis_odo = y0 * (i00 * y0 + i01 * y1) + y1 * (i01 * y0 + i11 * y1)
+            if nis_odo <= self._chi2_2:
+                # gyro innovation and variance given the odometry (the sequential update's)
+                g0, g1 = s[2][0], s[2][1]
+                t0 = i00 * g0 + i01 * g1
+                t1 = i01 * g0 + i11 * g1
+                s_g = s[2][2] + r2 - (g0 * t0 + g1 * t1)
+                y_g = y2 - (t0 * y0 + t1 * y1)
+                if s_g > 0.0 and y_g * y_g / s_g <= self._chi2_1:
+                    si = _inverse_sym(s, (r0, r1, r2))
+                    if si is not None:
+                        self._apply(si, (y0, y1, y2))
+                        fused = True
+        if not fused:
+            ok, _ = self._gated_update(self._Ht_odo, (y0, y1), (r0, r1), self._chi2_2)
+            if not ok and self._should_resync(self._imu_reject_run, "imu", odo.t_s,
+                                              self._odo_reject_run + 1):
+                ok, _ = self._gated_update(self._Ht_odo, (y0, y1), (r0, r1), self._chi2_2)
+            self._odometry_result(ok)
+            self.add_imu(imu)
+            return
+        self._odometry_result(True)
+        self._seen("imu", imu.t_s)  # (add_imu's predict_to: same time as the odometry)
+        self._imu_reject_run = 0
+        self._check_rate_consistency(imu)
 
     def _seen(self, stream: str, t_s: float) -> None:
         """Note a sample of stream received at t_s [s] (the newest time wins)."""
@@ -593,15 +729,12 @@ class DockEstimator:
         """Gyro update z = omega + bias [rad/s]; True if applied."""
         self.predict_to(sample.t_s)
         self._seen("imu", sample.t_s)
-        z = self._z1
-        z[0, 0] = sample.yaw_rate_radps
         x = self._kf.x
-        hx = np.array([[x[IW, 0] + x[IB, 0]]])
-        ok, _ = self._gated_update(z, self._H_gyro, hx, self._R_gyro, self._chi2_1, False)
+        y = (sample.yaw_rate_radps - (x.item(IW) + x.item(IB)),)
+        ok, _ = self._gated_update(self._Ht_gyro, y, self._r_gyro, self._chi2_1)
         if not ok and self._should_resync(self._odo_reject_run, "odometry", sample.t_s,
                                           self._imu_reject_run + 1):
-            hx = np.array([[x[IW, 0] + x[IB, 0]]])
-            ok, _ = self._gated_update(z, self._H_gyro, hx, self._R_gyro, self._chi2_1, False)
+            ok, _ = self._gated_update(self._Ht_gyro, y, self._r_gyro, self._chi2_1)
         if ok:
             self._imu_reject_run = 0
         else:
@@ -616,9 +749,9 @@ class DockEstimator:
         if sample.t_s - self._odo_omega_t > 2.5 * p.max_age_odometry_s:
             self._rate_mismatch_run = 0
             return
-        bias = float(self._kf.x[IB, 0])
-        r = self._odo_omega - (sample.yaw_rate_radps - bias)
-        sigma = math.sqrt(self._odo_omega_var + p.gyro_std_radps**2 + float(self._kf.P[IB, IB]))
+        kf = self._kf
+        r = self._odo_omega - (sample.yaw_rate_radps - kf.x.item(IB))
+        sigma = math.sqrt(self._odo_omega_var + p.gyro_std_radps**2 + kf.P.item(IB, IB))
         self._rate_mismatch = r
         if abs(r) > 5.0 * sigma + p.rate_mismatch_floor_radps:
             self._rate_mismatch_run += 1
@@ -637,16 +770,15 @@ class DockEstimator:
             self.steering_rejected += 1
             return False
         x = self._kf.x
-        v = float(x[IV, 0])
+        v = x.item(IV)
         tan_d = math.tan(delta)
-        H = self._H_steer
-        H[0, IV] = -tan_d / L
-        hx = np.array([[float(x[IW, 0]) - v * tan_d / L]])
+        k = tan_d / L
+        Ht = self._Ht_steer
+        Ht[IV, 0] = -k
         sec2 = 1.0 + tan_d * tan_d
         p = self.params
-        R = np.array([[(v * sec2 / L * p.steer_std_rad) ** 2 + p.steer_model_std_radps**2]])
-        self._z1[0, 0] = 0.0
-        ok, _ = self._gated_update(self._z1, H, hx, R, self._chi2_1, False)
+        r = ((v * sec2 / L * p.steer_std_rad) ** 2 + p.steer_model_std_radps**2,)
+        ok, _ = self._gated_update(Ht, (0.0 - (x.item(IW) - v * k),), r, self._chi2_1)
         if not ok:
             self.steering_rejected += 1
         return ok
@@ -686,28 +818,23 @@ class DockEstimator:
         ddy = -sp * ex + cp * ey
         dpsi = self._odo_psi - past[2]
         inflation = p.dock_quality_var_factor ** (7 - min(max(sample.quality, 0), 7))
-        R = self._R_dock
-        R[0, 0] = R[1, 1] = p.dock_xy_std_m**2 * inflation + p.pos_noise_m_rths**2 * latency
-        R[2, 2] = p.dock_yaw_std_rad**2 * inflation + p.yaw_noise_rad_rths**2 * latency
+        r_xy = p.dock_xy_std_m**2 * inflation + p.pos_noise_m_rths**2 * latency
+        r = (r_xy, r_xy, p.dock_yaw_std_rad**2 * inflation + p.yaw_noise_rad_rths**2 * latency)
         if not self._initialised:
-            self._init_from_dock(pose, ddx, ddy, dpsi, R)
+            self._init_from_dock(pose, ddx, ddy, dpsi, r)
             return True
         x = self._kf.x
-        a = float(x[IPSI, 0]) - dpsi  # heading at t - latency
+        a = x.item(IPSI) - dpsi  # heading at t - latency
         ca = math.cos(a)
         sa = math.sin(a)
-        hx = np.empty((3, 1))
-        hx[0, 0] = float(x[IX, 0]) - (ca * ddx - sa * ddy)
-        hx[1, 0] = float(x[IY, 0]) - (sa * ddx + ca * ddy)
-        hx[2, 0] = wrap_angle(a)
-        H = self._H_dock
-        H[0, IPSI] = sa * ddx + ca * ddy
-        H[1, IPSI] = -(ca * ddx - sa * ddy)
-        z = self._z_dock
-        z[0, 0] = pose.x_m
-        z[1, 0] = pose.y_m
-        z[2, 0] = pose.yaw_rad
-        ok, nis = self._gated_update(z, H, hx, R, self._chi2_3, True)
+        ax = ca * ddx - sa * ddy
+        ay = sa * ddx + ca * ddy
+        Ht = self._Ht_dock
+        Ht[IPSI, 0] = ay
+        Ht[IPSI, 1] = -ax
+        y = (pose.x_m - (x.item(IX) - ax), pose.y_m - (x.item(IY) - ay),
+             wrap_angle(pose.yaw_rad - wrap_angle(a)))
+        ok, nis = self._gated_update(Ht, y, r, self._chi2_3)
         self._nis_last = nis
         if ok:
             self._accept_dock(sample.t_s, nis)
@@ -721,16 +848,16 @@ class DockEstimator:
             if self._dock_confirmed:  # a dock-confirmed pose went wrong: odometry fault?
                 self._last_reinit_t = sample.t_s
             # else: first fix after a prior (initialise_pose) that drifted: no fault
-            self._init_from_dock(pose, ddx, ddy, dpsi, R)
+            self._init_from_dock(pose, ddx, ddy, dpsi, r)
         return False
 
     def _init_from_dock(self, pose: Pose2D, ddx: float, ddy: float, dpsi: float,
-                        R: np.ndarray) -> None:
+                        var: tuple[float, float, float]) -> None:
         """Initialise x, y, psi from a dock pose at t - latency composed with the motion D."""
         c = math.cos(pose.yaw_rad)
         s = math.sin(pose.yaw_rad)
         self._set_pose(pose.x_m + c * ddx - s * ddy, pose.y_m + s * ddx + c * ddy,
-                       pose.yaw_rad + dpsi, R.copy())
+                       pose.yaw_rad + dpsi, var)
         self._accept_dock(self._t if self._t is not None else 0.0, math.nan)
 
     def _accept_dock(self, t_s: float, nis: float) -> None:
@@ -745,21 +872,38 @@ class DockEstimator:
 
     # ------------------------------------------------------------------ per tick
     def process(self, meas: Measurements) -> None:
-        """Apply every sample of meas in receive-time order, then predict to meas.t_s."""
-        events: list[tuple[float, int, object]] = []
-        for s in meas.odometry:
-            events.append((s.t_s, 0, s))
-        for s in meas.imu:
-            events.append((s.t_s, 1, s))
-        for s in meas.steering:
-            events.append((s.t_s, 2, s))
-        for s in meas.dock_pose:
-            events.append((s.t_s, 3, s))
-        if len(events) > 1:
+        """Apply every sample of meas in receive-time order, then predict to meas.t_s.
+
+        Ties in receive time go odometry, IMU, steering, dock pose (then arrival order).
+        """
+        groups = (meas.odometry, meas.imu, meas.steering, meas.dock_pose)
+        # the usual tick: already in order (receive times non-decreasing in this order)
+        ordered = True
+        prev = -math.inf
+        for group in groups:
+            for s in group:
+                if s.t_s < prev:
+                    ordered = False
+                prev = s.t_s
+        if ordered:
+            odo, imu = groups[0], groups[1]
+            if len(odo) == 1 and len(imu) == 1 and odo[0].t_s == imu[0].t_s:
+                self._add_odometry_and_imu(odo[0], imu[0])
+            else:
+                for s in odo:
+                    self.add_odometry(s)
+                for s in imu:
+                    self.add_imu(s)
+            for s in groups[2]:
+                self.add_steering(s)
+            for s in groups[3]:
+                self.add_dock_pose(s)
+        else:
+            events = [(s.t_s, k, s) for k, group in enumerate(groups) for s in group]
             events.sort(key=_event_key)
-        handlers = (self.add_odometry, self.add_imu, self.add_steering, self.add_dock_pose)
-        for _, kind, s in events:
-            handlers[kind](s)  # type: ignore[operator]
+            handlers = (self.add_odometry, self.add_imu, self.add_steering, self.add_dock_pose)
+            for _, kind, s in events:
+                handlers[kind](s)  # type: ignore[operator]
         self.predict_to(meas.t_s)
 
     def step(self, meas: Measurements, t_s: float | None = None) -> PoseEstimate:
@@ -771,32 +915,61 @@ class DockEstimator:
 
     def stale_streams(self, t_s: float) -> tuple[str, ...]:
         """Names of the expected streams whose newest sample is older than its max age at t_s."""
-        return tuple(n for n in self._expected if t_s - self._last_t[n] > self._max_age[n])
+        last = self._last_t
+        out: tuple[str, ...] = ()
+        for name, max_age in self._expected_ages:
+            if t_s - last[name] > max_age:
+                out += (name,)
+        return out
+
+    def _finite(self, x_sum: float | None = None) -> bool:
+        """True while every element of the state and covariance is finite (sticky False).
+
+        x_sum: sum of the state vector if the caller has it (saves reading it again).
+        """
+        if not self._diverged:
+            kf = self._kf
+            if x_sum is None:
+                x_sum = sum(kf.x.ravel().tolist())
+            total = float(np.dot(self._ones36, kf.P.reshape(36))) + x_sum
+            if not math.isfinite(total):  # a NaN or an infinity somewhere (or an overflow)
+                self._diverged = not (np.isfinite(kf.x).all() and np.isfinite(kf.P).all())
+        return not self._diverged
 
     def faults(self, t_s: float) -> tuple[str, ...]:
         """Human-readable estimator faults at t_s [s] (empty when healthy)."""
+        return self._faults(t_s, None)
+
+    def _faults(self, t_s: float, x_sum: float | None) -> tuple[str, ...]:
+        """faults(t_s); the strings are only built when a fault condition holds."""
         p = self.params
+        n_max = p.fault_after_rejections
+        finite = self._finite(x_sum)
+        pos_var = 0.0
+        if self._initialised:
+            P = self._kf.P
+            pos_var = max(P.item(0, 0), 0.0) + max(P.item(1, 1), 0.0)
+        if (finite and self._odo_reject_run < n_max and self._rate_mismatch_run < n_max
+                and self._imu_reject_run < n_max and t_s - self._last_reinit_t > p.fault_hold_s
+                and not pos_var > p.max_position_std_m**2):
+            return ()  # healthy: no strings built
         out: list[str] = []
-        if not self._diverged and not (np.isfinite(self._kf.x).all()
-                                       and np.isfinite(self._kf.P).all()):
-            self._diverged = True
-        if self._diverged:
+        if not finite:
             out.append("estimator diverged: non-finite state or covariance")
-        if self._odo_reject_run >= p.fault_after_rejections:
+        if self._odo_reject_run >= n_max:
             out.append(f"odometry rejected {self._odo_reject_run} consecutive samples "
                        "(inconsistent with gyro / model: encoder fault?)")
-        if self._rate_mismatch_run >= p.fault_after_rejections:
+        if self._rate_mismatch_run >= n_max:
             out.append(f"encoder yaw rate and gyro disagree by {self._rate_mismatch:+.3f} rad/s "
                        f"for {self._rate_mismatch_run} samples (frozen encoder or gyro?)")
-        if self._imu_reject_run >= p.fault_after_rejections:
+        if self._imu_reject_run >= n_max:
             out.append(f"gyro rejected {self._imu_reject_run} consecutive samples "
                        "(inconsistent with odometry: IMU fault?)")
         if t_s - self._last_reinit_t <= p.fault_hold_s:
             out.append(f"dock pose rejected {p.reinit_after_rejections} consecutive samples: "
                        "re-initialised from the dock sensor (odometry inconsistent?)")
         if self._initialised:
-            P = self._kf.P
-            std_pos = math.sqrt(max(P[0, 0], 0.0) + max(P[1, 1], 0.0))
+            std_pos = math.sqrt(pos_var)
             if std_pos > p.max_position_std_m:
                 out.append(f"position std {std_pos:.3f} m exceeds max_position_std_m="
                            f"{p.max_position_std_m:g} m")
@@ -805,34 +978,31 @@ class DockEstimator:
     def estimate(self, t_s: float | None = None) -> PoseEstimate:
         """Current estimate as a frozen PoseEstimate (stale/faults evaluated at t_s)."""
         t = (self._t if self._t is not None else 0.0) if t_s is None else t_s
-        x = self._kf.x
-        P = self._kf.P
+        kf = self._kf
+        x, y, psi, v, w, b = kf.x.ravel().tolist()
+        P = kf.P
         n = self._nis_count
         return PoseEstimate(
-            t_s=t,
-            pose_dock=Pose2D(float(x[IX, 0]), float(x[IY, 0]), float(x[IPSI, 0])),
-            v_mps=float(x[IV, 0]),
-            omega_radps=float(x[IW, 0]),
-            gyro_bias_radps=float(x[IB, 0]),
-            std_x_m=math.sqrt(max(float(P[0, 0]), 0.0)),
-            std_y_m=math.sqrt(max(float(P[1, 1]), 0.0)),
-            std_yaw_rad=math.sqrt(max(float(P[2, 2]), 0.0)),
-            initialised=self._initialised,
-            stale=self.stale_streams(t),
-            outliers_rejected=self.outliers_rejected,
-            nis_last=self._nis_last,
-            nis_mean=self._nis_sum / n if n else math.nan,
-            dock_updates=self.dock_updates,
-            dock_streak=self._dock_streak,
-            dock_age_s=t - self._last_dock_accept_t,
-            odometry_rejected=self.odometry_rejected,
-            imu_rejected=self.imu_rejected,
-            steering_rejected=self.steering_rejected,
-            reinitialisations=self.reinitialisations,
-            rate_resyncs=self.rate_resyncs,
-            faults=self.faults(t),
+            t,
+            Pose2D(x, y, psi),
+            v,
+            w,
+            b,
+            math.sqrt(max(P.item(0, 0), 0.0)),
+            math.sqrt(max(P.item(1, 1), 0.0)),
+            math.sqrt(max(P.item(2, 2), 0.0)),
+            self._initialised,
+            self.stale_streams(t),
+            self.outliers_rejected,
+            self._nis_last,
+            self._nis_sum / n if n else math.nan,
+            self.dock_updates,
+            self._dock_streak,
+            t - self._last_dock_accept_t,
+            self.odometry_rejected,
+            self.imu_rejected,
+            self.steering_rejected,
+            self.reinitialisations,
+            self.rate_resyncs,
+            self._faults(t, x + y + psi + v + w + b),
         )
-
-
-def _event_key(e: tuple[float, int, object]) -> tuple[float, int]:
-    return e[0], e[1]

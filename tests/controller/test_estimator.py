@@ -13,6 +13,7 @@ from dataclasses import dataclass, field, replace
 
 import numpy as np
 import pytest
+from filterpy.kalman import ExtendedKalmanFilter
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
@@ -275,6 +276,74 @@ def test_predict_jacobian_matches_finite_differences(psi: float, v: float, w: fl
         col = (propagate(xp)[0] - propagate(xm)[0]) / (2 * eps)
         col[2] = wrap_angle(col[2] * 2 * eps) / (2 * eps)
         np.testing.assert_allclose(F[:3, j], col[:3], atol=1e-6)
+
+
+# ----------------------------------------------------------------------------- update
+@settings(max_examples=60, deadline=None)
+@given(seed=st.integers(0, 2**32 - 1), m=st.integers(1, 3))
+def test_update_equals_filterpy_joseph_update(seed: int, m: int) -> None:
+    """The hand-written in-place update = filterpy's ExtendedKalmanFilter.update (Joseph form)."""
+    rng = np.random.default_rng(seed)
+    a = rng.normal(size=(6, 6))
+    P0 = a @ a.T * 0.1 + np.eye(6) * 1e-3
+    x0 = rng.normal(size=(6, 1)) * 0.3
+    H = rng.normal(size=(m, 6))
+    r = tuple(float(v) for v in rng.uniform(0.01, 1.0, m))
+    z = rng.normal(size=(m, 1))
+    est = DockEstimator()
+    est._kf.P[...] = P0
+    est._kf.x[...] = x0
+    ok, nis = est._gated_update(np.ascontiguousarray(H.T), tuple((z - H @ x0)[:, 0]), r, 1e300)
+    kf = ExtendedKalmanFilter(dim_x=6, dim_z=m)
+    kf.x = x0.copy()
+    kf.P = P0.copy()
+    kf.update(z, lambda _x: H, lambda x: H @ x, R=np.diag(r))
+    assert ok
+    y = kf.y
+    assert nis == pytest.approx(float((y.T @ kf.SI @ y)[0, 0]), rel=1e-9)
+    x_ref = kf.x.copy()
+    x_ref[2, 0] = wrap_angle(float(x_ref[2, 0]))
+    np.testing.assert_allclose(est._kf.x, x_ref, rtol=1e-9, atol=1e-12)
+    np.testing.assert_allclose(est._kf.P, kf.P, rtol=1e-8, atol=1e-12)
+
+
+def test_rejected_update_changes_nothing() -> None:
+    est = DockEstimator()
+    x0, P0 = est.state, est.covariance
+    ok, nis = est._gated_update(est._Ht_gyro, (100.0,), est._r_gyro, 10.0)
+    assert not ok and nis > 10.0
+    np.testing.assert_array_equal(est.state, x0)
+    np.testing.assert_array_equal(est.covariance, P0)
+
+
+def _rate_samples(n: int, spike_at: int) -> list[tuple[WheelOdometry, ImuSample]]:
+    """Odometry + gyro pairs of one receive time each; one gyro spike (an outlier) at spike_at."""
+    mpt = 2 * math.pi * R_NOM / TPR
+    out = []
+    for i in range(n):
+        t = 0.01 * i
+        left = int((0.3 - 0.25 * 0.4) * t / mpt) % 65536
+        right = int((0.3 + 0.25 * 0.4) * t / mpt) % 65536
+        gyro = 0.4 + 0.01 + 0.003 * math.sin(7.0 * i) + (3.0 if i == spike_at else 0.0)
+        out.append((WheelOdometry(t, t, left, right), ImuSample(t, gyro, 0.0, 0.0)))
+    return out
+
+
+def test_fused_odometry_gyro_update_equals_the_sequential_updates() -> None:
+    fused, seq = DockEstimator(make_params()), DockEstimator(make_params())
+    for est in (fused, seq):
+        est.initialise_pose(Pose2D(-2.0, 0.3, 0.1), 0.01, 0.01)
+    for odo, imu in _rate_samples(300, spike_at=150):
+        fused.process(Measurements(t_s=odo.t_s, odometry=(odo,), imu=(imu,)))
+        seq.add_odometry(odo)
+        seq.add_imu(imu)
+        seq.predict_to(odo.t_s)
+        np.testing.assert_allclose(fused.state, seq.state, rtol=1e-9, atol=1e-12)
+        np.testing.assert_allclose(fused.covariance, seq.covariance, rtol=1e-7, atol=1e-15)
+    a, b = fused.estimate(3.0), seq.estimate(3.0)
+    assert a.imu_rejected == b.imu_rejected == 1  # the spike: gated, sequential fallback
+    assert (a.odometry_rejected, a.rate_resyncs, a.faults) == (b.odometry_rejected,
+                                                                b.rate_resyncs, b.faults)
 
 
 # ----------------------------------------------------------------------------- accuracy
