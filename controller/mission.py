@@ -22,23 +22,29 @@ centre for a diff drive, rear axle for a car; docked = (0, 0, 0), staging defaul
     stable detection, dock lost for too long) --> RETRY (back to staging) --> WAIT_DETECTION ...
     after max_retries (3) retries the next failure --> ABORTED (zero, with the reason)
 
+    WAIT_DETECTION, detection stable but the corrected estimate is off staging --> NAVIGATE
+    again (re-staging, at most max_restages, not a retry); no detection at all --> a diff drive
+    scans for the dock by turning in place around the staging heading.
+
     any fault (fault_reason non-empty: stale measurements, estimator or link fault; or vehicle
     state WATCHDOG / ESTOP / FAULT) while NAVIGATE/WAIT_DETECTION/FINAL_APPROACH/RETRY/UNDOCK
     --> SAFE_STOP (zero twist, reason); once clear for fault_clear_s it resumes: NAVIGATE and
     WAIT_DETECTION resume at NAVIGATE, UNDOCK at UNDOCK, FINAL_APPROACH and RETRY at RETRY (an
     interrupted approach counts as a failed one). Dock lost during the final approach is a
-    SAFE_STOP too, cleared when the dock is seen again. A fault that does not clear within
-    safe_stop_timeout_s aborts. While the only remaining fault is a vehicle WATCHDOG, the output
-    asks the caller to clear it (clear_watchdog, for the controller heartbeat).
+    SAFE_STOP too, left for RETRY when the dock is seen again (or after dock_lost_resume_s).
+    A fault that does not clear within safe_stop_timeout_s aborts. While the only remaining
+    fault is a vehicle WATCHDOG, the output asks the caller to clear it (clear_watchdog, for
+    the controller heartbeat).
 
 Commands: dock() when DOCKED or already docking is a no-op (accepted, reason says why);
 undock() when not DOCKED is refused with a CommandResult(accepted=False, reason) rather than an
 exception, so an operator request can never crash the control loop; cancel() -> IDLE.
 
 Controllers: diff drive uses the pose regulator (controller.pose_regulator) towards the staging
-pose (reverse allowed, latched) and, forward only with a speed floor above the motor deadband,
-towards the dock; for the last 20 cm it switches to `dock_axis_twist`, a line law along the dock
-axis, because the polar law is singular at its goal and steers after estimate noise there.
+pose (arriving forwards, so the camera sees the dock early) and, with a speed floor above the
+motor deadband, towards the dock; for the last 20 cm it switches to `dock_axis_twist`, a line
+law along the dock axis, because the polar law is singular at its goal and steers after
+estimate noise there.
 A car follows pure pursuit (controller.pure_pursuit) along `ackermann_approach_path`: a Dubins
 curve (forward only, turn radius >= the car's minimum) to a lead-in point on the dock axis, then
 straight to the staging pose, re-planned when the car gets off it (estimate jumps at the first
@@ -75,8 +81,9 @@ ACTIVE_PHASES = frozenset(
 )
 """Phases in which a fault causes SAFE_STOP (IDLE, DOCKED, ABORTED already hold zero)."""
 
-_V_SIGN_EPS_MPS = 1e-6
-"""|v| [m/s] below which the commanded speed has no direction (for direction-change counts)."""
+_V_SIGN_EPS_MPS = 5e-3
+"""|v| [m/s] below which the commanded speed has no direction (for direction-change counts):
+below any motor deadband, so estimate noise near a goal does not count as a reversal."""
 
 _ZERO = Twist(0.0, 0.0)
 _TickResult = tuple[Twist, PoseRegulatorStatus | None, PursuitStatus | None]
@@ -271,13 +278,17 @@ def dock_axis_twist(
 
 # --------------------------------------------------------------------------- parameters
 def _default_navigate() -> PoseRegulatorParams:
-    """Regulator towards staging: fast, reverse allowed, 2 cm / 2 deg."""
+    """Regulator towards staging: fast, 2 cm / 2 deg, arriving forwards.
+
+    Forward arrival (no latched reverse) keeps the dock camera looking at the dock over the
+    last metres, so the estimator gets dock fixes and cancels the odometry drift before staging.
+    """
     return PoseRegulatorParams(
         v_max_mps=0.5,
         omega_max_radps=1.5,
         position_tolerance_m=0.02,
         heading_tolerance_rad=math.radians(2.0),
-        allow_reverse=True,
+        allow_reverse=False,
     )
 
 
@@ -345,9 +356,14 @@ class MissionParams:
     past this x (and within the entry limits) the final metres follow the dock axis with
     `dock_axis_twist` gains axis_k_y_1pm2 [1/m^2], axis_k_yaw_1pm [1/m] (None: regulator to
     the end). dock_lost_timeout_s: dock unseen this long in the final approach -> SAFE_STOP +
-    retry. wait_settle_s: stable detection
-    this long before the approach. *_timeout_s: per-phase timeouts. fault_clear_s: a fault must
-    be clear this long to resume. max_retries: retries before ABORTED.
+    retry, or after dock_lost_resume_s [s] even if still unseen (back to staging to look
+    again). wait_settle_s: stable detection this long before the approach; if the detection
+    then puts the vehicle more than restage_position_m [m] / restage_heading_rad [rad] from
+    staging, it re-stages (NAVIGATE again, at most max_restages times, not a retry). Diff
+    drive: no detection after scan_after_s [s] at staging -> turn in place within
+    +-scan_amplitude_rad at scan_rate_radps [rad/s] until the dock is seen (0: no scan).
+    *_timeout_s: per-phase timeouts. fault_clear_s: a fault must be clear this long to resume.
+    max_retries: retries before ABORTED.
     """
 
     vehicle: str = DIFF_DRIVE
@@ -385,9 +401,16 @@ class MissionParams:
     axis_k_y_1pm2: float = 25.0
     axis_k_yaw_1pm: float = 25.0
     dock_lost_timeout_s: float = 0.5
+    dock_lost_resume_s: float = 3.0
     wait_settle_s: float = 0.3
+    restage_position_m: float = 0.05
+    restage_heading_rad: float = math.radians(5.0)
+    max_restages: int = 2
+    scan_after_s: float = 1.0
+    scan_rate_radps: float = 0.3
+    scan_amplitude_rad: float = math.radians(40.0)
     navigate_timeout_s: float = 60.0
-    wait_detection_timeout_s: float = 10.0
+    wait_detection_timeout_s: float = 15.0
     final_approach_timeout_s: float = 30.0
     retry_timeout_s: float = 40.0
     undock_timeout_s: float = 30.0
@@ -410,7 +433,8 @@ class MissionParams:
             "car_staging_tolerance_m", "car_dock_tolerance_m", "docked_position_tolerance_m",
             "car_staging_lateral_tolerance_m", "car_staging_heading_tolerance_rad",
             "car_replan_cross_track_m", "car_replan_interval_s", "car_replan_jump_m",
-            "car_k_y_1pm2", "car_k_yaw_1pm",
+            "car_k_y_1pm2", "car_k_yaw_1pm", "restage_position_m", "restage_heading_rad",
+            "scan_amplitude_rad", "dock_lost_resume_s",
             "docked_heading_tolerance_rad", "entry_max_lateral_m", "entry_max_heading_rad",
             "overshoot_m", "dock_lost_timeout_s", "navigate_timeout_s", "axis_k_y_1pm2",
             "axis_k_yaw_1pm",
@@ -421,7 +445,13 @@ class MissionParams:
             value = getattr(self, name)
             if not (math.isfinite(value) and value > 0.0):
                 raise ValueError(f"{name}={value!r}: expected a finite number > 0")
-        for name in ("lead_in_m", "wait_settle_s", "fault_clear_s"):
+        for name in (
+            "lead_in_m",
+            "wait_settle_s",
+            "fault_clear_s",
+            "scan_after_s",
+            "scan_rate_radps",
+        ):
             value = getattr(self, name)
             if not (math.isfinite(value) and value >= 0.0):
                 raise ValueError(f"{name}={value!r}: expected a finite number >= 0")
@@ -435,7 +465,12 @@ class MissionParams:
             math.isfinite(self.turn_radius_m) and self.turn_radius_m > 0.0
         ):
             raise ValueError(f"turn_radius_m={self.turn_radius_m!r}: expected None or > 0")
-        for name, low in (("docked_ticks", 1), ("max_retries", 0), ("car_max_replans", 1)):
+        for name, low in (
+            ("docked_ticks", 1),
+            ("max_retries", 0),
+            ("car_max_replans", 1),
+            ("max_restages", 0),
+        ):
             value = getattr(self, name)
             if not isinstance(value, int) or value < low:
                 raise ValueError(f"{name}={value!r}: expected an int >= {low}")
@@ -515,6 +550,7 @@ class DockingMission:
         self._reason = ""
         self._events: list[str] = []
         self._retries = 0
+        self._restages = 0
         self._dir_changes = 0
         self._last_v_sign = 0
         self._last_v = 0.0
@@ -525,13 +561,13 @@ class DockingMission:
         self._stable_since: float | None = None
         self._docked_count = 0
         self._pursuit: PurePursuit | None = None
-        self._pursuit_reverse = False
         self._steer = 0.0
         self._axis_mode = False
         self._car_leg = ""
         self._replans = 0
         self._last_plan_t = -math.inf
         self._car_last_pose: tuple[float, Pose2D] | None = None
+        self._scan_dir = 0
 
     # ----------------------------------------------------------------------- properties
     @property
@@ -573,6 +609,7 @@ class DockingMission:
             self._resume = Phase.NAVIGATE
             return CommandResult(True, "docking will start once the safe stop clears")
         self._retries = 0
+        self._restages = 0
         self._dir_changes = 0
         self._last_v_sign = 0
         self._enter(Phase.NAVIGATE, f"dock() requested in {ph.name}")
@@ -646,7 +683,7 @@ class DockingMission:
         elif ph == Phase.NAVIGATE:
             twist, reg, pur = self._navigate_tick(t_s, pose_dock, speed)
         elif ph == Phase.WAIT_DETECTION:
-            self._wait_tick(t_s, dock_stable)
+            twist = self._wait_tick(t_s, pose_dock, dock_seen, dock_stable)
         elif ph == Phase.FINAL_APPROACH:
             twist, reg, pur = self._approach_tick(t_s, pose_dock, dock_seen, contact_docked, speed)
         elif ph in (Phase.RETRY, Phase.UNDOCK):
@@ -695,6 +732,7 @@ class DockingMission:
         self._replans = 0
         self._last_plan_t = -math.inf
         self._car_last_pose: tuple[float, Pose2D] | None = None
+        self._scan_dir = 0
         if phase == Phase.NAVIGATE:
             self._nav_reg.reset()
         elif phase == Phase.FINAL_APPROACH:
@@ -745,7 +783,16 @@ class DockingMission:
     def _safe_stop_tick(self, t_s: float, fault: str, dock_seen: bool) -> None:
         """Hold zero; resume once the cause has been clear for fault_clear_s, else time out."""
         p = self.params
-        clear = not fault and (self._safe_cause != "dock_lost" or dock_seen)
+        lost = self._safe_cause == "dock_lost"
+        clear = not fault and (not lost or dock_seen)
+        if lost and not fault and t_s - self._phase_t0 >= p.dock_lost_resume_s:
+            # still blind: back out to staging on odometry and look again from there
+            self._enter(
+                self._resume,
+                f"dock still not seen after {p.dock_lost_resume_s:g} s",
+                f"resumed after: {self._reason}",
+            )
+            return
         if fault and self._safe_cause == "fault":
             self._reason = fault  # the latest fault text (it may change while stopped)
         if clear:
@@ -791,8 +838,11 @@ class DockingMission:
             return _ZERO, None, st
         return twist, None, st
 
-    def _wait_tick(self, t_s: float, dock_stable: bool) -> None:
-        """Hold still until the dock detection has been stable for wait_settle_s."""
+    def _wait_tick(
+        self, t_s: float, pose: Pose2D | None, dock_seen: bool, dock_stable: bool
+    ) -> Twist:
+        """At staging: wait for a stable detection (diff drive: scan for the dock in place when
+        none comes), then re-stage if the detection moved the estimate, else approach."""
         p = self.params
         if dock_stable:
             if self._stable_since is None:
@@ -801,12 +851,48 @@ class DockingMission:
                 t_s - self._stable_since >= p.wait_settle_s
                 and t_s - self._phase_t0 >= p.wait_settle_s
             ):
+                local = None if pose is None else to_goal_frame(pose, p.staging_pose_dock)
+                off = local is not None and (
+                    math.hypot(local.x_m, local.y_m) > p.restage_position_m
+                    or abs(local.yaw_rad) > p.restage_heading_rad
+                )
+                if off and self._restages < p.max_restages:
+                    assert local is not None
+                    self._restages += 1
+                    self._enter(
+                        Phase.NAVIGATE,
+                        f"re-staging {self._restages}: the detection puts the vehicle at "
+                        f"({local.x_m:+.3f} m, {local.y_m:+.3f} m, "
+                        f"{math.degrees(local.yaw_rad):+.1f} deg) from staging",
+                    )
+                    return _ZERO
+                self._restages = 0
                 self._enter(Phase.FINAL_APPROACH, "stable dock detection")
-                return
+                return _ZERO
         else:
             self._stable_since = None
         if self._timed_out(t_s, p.wait_detection_timeout_s):
             self._fail(f"no stable dock detection within {p.wait_detection_timeout_s:g} s")
+            return _ZERO
+        if (
+            p.vehicle == DIFF_DRIVE
+            and p.scan_rate_radps > 0.0
+            and pose is not None
+            and not dock_seen
+            and t_s - self._phase_t0 >= p.scan_after_s
+        ):
+            return self._scan_twist(pose)
+        return _ZERO
+
+    def _scan_twist(self, pose: Pose2D) -> Twist:
+        """Turn in place between staging yaw +- scan_amplitude_rad at scan_rate_radps."""
+        p = self.params
+        err = wrap_angle(pose.yaw_rad - p.staging_pose_dock.yaw_rad)
+        if self._scan_dir == 0:
+            self._scan_dir = 1
+        if self._scan_dir * err >= p.scan_amplitude_rad:
+            self._scan_dir = -self._scan_dir
+        return Twist(0.0, self._scan_dir * p.scan_rate_radps)
 
     def _approach_tick(
         self, t_s: float, pose: Pose2D | None, dock_seen: bool, contact_docked: bool, speed: float
@@ -904,9 +990,7 @@ class DockingMission:
             c, sn = math.cos(d.yaw_rad), math.sin(d.yaw_rad)
             a = (d.x_m + start_x * c, d.y_m + start_x * sn)
             b = (d.x_m + end_x * c, d.y_m + end_x * sn)
-            self._start_pursuit(
-                straight_path(a, b, p.path_step_m), p.car_dock_tolerance_m, reverse=False
-            )
+            self._start_pursuit(straight_path(a, b, p.path_step_m), p.car_dock_tolerance_m)
         if to_go <= 0.0:  # at the dock line: hold still, wait for contact / the docked check
             return _ZERO, None, None
         floor = p.pursuit.speed_min_mps
@@ -950,18 +1034,24 @@ class DockingMission:
                 and abs(local.y_m) < 0.3
                 and abs(local.yaw_rad) < math.radians(30.0)
             )
-            self._car_leg = "reverse" if in_corridor or not retry else "forward"
+            far = math.hypot(local.x_m, local.y_m) > p.car_staging_tolerance_m
+            if not retry and not far:
+                self._enter(done_phase, done_why)
+                return _ZERO, None, None
+            self._car_leg = "reverse" if far and (in_corridor or not retry) else "forward"
             if self._car_leg == "reverse":
                 path = straight_path(
                     (pose.x_m, pose.y_m),
                     (p.staging_pose_dock.x_m, p.staging_pose_dock.y_m),
                     p.path_step_m,
                 )
-                self._start_pursuit(path, p.car_staging_tolerance_m, reverse=True)
+                self._start_pursuit(path, p.car_staging_tolerance_m)
         if self._car_leg == "reverse":
             assert self._pursuit is not None
             twist, st = self._pursue(pose, speed, -p.backout_speed_mps)
-            if not st.at_end and abs(st.cross_track_m) <= p.car_replan_cross_track_m:
+            # an undock keeps backing (it may not drive forward into the dock); a retry that
+            # drifts off its line re-plans forward instead
+            if not st.at_end and (not retry or abs(st.cross_track_m) <= p.car_replan_cross_track_m):
                 return twist, None, st
             if not retry:
                 self._enter(done_phase, done_why)
@@ -1038,15 +1128,14 @@ class DockingMission:
         path = ackermann_approach_path(
             pose, p.staging_pose_dock, p.car_turn_radius_m, p.lead_in_m, p.path_step_m
         )
-        self._start_pursuit(path, p.car_staging_tolerance_m, reverse=False)
+        self._start_pursuit(path, p.car_staging_tolerance_m)
         twist, st = self._pursue(pose, speed, speed_ref)
         return twist, st, False
 
-    def _start_pursuit(self, path: Path, tolerance_m: float, reverse: bool) -> None:
+    def _start_pursuit(self, path: Path, tolerance_m: float) -> None:
         """Begin following path with pure pursuit, end tolerance tolerance_m [m]."""
         params = replace(self.params.pursuit, goal_tolerance_m=tolerance_m)
         self._pursuit = PurePursuit(path, params)
-        self._pursuit_reverse = reverse
 
     def _pursue(self, pose: Pose2D, speed: float, speed_ref: float) -> tuple[Twist, PursuitStatus]:
         """One pure pursuit step -> twist (v, v tan(delta) / L) and the pursuit status."""

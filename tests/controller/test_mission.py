@@ -570,3 +570,53 @@ def test_car_replans_when_the_estimate_jumps_and_pursuit_final_law_docks():
     out = w.run_until(phase_is(Phase.DOCKED, Phase.ABORTED), 90.0)
     assert out.phase == Phase.DOCKED, (out.reason, w.events)
     assert abs(w.pose.y_m) < 0.02 and abs(math.degrees(w.pose.yaw_rad)) < 2.0
+
+
+def test_restage_when_the_detection_moves_the_estimate():
+    """At staging the first stable detection shows the vehicle 10 cm off: NAVIGATE again
+    (re-staging, not a retry), then approach and dock."""
+    m = DockingMission()
+    m.dock()
+    w = World(m, Pose2D(-0.7, 0.0, 0.0))
+    w.est_offset = (0.0, 0.1, 0.0)  # odometry drift: the vehicle believes it is at staging
+    w.pose = Pose2D(-0.7, -0.1, 0.0)
+    out = w.run_until(phase_is(Phase.WAIT_DETECTION), 5.0)
+    w.est_offset = (0.0, 0.0, 0.0)  # the detection corrects the estimate
+    out = w.run_until(lambda o: o.phase != Phase.WAIT_DETECTION, 5.0)
+    assert out.phase == Phase.NAVIGATE and "re-staging 1" in w.events[-1]
+    assert out.retries == 0
+    out = w.run_until(phase_is(Phase.DOCKED, Phase.ABORTED), 40.0)
+    assert out.phase == Phase.DOCKED and out.retries == 0
+    assert abs(w.pose.y_m) < 0.005
+
+
+def test_scan_in_place_when_the_dock_is_not_seen_at_staging():
+    """No detection at staging: the diff drive turns in place (v = 0) within +-40 deg of the
+    staging heading; once the dock is seen it stops turning."""
+    p = MissionParams()
+    m = DockingMission(p)
+    m.dock()
+    w = World(m, Pose2D(-0.7, 0.0, 0.0))
+    w.run_until(phase_is(Phase.WAIT_DETECTION), 5.0)
+    outs = [w.step(dock_seen=False) for _ in range(1000)]
+    assert all(o.phase == Phase.WAIT_DETECTION and o.twist.v_mps == 0.0 for o in outs)
+    turning = [o for o in outs if o.twist.omega_radps != 0.0]
+    assert turning and {math.copysign(1, o.twist.omega_radps) for o in turning} == {1.0, -1.0}
+    assert abs(w.pose.yaw_rad) <= p.scan_amplitude_rad + 0.01
+    out = w.step(dock_seen=True)
+    assert out.twist.omega_radps == 0.0
+
+
+def test_dock_still_lost_backs_out_to_look_again():
+    """Dock lost in the final approach and not seen again: after dock_lost_resume_s the mission
+    goes to RETRY anyway (back to staging, where the dock should be in view)."""
+    p = MissionParams(dock_lost_resume_s=1.0)
+    m = DockingMission(p)
+    m.dock()
+    w = World(m, Pose2D(-0.7, 0.0, 0.0))
+    w.run_until(phase_is(Phase.FINAL_APPROACH), 5.0)
+    w.run_until(phase_is(Phase.SAFE_STOP), 2.0, dock_seen=False)
+    t0 = w.t
+    out = w.run_until(lambda o: o.phase != Phase.SAFE_STOP, 3.0, dock_seen=False)
+    assert out.phase == Phase.RETRY and "still not seen" in w.events[-1]
+    assert 1.0 <= w.t - t0 <= 1.1
