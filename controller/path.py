@@ -26,6 +26,7 @@ Generators: `circle_path(radius_m, laps)` (CCW, starts at the origin heading +x,
 from __future__ import annotations
 
 import math
+from bisect import bisect_right
 from dataclasses import dataclass
 
 import numpy as np
@@ -98,6 +99,13 @@ class Path:
         self._initial_yaw = initial_yaw_rad
         self._x_list = x.tolist()
         self._y_list = y.tolist()
+        # Plain-float copies for the per-tick scalar helpers (no numpy call overhead).
+        self._s_list = self.s_m.tolist()
+        self._seg_len_list = self.seg_len_m.tolist()
+        self._dx_list = self.dx_m.tolist()
+        self._dy_list = self.dy_m.tolist()
+        self._abs_k_list = np.abs(self.curvature_1pm).tolist()
+        self._seg2_m2 = self.seg_len_m**2
 
     # ----------------------------------------------------------------------- basics
     @property
@@ -133,16 +141,15 @@ class Path:
 
     def segment_at(self, s_m: float) -> tuple[int, float]:
         """(segment index, t in [0, 1]) of arc length s_m [m], clamped to the path."""
-        s = min(max(s_m, 0.0), self.length_m)
-        i = int(np.searchsorted(self.s_m, s, side="right") - 1)
-        i = min(max(i, 0), self.n_segments - 1)
-        return i, (s - float(self.s_m[i])) / float(self.seg_len_m[i])
+        s_list = self._s_list
+        s = min(max(s_m, 0.0), s_list[-1])
+        i = min(max(bisect_right(s_list, s) - 1, 0), len(s_list) - 2)
+        return i, (s - s_list[i]) / self._seg_len_list[i]
 
     def point_at(self, s_m: float) -> tuple[float, float]:
         """Point (x_m, y_m) [m] at arc length s_m [m], clamped to [0, length]."""
         i, t = self.segment_at(s_m)
-        return (self._x_list[i] + t * float(self.dx_m[i]),
-                self._y_list[i] + t * float(self.dy_m[i]))
+        return (self._x_list[i] + t * self._dx_list[i], self._y_list[i] + t * self._dy_list[i])
 
     def heading_at(self, s_m: float) -> float:
         """Heading [rad] of the segment containing arc length s_m [m]."""
@@ -158,7 +165,7 @@ class Path:
         """Largest |curvature| [1/m] over the vertices bracketing arc lengths [s0_m, s1_m]."""
         i0 = self.segment_at(s0_m)[0]
         i1 = self.segment_at(max(s0_m, s1_m))[0] + 1
-        return float(np.max(np.abs(self.curvature_1pm[i0 : i1 + 1])))
+        return max(self._abs_k_list[i0 : i1 + 1])
 
     # ----------------------------------------------------------------------- projection
     def project(self, x_m: float, y_m: float, start_index: int = 0,
@@ -173,27 +180,12 @@ class Path:
         last = self.n_segments - 1
         i0 = min(max(int(start_index), 0), last)
         i1 = last if end_index is None else min(max(int(end_index), i0), last)
-        sl = slice(i0, i1 + 1)
-        px = x_m - self.x_m[sl]
-        py = y_m - self.y_m[sl]
-        dx = self.dx_m[sl]
-        dy = self.dy_m[sl]
-        seg2 = self.seg_len_m[sl] ** 2
-        t = np.clip((px * dx + py * dy) / seg2, 0.0, 1.0)
-        ex = px - t * dx
-        ey = py - t * dy
-        d2 = ex * ex + ey * ey
-        # Lowest index among the (near-)minima: rounding on overlapping laps must not make a
-        # later lap win over an earlier one.
-        best = float(np.min(d2))
-        k = int(np.flatnonzero(d2 <= best * (1.0 + _TIE_REL) + 1e-24)[0])
-        i = i0 + k
-        tk = float(t[k])
-        cx = self._x_list[i] + tk * float(self.dx_m[i])
-        cy = self._y_list[i] + tk * float(self.dy_m[i])
-        seg_len = float(self.seg_len_m[i])
-        ux = float(self.dx_m[i]) / seg_len
-        uy = float(self.dy_m[i]) / seg_len
+        i, tk = self._nearest(x_m, y_m, i0, i1)
+        cx = self._x_list[i] + tk * self._dx_list[i]
+        cy = self._y_list[i] + tk * self._dy_list[i]
+        seg_len = self._seg_len_list[i]
+        ux = self._dx_list[i] / seg_len
+        uy = self._dy_list[i] / seg_len
         rx, ry = x_m - cx, y_m - cy
         cross = ux * ry - uy * rx
         dist = math.hypot(rx, ry)
@@ -206,7 +198,29 @@ class Path:
             signed = cross  # beyond an end: lateral offset from the extended end segment
         else:
             signed = math.copysign(dist, cross) if cross != 0.0 else 0.0
-        return Projection(i, tk, float(self.s_m[i]) + tk * seg_len, cx, cy, dist, signed, along)
+        return Projection(i, tk, self._s_list[i] + tk * seg_len, cx, cy, dist, signed, along)
+
+    def _nearest(self, x_m: float, y_m: float, i0: int, i1: int) -> tuple[int, float]:
+        """(segment, t) of the closest point on segments i0..i1, vectorised.
+
+        Lowest index among the (near-)minima: rounding on overlapping laps must not make a
+        later lap win over an earlier one.
+        """
+        sl = slice(i0, i1 + 1)
+        px = x_m - self.x_m[sl]
+        py = y_m - self.y_m[sl]
+        dx = self.dx_m[sl]
+        dy = self.dy_m[sl]
+        t = (px * dx + py * dy) / self._seg2_m2[sl]
+        np.maximum(t, 0.0, out=t)
+        np.minimum(t, 1.0, out=t)
+        px -= t * dx  # now the offset from the closest point of each segment
+        py -= t * dy
+        d2 = px * px + py * py
+        k = int(d2.argmin())
+        if k:
+            k = int((d2 <= float(d2[k]) * (1.0 + _TIE_REL) + 1e-24).argmax())
+        return i0 + k, float(t[k])
 
     def closest_point(self, x_m: float, y_m: float) -> tuple[float, float]:
         """Closest point (x_m, y_m) [m] of the whole path to the query point."""
