@@ -7,12 +7,15 @@
 2. Receive: E2EReceiver.check and WireReceiver.receive (E2E + decode) of one frame.
 3. One lockstep tick of the link: CanLink.read() of 3 frames (ODOM, IMU, STEER_FB) plus
    CanLink.write() of one DiffDriveCommand, on an in-memory bus with no transport cost (the
-   bridge's own cost; target <= 25 us) and on python-can's virtual bus (what the SIL pays,
-   incl. python-can's recv/send and its per-receiver deep copy), next to python-can's cost
-   alone for the same frames.
-4. Share of the bridge in a profiled 20 s lockstep SIL run (cProfile own time by package).
+   bridge's own cost; target <= 25 us), on python-can's virtual bus (what the SIL pays,
+   incl. python-can's recv/send and its per-receiver deep copy) and on bridge.bus.LockstepBus,
+   next to python-can's cost alone for the same frames.
+4. Share of the bridge in a profiled 20 s lockstep SIL run (cProfile own time by package),
+   and the unprofiled CPU time per tick of that run on python-can's virtual bus (what
+   tools.sil uses) against the same run on bridge.bus.LockstepBus (`can:lockstep:`).
 
-Timings are the best of several repeats (robust to other load on the machine).
+Timings: sections 1-2 best of 7 repeated loops, section 3 the median of 20,000 individually
+timed calls, section 4 CPU time best of 3; all meant to be robust to other load on the machine.
 """
 
 from __future__ import annotations
@@ -20,6 +23,7 @@ from __future__ import annotations
 import collections
 import cProfile
 import pstats
+import statistics
 import time
 import uuid
 from collections.abc import Callable
@@ -82,28 +86,28 @@ def _vehicle_frames(wire: Wire, n: int) -> list[list[can.Message]]:
 
 def _tick_cost(link: CanLink, feed: Callable[[list[can.Message]], None],
                drain: Callable[[], None], frames: list[list[can.Message]],
-               n: int = 3000, repeats: int = 7) -> tuple[float, float]:
-    """Best-of mean cost [us] of read() with one tick's frames queued, and of write()."""
+               n: int = 20000) -> tuple[float, float]:
+    """Median cost [us] of read() with one tick's frames queued, and of write().
+
+    Each call is timed on its own and the median taken, so calls preempted by other load
+    on the machine do not count (a mean would include them).
+    """
     cmd = DiffDriveCommand(DriveMode.DRIVE, 0.5, 0.6)
     pc = time.perf_counter
-    best_r = best_w = float("inf")
-    k = 0
-    for _ in range(repeats):
-        tr = tw = 0.0
-        for _ in range(n):
-            feed(frames[k % len(frames)])
-            k += 1
-            a = pc()
-            m = link.read()
-            b = pc()
-            link.write(cmd)
-            c = pc()
-            drain()
-            tr += b - a
-            tw += c - b
-        assert len(m.odometry) == 1 and len(m.imu) == 1 and len(m.steering) == 1
-        best_r, best_w = min(best_r, tr / n), min(best_w, tw / n)
-    return best_r * 1e6, best_w * 1e6
+    tr: list[float] = []
+    tw: list[float] = []
+    for k in range(n):
+        feed(frames[k % len(frames)])
+        a = pc()
+        m = link.read()
+        b = pc()
+        link.write(cmd)
+        c = pc()
+        drain()
+        tr.append(b - a)
+        tw.append(c - b)
+    assert len(m.odometry) == 1 and len(m.imu) == 1 and len(m.steering) == 1
+    return statistics.median(tr) * 1e6, statistics.median(tw) * 1e6
 
 
 def _python_can_costs(a: can.BusABC, b: can.BusABC, plain: can.Message,
@@ -111,7 +115,7 @@ def _python_can_costs(a: can.BusABC, b: can.BusABC, plain: can.Message,
                       ) -> tuple[float, float, float, float]:
     """Best-of costs [us] of virtual send (plain, FastCopyMessage), recv of a queued frame,
     and recv on an empty queue; a sends, b receives."""
-    pc = time.perf_counter
+    pc = time.process_time
     best = [float("inf")] * 4
     for _ in range(repeats):
         for i, msg in enumerate((plain, fast)):
@@ -184,6 +188,7 @@ def bench_link(wire: Wire, base_us: float) -> float:
     frames = _vehicle_frames(wire, 16)
     mem = MemoryBus()
     link = CanLink(mem, clock_now=time.perf_counter, wire=wire, mode="poll")
+    _tick_cost(link, mem.frames.extend, lambda: None, frames, n=3000)  # warm-up
     r_mem, w_mem = _tick_cost(link, mem.frames.extend, lambda: None, frames)
     link.close()
 
@@ -201,6 +206,19 @@ def bench_link(wire: Wire, base_us: float) -> float:
 
     r_virt, w_virt = _tick_cost(vlink, feed, drain, frames)
 
+    lch = f"bench-lockstep-{uuid.uuid4().hex[:8]}"
+    lvehicle = open_bus(f"can:lockstep:{lch}")
+    llink = CanLink(open_bus(f"can:lockstep:{lch}"), clock_now=time.perf_counter, wire=wire,
+                    mode="poll")
+
+    def lfeed(fs: list[can.Message]) -> None:
+        for m in fs:
+            lvehicle.send(m)
+
+    r_lock, w_lock = _tick_cost(llink, lfeed, lambda: lvehicle.recv(timeout=0), frames)
+    llink.close()
+    lvehicle.shutdown()
+
     # python-can alone: 4 recv (3 frames + the empty one) and 1 send of a command frame
     a, b = open_bus(f"can:virtual:{ch}-raw"), open_bus(f"can:virtual:{ch}-raw")
     plain = can.Message(arbitration_id=0x100, data=bytes(8), is_extended_id=False)
@@ -216,6 +234,8 @@ def bench_link(wire: Wire, base_us: float) -> float:
           f"{r_mem + w_mem:8.2f}")
     print(f"{'CanLink on the python-can virtual bus':52s} {r_virt:8.2f} {w_virt:8.2f} "
           f"{r_virt + w_virt:8.2f}")
+    print(f"{'CanLink on bridge.bus.LockstepBus (can:lockstep:)':52s} {r_lock:8.2f} "
+          f"{w_lock:8.2f} {r_lock + w_lock:8.2f}")
     print(f"{'python-can virtual bus alone (4 recv, 1 send)':52s} {recv4_us:8.2f} "
           f"{send_fast:8.2f} {recv4_us + send_fast:8.2f}")
     print(f"  virtual send of a can.Message (deepcopy per receiver): {send_plain:.2f} us, "
@@ -227,6 +247,30 @@ def bench_link(wire: Wire, base_us: float) -> float:
     return r_mem + w_mem
 
 
+def _sil_cpu_us_per_tick(run_sil: Any, scenario: Any, lockstep: bool,
+                         repeats: int = 3) -> tuple[float, Any]:
+    """Best-of CPU time per 10 ms tick [us] of a 20 s run; lockstep: can:lockstep buses."""
+    import tools.sil as sil
+    from bridge.links import open_link
+
+    saved = sil.open_bus, sil.open_link
+    if lockstep:
+        def swap(link: str) -> str:
+            return link.replace("can:virtual:", "can:lockstep:", 1)
+
+        sil.open_bus = lambda link, **kw: open_bus(swap(link), **kw)  # type: ignore[assignment]
+        sil.open_link = lambda link, **kw: open_link(swap(link), **kw)  # type: ignore[assignment]
+    try:
+        best, r = float("inf"), None
+        for _ in range(repeats):
+            t0 = time.process_time()
+            r = run_sil(scenario, seed=1, max_time_s=20, record=False)
+            best = min(best, (time.process_time() - t0) / (r.sim_time_s * 100.0))
+    finally:
+        sil.open_bus, sil.open_link = saved
+    return best * 1e6, r
+
+
 def bench_sil_share() -> None:
     """Section 4: cProfile own time of a 20 s lockstep SIL run, grouped by package."""
     try:
@@ -236,9 +280,8 @@ def bench_sil_share() -> None:
         print(f"\nSIL share skipped: {exc}")
         return
     scenario = load_scenario(None)
-    t0 = time.perf_counter()
-    r = run_sil(scenario, seed=1, max_time_s=20, record=False)
-    wall = time.perf_counter() - t0
+    virt_us, r = _sil_cpu_us_per_tick(run_sil, scenario, lockstep=False)
+    lock_us, _ = _sil_cpu_us_per_tick(run_sil, scenario, lockstep=True)
     prof = cProfile.Profile()
     prof.enable()
     run_sil(scenario, seed=1, max_time_s=20, record=False)
@@ -255,10 +298,13 @@ def bench_sil_share() -> None:
         else:
             groups["other (stdlib, builtins)"] += tottime
     total = sum(groups.values())
-    ticks = r.sim_time_s * 100.0
-    print(f"\nSIL 20 s, seed 1 (unprofiled): speedup {r.speedup:.1f}x real time, "
-          f"{wall / ticks * 1e6:.0f} us wall per 10 ms tick")
-    print("cProfile own time by package (profiled run):")
+    print(f"\nSIL 20 s, seed 1 (docked: {r.docked}, {r.sim_time_s:.1f} s simulated), CPU time "
+          f"per 10 ms tick, best of 3:")
+    print(f"  python-can virtual bus (tools.sil today)   {virt_us:7.0f} us "
+          f"({1e4 / virt_us:5.1f}x real time on one core)")
+    print(f"  bridge.bus.LockstepBus (can:lockstep:)     {lock_us:7.0f} us "
+          f"({1e4 / lock_us:5.1f}x), saves {virt_us - lock_us:.0f} us per tick")
+    print("cProfile own time by package (profiled run, virtual bus):")
     for key, t in sorted(groups.items(), key=lambda kv: -kv[1]):
         print(f"  {key:28s} {100.0 * t / total:5.1f} %")
 

@@ -2,6 +2,8 @@
 
     can:virtual:dock0                     in-process virtual bus (python-can "virtual")
     can:virtual                           same, channel "dock0"
+    can:lockstep:dock0                    in-process lockstep bus (bridge.bus.LockstepBus)
+    can:lockstep                          same, channel "dock0"
     can:socketcan:vcan0                   Linux SocketCAN (vcan0, can0, ...)
     can:remote:ws://127.0.0.1:54701/      python-can-remote client (interface "remote",
                                           channel = the server's ws:// URL)
@@ -16,10 +18,21 @@ every sent frame once per receiver; can.Message.__deepcopy__ copies its bytearra
 copy.deepcopy's generic reduce protocol, which is most of the send cost in a lockstep SIL. The
 subclass copies the payload with bytearray(data) instead -- the same independent copy, python-can
 unchanged -- and behaves as a can.Message everywhere else.
+
+LockstepBus (`can:lockstep:CHANNEL`): a python-can bus (a can.BusABC subclass, no change to
+python-can) with the virtual bus's semantics -- every frame goes to every other bus on the
+channel, FIFO, not back to the sender unless receive_own_messages, timestamp = time.time(),
+is_rx set, an independent payload copy per receiver -- built for single-threaded lockstep runs:
+recv(timeout=0) is a deque pop and send builds one plain can.Message per receiver, no locks,
+no deepcopy. A recv with a timeout polls every POLL_S, so a Notifier thread works too (with up
+to 1 ms extra latency); use the virtual bus or SocketCAN for real-time work.
 """
 
 from __future__ import annotations
 
+import threading
+import time
+from collections import deque
 from copy import deepcopy
 from dataclasses import dataclass, field
 from typing import Any
@@ -28,7 +41,9 @@ from urllib.parse import parse_qsl
 import can
 
 DEFAULT_VIRTUAL_CHANNEL = "dock0"
-"""Channel used by `can:virtual` without a channel."""
+"""Channel used by `can:virtual` (and `can:lockstep`) without a channel."""
+LOCKSTEP_INTERFACE = "lockstep"
+"""Interface name of LockstepBus in link strings (handled here, not by python-can)."""
 
 
 @dataclass(frozen=True, slots=True)
@@ -59,6 +74,101 @@ class FastCopyMessage(can.Message):
             error_state_indicator=self.error_state_indicator)
 
 
+_lockstep_channels: dict[Any, list[LockstepBus]] = {}
+_lockstep_lock = threading.Lock()
+
+
+class LockstepBus(can.BusABC):
+    """In-process bus like python-can's virtual bus, without its locks and deep copies.
+
+    See the module docstring. channel: any hashable name; rx_queue_size: 0 = unbounded, else
+    a send that finds a receiver's queue full raises can.CanOperationError (like virtual).
+    """
+
+    POLL_S = 0.001
+    """Poll period of a recv() with a timeout [s]."""
+
+    def __init__(self, channel: Any = DEFAULT_VIRTUAL_CHANNEL,
+                 receive_own_messages: bool = False, rx_queue_size: int = 0,
+                 **kwargs: Any) -> None:
+        """Join `channel` (created on first use)."""
+        if not (isinstance(rx_queue_size, int) and rx_queue_size >= 0):
+            raise ValueError(f"rx_queue_size = {rx_queue_size!r}: expected an int >= 0 "
+                             "(0 = unbounded)")
+        self.channel_id = channel
+        self.channel_info = f"Lockstep bus channel {channel}"
+        self.receive_own_messages = bool(receive_own_messages)
+        self._rx_queue_size = rx_queue_size
+        self._queue: deque[can.Message] = deque()
+        self._open = True
+        super().__init__(channel=channel, **kwargs)
+        with _lockstep_lock:
+            self._peers = _lockstep_channels.setdefault(channel, [])
+            self._peers.append(self)
+
+    def _closed_error(self) -> can.CanOperationError:
+        return can.CanOperationError("Cannot operate on a closed bus")
+
+    def send(self, msg: can.Message, timeout: float | None = None) -> None:
+        """Queue an independent copy of `msg` [timestamp = time.time()] for every receiver."""
+        if not self._open:
+            raise self._closed_error()
+        ts = time.time()
+        full = False
+        for bus in self._peers:
+            if bus is self and not self.receive_own_messages:
+                continue
+            q = bus._queue
+            if bus._rx_queue_size and len(q) >= bus._rx_queue_size:
+                full = True
+                continue
+            q.append(can.Message(
+                timestamp=ts, arbitration_id=msg.arbitration_id,
+                is_extended_id=msg.is_extended_id, is_remote_frame=msg.is_remote_frame,
+                is_error_frame=msg.is_error_frame, channel=self.channel_id, dlc=msg.dlc,
+                data=bytearray(msg.data), is_fd=msg.is_fd, is_rx=bus is not self,
+                bitrate_switch=msg.bitrate_switch,
+                error_state_indicator=msg.error_state_indicator))
+        if full:
+            raise can.CanOperationError("Could not send message to one or more recipients")
+
+    def recv(self, timeout: float | None = None) -> can.Message | None:
+        """Next frame, or None after `timeout` [s] (0: never waits; None: waits forever)."""
+        if self._filters:  # python-can's own filtering loop over _recv_internal
+            return super().recv(timeout)
+        if not self._open:
+            raise self._closed_error()
+        q = self._queue
+        if q:
+            return q.popleft()
+        if timeout == 0:
+            return None
+        return self._recv_internal(timeout)[0]
+
+    def _recv_internal(self, timeout: float | None) -> tuple[can.Message | None, bool]:
+        if not self._open:
+            raise self._closed_error()
+        q = self._queue
+        deadline = None if timeout is None else time.monotonic() + timeout
+        while not q:
+            if deadline is not None and time.monotonic() >= deadline:
+                return None, False
+            time.sleep(self.POLL_S)
+            if not self._open:
+                raise self._closed_error()
+        return q.popleft(), False
+
+    def shutdown(self) -> None:
+        """Leave the channel; idempotent."""
+        super().shutdown()
+        if self._open:
+            self._open = False
+            with _lockstep_lock:
+                self._peers.remove(self)
+                if not self._peers:
+                    _lockstep_channels.pop(self.channel_id, None)
+
+
 def _convert(value: str) -> Any:
     low = value.lower()
     if low in ("true", "yes", "on"):
@@ -84,9 +194,10 @@ def parse_can_link(link: str) -> BusSpec:
     if not interface:
         raise ValueError(f"link = {link!r}: missing interface after 'can:'; expected one of "
                          f"{sorted(can.VALID_INTERFACES)}")
-    if interface not in can.VALID_INTERFACES:
+    if interface not in can.VALID_INTERFACES and interface != LOCKSTEP_INTERFACE:
         raise ValueError(f"link = {link!r}: interface {interface!r} is not a python-can "
-                         f"interface; expected one of {sorted(can.VALID_INTERFACES)}")
+                         f"interface; expected one of "
+                         f"{sorted({*can.VALID_INTERFACES, LOCKSTEP_INTERFACE})}")
     options: dict[str, Any] = {}
     if "?" in channel:
         channel, _, query = channel.rpartition("?")
@@ -97,7 +208,7 @@ def parse_can_link(link: str) -> BusSpec:
                              "key=value pairs joined by '&'") from None
         options = {k: _convert(v) for k, v in pairs}
     if not channel:
-        if interface != "virtual":
+        if interface not in ("virtual", LOCKSTEP_INTERFACE):
             raise ValueError(f"link = {link!r}: missing channel; expected "
                              f"'can:{interface}:CHANNEL'")
         channel = DEFAULT_VIRTUAL_CHANNEL
@@ -111,4 +222,6 @@ def open_bus(link: str, **opts: Any) -> can.BusABC:
     """Open the python-can bus named by `link` (see module docstring); opts override the query."""
     spec = parse_can_link(link)
     kwargs = {**spec.options, **opts}
+    if spec.interface == LOCKSTEP_INTERFACE:
+        return LockstepBus(channel=spec.channel, **kwargs)
     return can.Bus(interface=spec.interface, channel=spec.channel, **kwargs)

@@ -39,6 +39,7 @@ from pathlib import Path
 from typing import Any
 
 import can
+from can.util import channel2int
 
 from bridge import e2e
 from bridge.bus import FastCopyMessage
@@ -159,9 +160,16 @@ class CanLink:
         self._last_rx_error = ""
         self._rx_error_pending = False
         self._log_lock = threading.Lock()
-        self._log_channel = log_channel
-        self._log: Any = None
         self.log_path = Path(log_path) if log_path is not None else None
+        self._log_channel: str | None = log_channel
+        if self.log_path is not None and self.log_path.suffix.lower() == ".blf":
+            # python-can's BLF writer stores the channel's trailing number as a uint16
+            # (e.g. "can0" -> 0); a name such as "sil-1a2b345678" would make it raise, so such
+            # names fall back to the writer's default channel
+            n = channel2int(log_channel)
+            if n is not None and not 0 <= n <= 0xFFFF:
+                self._log_channel = None
+        self._log: Any = None
         if self.log_path is not None:
             self.log_path.parent.mkdir(parents=True, exist_ok=True)
             self._log = can.Logger(str(self.log_path))
@@ -258,17 +266,14 @@ class CanLink:
 
     def _measurements(self, now: float, buckets: tuple[list[Any], ...]) -> Measurements:
         lt = self._last_t  # now - (-inf) = inf: no frame yet
+        # positional (cheaper than keywords for a frozen dataclass); the field order is
+        # pinned by tests/bridge/test_can_link.py::test_seam_field_order_used_positionally
         return Measurements(
-            t_s=now,
-            odometry=tuple(buckets[0]),
-            imu=tuple(buckets[1]),
-            dock_pose=tuple(buckets[2]),
-            steering=tuple(buckets[3]),
-            status=tuple(buckets[4]),
-            ages_s={STREAMS[0]: now - lt[0], STREAMS[1]: now - lt[1], STREAMS[2]: now - lt[2],
-                    STREAMS[3]: now - lt[3], STREAMS[4]: now - lt[4]},
-            health=self.health,
-        )
+            now, tuple(buckets[0]), tuple(buckets[1]), tuple(buckets[2]), tuple(buckets[3]),
+            tuple(buckets[4]),
+            {STREAMS[0]: now - lt[0], STREAMS[1]: now - lt[1], STREAMS[2]: now - lt[2],
+             STREAMS[3]: now - lt[3], STREAMS[4]: now - lt[4]},
+            self.health)
 
     # ------------------------------------------------------------------ send
     def write(self, cmd: Writable) -> bool:
@@ -336,9 +341,8 @@ class CanLink:
             self._detail = self._detail_text()
         up = (not self._closed and not pending
               and self._tx_consecutive_errors < UP_TX_ERROR_LIMIT)
-        return LinkHealth(up=up, rx_ok=ok + some_lost,
-                          rx_rejected=total - ok - some_lost - unknown, tx_ok=self._tx_ok,
-                          tx_errors=self._tx_errors, detail=self._detail)
+        return LinkHealth(up, ok + some_lost, total - ok - some_lost - unknown, self._tx_ok,
+                          self._tx_errors, self._detail)  # positional: see _measurements
 
     def _detail_text(self) -> str:
         c = self._rx.counts

@@ -1,6 +1,7 @@
 """Build a VehicleLink from one link string (the registry of DESIGN.md "Seams").
 
-    can:virtual:dock0 | can:socketcan:vcan0 | can:remote:ws://127.0.0.1:54701/ |
+    can:virtual:dock0 | can:lockstep:dock0 | can:socketcan:vcan0 |
+    can:remote:ws://127.0.0.1:54701/ |
     can:INTERFACE:CHANNEL[?bitrate=500000]   -> bridge.can_link.CanLink
     mavlink:...                              -> NotImplementedError (not built yet)
 
@@ -76,6 +77,6 @@ def open_link(link: str, *, clock_now: Callable[[], float], **opts: Any) -> Vehi
 
 def _log_channel_name(interface: str, channel: str) -> str:
     """A candump-friendly channel name for the raw log (no URL)."""
-    if interface in ("socketcan", "virtual") and channel and " " not in channel:
+    if interface in ("socketcan", "virtual", "lockstep") and channel and " " not in channel:
         return Path(channel).name or interface
     return interface

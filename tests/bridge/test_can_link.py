@@ -20,6 +20,7 @@ from bridge.e2e import E2EStatus
 from bridge.links import VehicleLink, open_link
 from bridge.wire import DEFAULT_DBC_PATH, Wire, wrap_vehicle_time_s
 from controller.types import (
+    STREAMS,
     AckermannCommand,
     ControllerHeartbeat,
     DiffDriveCommand,
@@ -351,9 +352,12 @@ def _parse_cantools_lines(out: str) -> list[tuple[str, dict]]:
     return rows
 
 
-def test_blf_log_round_trips_through_python_can(channel: str, tmp_path: Path) -> None:
+@pytest.mark.parametrize("suffix", ["", "-abc", "-123456789"])
+def test_blf_log_round_trips_through_python_can(channel: str, tmp_path: Path,
+                                                suffix: str) -> None:
+    """Also for channel names whose trailing number does not fit BLF's uint16 channel."""
     log = tmp_path / "raw.blf"
-    _traffic(channel, log)
+    _traffic(channel + suffix, log)
     msgs = list(can.LogReader(str(log)))
     assert [m.arbitration_id for m in msgs] == [0x200, 0x220, 0x210, 0x100, 0x110]
     assert [m.is_rx for m in msgs] == [True, True, True, False, False]
@@ -401,3 +405,16 @@ def test_health_detail_follows_every_counter_change(
         assert h.detail == "repeated=2 unknown_id=1" and h.rx_rejected == 2 and h.rx_ok == 1
         link.close()
         assert link.health.detail.endswith("closed") and not link.health.up
+
+
+def test_seam_field_order_used_positionally() -> None:
+    """CanLink builds Measurements and LinkHealth positionally (hot path): pin the order."""
+    import dataclasses
+
+    from controller.types import LinkHealth, Measurements
+
+    assert [f.name for f in dataclasses.fields(Measurements)][:8] == [
+        "t_s", "odometry", "imu", "dock_pose", "steering", "status", "ages_s", "health"]
+    assert [f.name for f in dataclasses.fields(LinkHealth)][:6] == [
+        "up", "rx_ok", "rx_rejected", "tx_ok", "tx_errors", "detail"]
+    assert STREAMS == ("odometry", "imu", "dock_pose", "steering", "status")
