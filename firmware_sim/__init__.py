@@ -5,7 +5,7 @@
     sensors    encoders, IMU, dock camera, steering feedback, battery
     firmware   the emulated ECU: E2E-checked commands, watchdog, e-stop, limits, status flags
     faults     frame faults: loss, corruption, delay/jitter, duplication, reordering, bus-off
-    rng        one seed -> one numpy Generator per random source
+    rng        one seed -> one numpy Generator per random source (drawn in blocks)
     vehicle    VehicleSim: the lockstep API (step(dt_s), t_s, truth, tap) on a python-can bus
     realtime   the fixed-rate loop behind `dockpilot emulate`
 

@@ -1,12 +1,17 @@
 """The emulated vehicle ECU: E2E-checked commands, watchdog, e-stop, limits, status flags.
 
-Behaviour (times in integer microseconds of sim time, one `tick` per plant substep):
+Behaviour (times in integer microseconds of sim time, one `tick` per substep: 10 ms by
+default, a 100 Hz ECU):
 
 - Only command frames whose E2E status is OK or OK_SOME_LOST (bridge.e2e) are
   used; every other class (CRC_ERROR, WRONG_LENGTH, REPEATED, WRONG_SEQUENCE) is
   counted and sets ErrorFlag.E2E_ERROR in the next status frame. The vehicle obeys
   its own command type only (DD_CMD for a differential drive, ACK_CMD for a car).
 - Commands outside the firmware limits are clamped and ErrorFlag.CMD_CLAMPED is set.
+- ErrorFlags of a VEH_STATUS frame = the events since the previous status frame
+  (CMD_CLAMPED, E2E_ERROR, BUSOFF_RECOVERED, SENSOR_FAULT: a frozen sensor or an
+  implausible encoder jump, WATCHDOG_TRIPPED / ESTOP_LATCHED when they happened, even if
+  already cleared) plus the current conditions (WATCHDOG / ESTOP state, LOW_BATTERY).
 - Watchdog: armed by the first valid command. No valid command for
   watchdog_timeout_s (0.1 s) -> state WATCHDOG at that tick: the command target is
   zeroed and the wheel speed setpoints ramp to zero at decel_limit_mps2 (a car
@@ -47,6 +52,12 @@ class FirmwareState(IntEnum):
 MODE_IDLE, MODE_DRIVE, MODE_ESTOP = 0, 1, 2
 """DD_CMD / ACK_CMD Mode values (the DBC's VAL_ table)."""
 
+_OK = FirmwareState.OK
+_ESTOP = FirmwareState.ESTOP
+_UNKNOWN_ID = E2EStatus.UNKNOWN_ID
+_E2E_OK = E2EStatus.OK
+_E2E_OK_SOME_LOST = E2EStatus.OK_SOME_LOST
+
 
 class Firmware:
     """Vehicle ECU logic: receives frames, runs the watchdog, produces actuator setpoints."""
@@ -57,6 +68,13 @@ class Firmware:
         self.h_us = h_us
         self.h_s = h_us * 1e-6
         self.receiver = wire.receiver("CTRL")
+        self._check = self.receiver.e2e.check
+        self._routes = {
+            i: (wire.message_by_id(i).name,
+                tuple(x.name for x in wire.message_by_id(i).signals),
+                wire.unpacker(wire.message_by_id(i).name))
+            for i in self.receiver.e2e.known_ids
+        }
         self.cmd_name = "ACK_CMD" if self.is_car else "DD_CMD"
         self.timeout_us = round(vp.watchdog_timeout_s * 1e6)
         self.state = FirmwareState.OK
@@ -88,24 +106,28 @@ class Firmware:
         self.commands_rejected = 0
         self.other_type_ignored = 0
         self._steer_limit = math.radians(vp.steer_limit_deg)
+        self._decel = vp.decel_limit_mps2
+        self._estop_decel = vp.estop_decel_mps2
 
     # ------------------------------------------------------------------ frames
     def receive(self, t_us: int, arb_id: int, data: bytes) -> None:
         """Handle one frame from the bus at sim time t_us [us]."""
-        res = self.receiver.receive(arb_id, data)
-        if res.status is E2EStatus.UNKNOWN_ID:
+        # = self.receiver.receive(arb_id, data) without the RxResult (same E2E counts)
+        status = self._check(arb_id, data)
+        if status is _UNKNOWN_ID:
             return  # not a controller frame (other bus traffic)
-        name = res.name
-        if res.signals is None:
+        name, names, unpack = self._routes[arb_id]
+        if status is not _E2E_OK and status is not _E2E_OK_SOME_LOST:
             self._flags |= ErrorFlag.E2E_ERROR
             if name == self.cmd_name:
                 self.commands_rejected += 1
                 self.fresh_count = 0
             return
+        sig = dict(zip(names, unpack(data), strict=True))
         if name == "CTRL_HB":
-            self.phase = int(res.signals["Phase"])
-            self.fault_code = int(res.signals["FaultCode"])
-            if res.signals["ClearWatchdog"] and self.state in (
+            self.phase = int(sig["Phase"])
+            self.fault_code = int(sig["FaultCode"])
+            if sig["ClearWatchdog"] and self.state in (
                 FirmwareState.WATCHDOG, FirmwareState.ESTOP
             ):
                 self.clear_pending = True
@@ -115,15 +137,14 @@ class Firmware:
             self.other_type_ignored += 1
             return
         self.commands_accepted += 1
-        sig = res.signals
         mode = int(sig["Mode"])
-        if self.state is FirmwareState.OK:
+        if self.state is _OK:
             self._apply(t_us, mode, sig)
             return
         # WATCHDOG / ESTOP: only a clear followed by a fresh stream resumes
         fresh = (
             self.clear_pending
-            and res.status is E2EStatus.OK
+            and status is _E2E_OK
             and mode != MODE_ESTOP
             and (self.fresh_count == 0 or t_us - self._last_fresh_us <= self.timeout_us)
         )
@@ -145,6 +166,7 @@ class Firmware:
         self.mode = mode
         if mode == MODE_ESTOP:
             self.state = FirmwareState.ESTOP
+            self._flags |= ErrorFlag.ESTOP_LATCHED
             self.clear_pending = False
             self._zero_targets()
             return
@@ -186,27 +208,24 @@ class Firmware:
     # ------------------------------------------------------------------ control tick
     def tick(self, t_us: int, left_rim_mps: float, right_rim_mps: float) -> None:
         """One firmware tick at t_us [us]; rim speeds [m/s] are the encoder-measured speeds."""
-        if (
-            self.state is FirmwareState.OK
-            and self.armed
-            and t_us - self.last_cmd_us >= self.timeout_us
-        ):
-            self.state = FirmwareState.WATCHDOG
+        state = self.state
+        if state is _OK and self.armed and t_us - self.last_cmd_us >= self.timeout_us:
+            self.state = state = FirmwareState.WATCHDOG
             self.clear_pending = False
             self.fresh_count = 0
             self.watchdog_trips += 1
             self.watchdog_trip_us = t_us
+            self._flags |= ErrorFlag.WATCHDOG_TRIPPED
             self._zero_targets()
-        driving = self.state is FirmwareState.OK and self.mode == MODE_DRIVE
-        decel = (self.vp.estop_decel_mps2 if self.state is FirmwareState.ESTOP
-                 else self.vp.decel_limit_mps2)
+        driving = state is _OK and self.mode == MODE_DRIVE
         if self.is_car:
+            decel = self._estop_decel if state is _ESTOP else self._decel
             self._tick_car(driving, decel, 0.5 * (left_rim_mps + right_rim_mps))
         elif driving:
             self.setpoint_left_mps = self.target_left_mps
             self.setpoint_right_mps = self.target_right_mps
-        else:
-            step = decel * self.h_s
+        elif self.setpoint_left_mps or self.setpoint_right_mps:
+            step = (self._estop_decel if state is _ESTOP else self._decel) * self.h_s
             self.setpoint_left_mps = _toward_zero(self.setpoint_left_mps, step)
             self.setpoint_right_mps = _toward_zero(self.setpoint_right_mps, step)
 
@@ -242,6 +261,10 @@ class Firmware:
     def note_busoff_recovered(self) -> None:
         """Remember a bus-off recovery for the next status frame."""
         self._flags |= ErrorFlag.BUSOFF_RECOVERED
+
+    def note_sensor_fault(self) -> None:
+        """Remember a sensor fault (frozen sensor, implausible encoder jump) for the next status."""
+        self._flags |= ErrorFlag.SENSOR_FAULT
 
     def status_flags(self, low_battery: bool) -> int:
         """ErrorFlags for a status frame: events since the previous one + current conditions."""

@@ -43,9 +43,19 @@ u the drive force; a steering actuator with angle and rate limits and a first-or
 lag; an optional brake that decelerates at a given rate and then holds. The reported
 pose is the rear axle B = C - l_r (cos yaw, sin yaw).
 
-Integration is exact over one substep for constant inputs: first-order/(5.8) speed
-by its exponential solution, the pose by the arc (chord) formula with the mean
-speed of the substep.
+Integration: `step()` is one substep (`begin_substep()`: slip drawn, then `advance(h)`);
+VehicleSim calls `begin_substep()` once per firmware tick and `advance(inputs, h)` for the
+piece(s) of the substep (a caller's step boundary may split one; `end_split_substep()`
+then makes the reported velocities/acceleration the means over the whole substep).
+Over a piece with constant inputs the speeds are exact: a wheel motor through its
+accel-limited (linear) and first-order (exponential) pieces, (5.8) by its exponential
+solution, a braking car until it stops; the distance is the exact integral of that
+speed, so the wheel angles (encoders) are exact too. The pose follows the arc (chord)
+of that distance and the heading change (differential drive: (d_right - d_left) / b;
+car: bicycle at the mean steering angle of the piece), exact for constant curvature.
+Loads (slope, dock spring) are evaluated at the start of a piece. So a 10 ms substep
+(the default) matches a 1 ms one to well below the sensor resolution
+(tests/firmware_sim/test_plant.py).
 """
 
 from __future__ import annotations
@@ -96,6 +106,8 @@ class Floor:
             for r in regions
             if r.grade_deg != 0.0
         ]
+        self.sloped = bool(self._regions)
+        """True if any region has a non-zero grade."""
 
     def sin_grade_along(self, x_m: float, y_m: float, yaw_rad: float) -> float:
         """sin(grade) * cos(yaw - uphill) of the first region containing (x, y); 0 elsewhere."""
@@ -139,9 +151,19 @@ class Dock:
 
 
 class WheelMotor:
-    """First-order wheel speed loop with accel limit, speed limit, deadband and holding brake."""
+    """First-order wheel speed loop with accel limit, speed limit, deadband and holding brake.
 
-    __slots__ = ("tau_s", "accel_limit", "speed_limit", "deadband", "hold", "speed_mps", "_e", "_h")
+    dv/dt = sat((target - v) / tau, +-accel_limit) + a_d, integrated exactly for a constant
+    target and load over any step: the saturated (linear ramp) and unsaturated (exponential)
+    pieces are solved in closed form and joined where the drive leaves or enters the
+    accel limit, so a 10 ms step gives the same speed as ten 1 ms steps (to rounding).
+    With a zero target the wheel stops where its speed crosses zero (the brake holds it)
+    and is held once |v| <= max(deadband, 0.1 mm/s). `distance_m` is the rim distance [m]
+    of the latest step (the exact integral of the speed).
+    """
+
+    __slots__ = ("tau_s", "accel_limit", "speed_limit", "deadband", "hold", "speed_mps",
+                 "distance_m", "_e", "_h", "_band")
 
     def __init__(
         self, tau_s: float, accel_limit_mps2: float, speed_limit_mps: float, deadband_mps: float
@@ -152,57 +174,141 @@ class WheelMotor:
         self.deadband = deadband_mps
         self.hold = max(deadband_mps, 1e-4)
         self.speed_mps = 0.0
+        self.distance_m = 0.0
+        """Rim distance covered in the latest step [m]."""
+        self._band = tau_s * accel_limit_mps2  # |target - v| above this: accel-limited
         self._h = -1.0
         self._e = 0.0
 
     def step(self, setpoint_mps: float, a_dist_mps2: float, h_s: float) -> float:
         """Advance h_s [s] towards setpoint_mps [m/s] under load a_dist_mps2; return the speed."""
-        if h_s != self._h:
-            self._h = h_s
-            self._e = math.exp(-h_s / self.tau_s)
         target = setpoint_mps if abs(setpoint_mps) >= self.deadband else 0.0
-        if target > self.speed_limit:
-            target = self.speed_limit
-        elif target < -self.speed_limit:
-            target = -self.speed_limit
+        lim = self.speed_limit
+        if target > lim:
+            target = lim
+        elif target < -lim:
+            target = -lim
         v = self.speed_mps
         if target == 0.0 and abs(v) <= self.hold:
             self.speed_mps = 0.0
+            self.distance_m = 0.0
             return 0.0
-        drive = (target - v) / self.tau_s
-        if abs(drive) <= self.accel_limit:
-            v_eq = target + self.tau_s * a_dist_mps2
-            v_new = v_eq + (v - v_eq) * self._e
+        tau = self.tau_s
+        band = self._band
+        a_d = a_dist_mps2
+        gap = target - v
+        if -band <= gap <= band and abs(a_d) <= self.accel_limit:
+            # unsaturated for the whole step (the band is invariant): one exponential piece
+            if h_s != self._h:
+                self._h = h_s
+                self._e = math.exp(-h_s / tau)
+            v_eq = target + tau * a_d
+            dv = v - v_eq
+            e = self._e
+            if target == 0.0 and v * v_eq < 0.0:  # crosses zero on its way: the brake stops it
+                t0 = tau * math.log(dv / -v_eq)
+                if t0 < h_s:
+                    self.distance_m = v_eq * t0 + dv * tau * (1.0 - math.exp(-t0 / tau))
+                    self.speed_mps = 0.0
+                    return 0.0
+            v_new = v_eq + dv * e
+            dist = v_eq * h_s + dv * tau * (1.0 - e)
         else:
-            v_new = v + (math.copysign(self.accel_limit, drive) + a_dist_mps2) * h_s
-            if (target - v_new) * (target - v) < 0.0 and a_dist_mps2 == 0.0:
-                v_new = target
-        if v_new > self.speed_limit:
-            v_new = self.speed_limit
-        elif v_new < -self.speed_limit:
-            v_new = -self.speed_limit
+            v_new, dist = self._pieces(v, target, a_d, h_s)
+        if v_new > lim:
+            v_new = lim
+            dist = min(dist, lim * h_s)
+        elif v_new < -lim:
+            v_new = -lim
+            dist = max(dist, -lim * h_s)
         if target == 0.0 and (v_new * v < 0.0 or abs(v_new) <= self.hold):
             v_new = 0.0
         self.speed_mps = v_new
+        self.distance_m = dist
         return v_new
+
+    def _pieces(self, v: float, target: float, a_d: float, h_s: float) -> tuple[float, float]:
+        """Exact solution over h_s [s] through the saturated/unsaturated pieces: (v, distance)."""
+        tau = self.tau_s
+        acc = self.accel_limit
+        band = self._band
+        t_left = h_s
+        dist = 0.0
+        forced: bool | None = None  # regime fixed by the previous piece's boundary (no ping-pong)
+        for _ in range(3):  # sat -> unsat -> sat (only if |a_d| > accel limit): at most 3 pieces
+            gap = target - v
+            if forced is True or (forced is None and (gap > band or gap < -band)):
+                sgn = 1.0 if gap > 0.0 else -1.0
+                slope = sgn * acc + a_d
+                v_b = target - sgn * band  # the drive leaves the accel limit here
+                t_exit = (v_b - v) / slope if slope * sgn > 0.0 else math.inf
+                t = t_left if t_exit >= t_left else t_exit
+                if target == 0.0 and v * (v + slope * t) < 0.0:  # stops at zero (brake)
+                    return 0.0, dist - 0.5 * v * v / slope
+                dist += (v + 0.5 * slope * t) * t
+                v = v + slope * t if t < t_exit else v_b
+                forced = False
+            else:
+                v_eq = target + tau * a_d
+                dv = v - v_eq
+                t = t_left
+                forced = None
+                if dv != 0.0 and abs(a_d) > acc:  # heading out of the band: saturates again
+                    v_b = target + math.copysign(band, v_eq - target)
+                    ratio = (v_b - v_eq) / dv
+                    if 0.0 < ratio < 1.0 and -tau * math.log(ratio) < t_left:
+                        t = -tau * math.log(ratio)
+                        forced = True
+                if target == 0.0 and v * v_eq < 0.0:
+                    t0 = tau * math.log(dv / -v_eq)
+                    if t0 < t:
+                        return 0.0, dist + v_eq * t0 + dv * tau * (1.0 - math.exp(-t0 / tau))
+                e = math.exp(-t / tau)
+                dist += v_eq * t + dv * tau * (1.0 - e)
+                v = v_b if forced else v_eq + dv * e
+            t_left -= t
+            if t_left <= 0.0:
+                break
+        return v, dist
 
 
 class _Slip:
-    """Ornstein-Uhlenbeck slip fraction with stationary std `std` and correlation time."""
+    """Ornstein-Uhlenbeck slip fraction with stationary std `std` and correlation time.
 
-    __slots__ = ("value", "_phi", "_q", "_rng")
+    value_k = phi value_(k-1) + q n_k (n_k standard normal, phi = exp(-h / corr),
+    q = std sqrt(1 - phi^2)), computed SLIP_BLOCK values at a time from the source.
+    """
+
+    SLIP_BLOCK = 256
+
+    __slots__ = ("value", "_phi", "_q", "_rng", "_buf", "_i")
 
     def __init__(self, std: float, corr_time_s: float, h_s: float, rng: RandomSource) -> None:
         self._phi = math.exp(-h_s / corr_time_s)
         self._q = std * math.sqrt(1.0 - self._phi * self._phi)
         self._rng = rng
         self.value = std * rng.normal() if std > 0.0 else 0.0
+        self._buf: list[float] = []
+        self._i = 0
 
     def step(self) -> float:
         """Advance one substep; return the slip fraction."""
-        if self._q:
-            self.value = self.value * self._phi + self._q * self._rng.normal()
-        return self.value
+        if not self._q:
+            return self.value
+        i = self._i
+        buf = self._buf
+        if i >= len(buf):
+            phi, q = self._phi, self._q
+            v = self.value
+            buf = []
+            for n in self._rng.normals(self.SLIP_BLOCK):
+                v = v * phi + q * n
+                buf.append(v)
+            self._buf = buf
+            i = 0
+        self._i = i + 1
+        self.value = v = buf[i]
+        return v
 
 
 @dataclass(slots=True)
@@ -252,6 +358,10 @@ class DiffDrivePlant:
         self.inv_r_nom = 1.0 / vp.wheel_radius_m
         self.slip_left = _Slip(vp.slip_noise_std, vp.slip_corr_time_s, h_s, slip_left)
         self.slip_right = _Slip(vp.slip_noise_std, vp.slip_corr_time_s, h_s, slip_right)
+        self._kl = self.scale_left * (1.0 + self.slip_left.value)
+        self._kr = self.scale_right * (1.0 + self.slip_right.value)
+        self._v0 = (0.0, 0.0)
+        self._sum_l = self._sum_r = 0.0
         self.s = PlantState(x_m=x_m, y_m=y_m, yaw_rad=wrap_angle(yaw_rad))
         self.s.press_m = dock.press_m(x_m, y_m, self.s.yaw_rad)
 
@@ -264,34 +374,68 @@ class DiffDrivePlant:
             a -= self.dock.force_n(s.press_m) * math.cos(s.yaw_rad) / self.vp.mass_kg
         return a
 
+    def begin_substep(self) -> None:
+        """Start a substep (once per firmware tick): draw its slip (held over it)."""
+        self._kl = self.scale_left * (1.0 + self.slip_left.step())
+        self._kr = self.scale_right * (1.0 + self.slip_right.step())
+        self._v0 = (self.left.speed_mps, self.right.speed_mps)
+        self._sum_l = self._sum_r = 0.0
+
+    def end_split_substep(self) -> None:
+        """After a substep integrated in pieces: velocities = means over the whole substep."""
+        s = self.s
+        inv_h = 1.0 / self.h_s
+        gl, gr = self._sum_l, self._sum_r
+        s.v_mps = 0.5 * (gl + gr) * inv_h
+        s.omega_radps = (gr - gl) / self.track_true_m * inv_h
+        s.left_mps = gl * inv_h
+        s.right_mps = gr * inv_h
+        vl0, vr0 = self._v0
+        s.accel_x_mps2 = ((self.left.speed_mps - vl0) * self.scale_left
+                          + (self.right.speed_mps - vr0) * self.scale_right) * (0.5 * inv_h)
+
     def step(self, left_set_mps: float, right_set_mps: float) -> None:
         """Advance one substep with wheel speed setpoints [m/s] (rim speeds, nominal radius)."""
+        self.begin_substep()
+        self.advance(left_set_mps, right_set_mps, self.h_s)
+
+    def advance(self, left_set_mps: float, right_set_mps: float, h_s: float) -> None:
+        """Advance h_s [s] (a substep or part of one) with the current slip and setpoints [m/s]."""
         s = self.s
-        h = self.h_s
-        a_d = self.load_accel_mps2()
-        vl0 = self.left.speed_mps
-        vr0 = self.right.speed_mps
-        vl1 = self.left.step(left_set_mps, a_d, h)
-        vr1 = self.right.step(right_set_mps, a_d, h)
-        rim_l = 0.5 * (vl0 + vl1)
-        rim_r = 0.5 * (vr0 + vr1)
-        gl = rim_l * self.scale_left * (1.0 + self.slip_left.step())
-        gr = rim_r * self.scale_right * (1.0 + self.slip_right.step())
-        v = 0.5 * (gl + gr)
-        w = (gr - gl) / self.track_true_m
-        dyaw = w * h
-        chord = v * h * _sinc(0.5 * dyaw)
+        a_d = self.load_accel_mps2() if s.press_m > 0.0 or self.floor.sloped else 0.0
+        left = self.left
+        right = self.right
+        vl0 = left.speed_mps
+        vr0 = right.speed_mps
+        vl1 = left.step(left_set_mps, a_d, h_s)
+        vr1 = right.step(right_set_mps, a_d, h_s)
+        dl = left.distance_m
+        dr = right.distance_m
+        gl = dl * self._kl  # ground distances [m]
+        gr = dr * self._kr
+        self._sum_l += gl
+        self._sum_r += gr
+        inv_h = 1.0 / h_s
+        if gl == 0.0 and gr == 0.0:
+            s.v_mps = s.omega_radps = s.left_mps = s.right_mps = 0.0
+            s.accel_x_mps2 = ((vl1 - vl0) * self.scale_left + (vr1 - vr0) * self.scale_right) * (
+                0.5 * inv_h)
+            return
+        d = 0.5 * (gl + gr)
+        dyaw = (gr - gl) / self.track_true_m
+        chord = d * _sinc(0.5 * dyaw)
         mid = s.yaw_rad + 0.5 * dyaw
         s.x_m += chord * math.cos(mid)
         s.y_m += chord * math.sin(mid)
         s.yaw_rad = wrap_angle(s.yaw_rad + dyaw)
-        s.left_angle_rad += rim_l * self.inv_r_nom * h
-        s.right_angle_rad += rim_r * self.inv_r_nom * h
-        s.accel_x_mps2 = ((vl1 - vl0) * self.scale_left + (vr1 - vr0) * self.scale_right) / (2 * h)
-        s.v_mps = v
-        s.omega_radps = w
-        s.left_mps = gl
-        s.right_mps = gr
+        s.left_angle_rad += dl * self.inv_r_nom
+        s.right_angle_rad += dr * self.inv_r_nom
+        s.accel_x_mps2 = ((vl1 - vl0) * self.scale_left + (vr1 - vr0) * self.scale_right) * (
+            0.5 * inv_h)
+        s.v_mps = d * inv_h
+        s.omega_radps = dyaw * inv_h
+        s.left_mps = gl * inv_h
+        s.right_mps = gr * inv_h
         _apply_stop(self.dock, s)
 
 
@@ -340,6 +484,10 @@ class AckermannPlant:
         self.inv_r_right = 1.0 / (vp.wheel_radius_m * vp.wheel_radius_scale_right)
         self.slip_left = _Slip(vp.slip_noise_std, vp.slip_corr_time_s, h_s, slip_left)
         self.slip_right = _Slip(vp.slip_noise_std, vp.slip_corr_time_s, h_s, slip_right)
+        self._kl = self.inv_r_left / (1.0 + self.slip_left.value)
+        self._kr = self.inv_r_right / (1.0 + self.slip_right.value)
+        self._v0 = 0.0
+        self._sum_d = self._sum_yaw = 0.0
         yaw = wrap_angle(yaw_rad)
         self.speed_cg_mps = 0.0
         """Longitudinal state of (5.8): speed of the centre of gravity [m/s]."""
@@ -356,49 +504,101 @@ class AckermannPlant:
             d -= self.dock.force_n(s.press_m) * math.cos(s.yaw_rad)
         return d
 
+    def begin_substep(self) -> None:
+        """Start a substep (once per firmware tick): draw its wheel slip (held over it)."""
+        self._kl = self.inv_r_left / (1.0 + self.slip_left.step())
+        self._kr = self.inv_r_right / (1.0 + self.slip_right.step())
+        self._v0 = self.speed_cg_mps
+        self._sum_d = self._sum_yaw = 0.0
+
+    def end_split_substep(self) -> None:
+        """After a substep integrated in pieces: velocities = means over the whole substep."""
+        s = self.s
+        inv_h = 1.0 / self.h_s
+        s.v_mps = v_b = self._sum_d * inv_h
+        s.omega_radps = w = self._sum_yaw * inv_h
+        s.accel_x_mps2 = (self.speed_cg_mps - self._v0) * inv_h
+        half = 0.5 * self.track_true_m * w
+        s.left_mps = v_b - half
+        s.right_mps = v_b + half
+
     def step(self, force_n: float, steer_cmd_rad: float, brake_decel_mps2: float = 0.0) -> None:
         """Advance one substep: drive force u [N], steering command [rad]; brake if decel > 0."""
+        self.begin_substep()
+        self.advance(force_n, steer_cmd_rad, brake_decel_mps2, self.h_s)
+
+    def advance(
+        self, force_n: float, steer_cmd_rad: float, brake_decel_mps2: float, h_s: float
+    ) -> None:
+        """Advance h_s [s] (a substep or part of one) with constant inputs (see `step`)."""
         s = self.s
-        h = self.h_s
+        h = h_s
+        std = h == self.h_s
         # steering actuator: clamp, first-order lag, rate limit
         target = min(max(steer_cmd_rad, -self.steer_limit), self.steer_limit)
         delta0 = s.steer_rad
-        delta = target + (delta0 - target) * self.steer_e
-        max_d = self.steer_rate * h
-        delta = min(max(delta, delta0 - max_d), delta0 + max_d)
-        s.steer_rad = delta
-        # longitudinal (5.8)
+        if delta0 != target:
+            e_s = self.steer_e if std else self._steer_e(h)
+            delta = target + (delta0 - target) * e_s
+            max_d = self.steer_rate * h
+            delta = min(max(delta, delta0 - max_d), delta0 + max_d)
+            s.steer_rad = delta
+        else:
+            delta = target
+        # longitudinal (5.8): exact speed and distance over h
         v0 = self.speed_cg_mps
         if brake_decel_mps2 > 0.0:
-            v1 = v0 - _sign(v0) * min(abs(v0), brake_decel_mps2 * h)
+            if v0 == 0.0:
+                v1 = dist = 0.0
+            else:
+                t_stop = abs(v0) / brake_decel_mps2
+                if t_stop <= h:
+                    v1, dist = 0.0, 0.5 * v0 * t_stop
+                else:
+                    v1 = v0 - math.copysign(brake_decel_mps2 * h, v0)
+                    dist = 0.5 * (v0 + v1) * h
         else:
-            v_inf = (force_n + self.disturbance_n()) / self.k
-            v1 = v_inf + (v0 - v_inf) * self._e_long
+            d = self.disturbance_n() if s.press_m > 0.0 or self.floor.sloped else 0.0
+            v_inf = (force_n + d) / self.k
+            e_l = self._e_long if std else math.exp(-self.k * h / self.m)
+            v1 = v_inf + (v0 - v_inf) * e_l
+            dist = v_inf * h + (v0 - v_inf) * (self.m / self.k) * (1.0 - e_l)
         self.speed_cg_mps = v1
-        vm = 0.5 * (v0 + v1)
-        # kinematic bicycle (5.14, 5.15)
-        tan_d = math.tan(delta)
+        vm = dist / h
+        # kinematic bicycle (5.14, 5.15) with the mean steering angle of the step
+        d_m = 0.5 * (delta0 + delta)
+        tan_d = math.tan(d_m)
         beta = math.atan(self.l_r * tan_d / self.L)
-        w = vm * math.cos(beta) * tan_d / self.L
+        cos_b = math.cos(beta)
+        w = vm * cos_b * tan_d / self.L
         dyaw = w * h
-        chord = vm * h * _sinc(0.5 * dyaw)
+        chord = dist * _sinc(0.5 * dyaw)
         mid = s.yaw_rad + beta + 0.5 * dyaw
         self.xc_m += chord * math.cos(mid)
         self.yc_m += chord * math.sin(mid)
         yaw = wrap_angle(s.yaw_rad + dyaw)
         s.yaw_rad = yaw
-        s.x_m = self.xc_m - self.l_r * math.cos(yaw)
-        s.y_m = self.yc_m - self.l_r * math.sin(yaw)
-        v_b = vm * math.cos(beta)
+        cos_y = math.cos(yaw)
+        sin_y = math.sin(yaw)
+        s.x_m = self.xc_m - self.l_r * cos_y
+        s.y_m = self.yc_m - self.l_r * sin_y
+        v_b = vm * cos_b
+        self._sum_d += v_b * h
+        self._sum_yaw += dyaw
         s.v_mps = v_b
         s.omega_radps = w
         s.accel_x_mps2 = (v1 - v0) / h
         half = 0.5 * self.track_true_m * w
         s.left_mps = v_b - half
         s.right_mps = v_b + half
-        s.left_angle_rad += s.left_mps * self.inv_r_left / (1.0 + self.slip_left.step()) * h
-        s.right_angle_rad += s.right_mps * self.inv_r_right / (1.0 + self.slip_right.step()) * h
+        s.left_angle_rad += s.left_mps * self._kl * h
+        s.right_angle_rad += s.right_mps * self._kr * h
         if _apply_stop(self.dock, s):
-            self.xc_m = s.x_m + self.l_r * math.cos(yaw)
-            if self.speed_cg_mps * math.cos(yaw) > 0.0:
+            self.xc_m = s.x_m + self.l_r * cos_y
+            if self.speed_cg_mps * cos_y > 0.0:
                 self.speed_cg_mps = 0.0
+
+    def _steer_e(self, h_s: float) -> float:
+        """exp(-h_s / steer time constant) (0 without a lag)."""
+        tc = self.vp.steer_time_constant_s
+        return math.exp(-h_s / tc) if tc > 0 else 0.0

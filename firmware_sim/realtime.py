@@ -1,6 +1,8 @@
 """Run a VehicleSim in real time: fixed rate, absolute deadlines, one status line per second.
 
-The loop period is rate_hz rounded to a whole number of plant substeps. Deadlines are
+The loop period is 1/rate_hz in whole microseconds (the firmware keeps its own substep
+grid inside VehicleSim.step; a period that is a multiple of the substep, e.g. the default
+100 Hz with 10 ms substeps, avoids split plant pieces). Deadlines are
 absolute (next += period); when the process falls behind, the missed periods are
 counted and the plant is advanced over all of them in one step (its sim time keeps up
 with wall time, no burst of catch-up iterations). This is the only place in
@@ -27,13 +29,16 @@ class RealtimeStats:
     period_s: float = 0.0
 
 
+MAX_RATE_HZ = 1000.0
+"""Highest real-time loop rate [Hz]."""
+
+
 def loop_period_s(sim: VehicleSim, rate_hz: float) -> float:
-    """The loop period [s] for rate_hz: 1/rate rounded to a whole number (>= 1) of substeps."""
-    if not (math.isfinite(rate_hz) and 1.0 <= rate_hz <= 1.0 / sim.h_s):
-        raise ValueError(f"rate = {rate_hz!r} Hz: expected 1 .. {1.0 / sim.h_s:g} Hz "
-                         f"(the substep is {sim.h_s} s)")
-    n = max(1, round(1.0 / (rate_hz * sim.h_s)))
-    return n * sim.h_s
+    """The loop period [s] for rate_hz (1 .. MAX_RATE_HZ): 1/rate in whole microseconds."""
+    if not (math.isfinite(rate_hz) and 1.0 <= rate_hz <= MAX_RATE_HZ):
+        raise ValueError(f"rate = {rate_hz!r} Hz: expected 1 .. {MAX_RATE_HZ:g} Hz "
+                         f"(the firmware substep is {sim.h_s} s)")
+    return round(1e6 / rate_hz) * 1e-6
 
 
 def status_line(sim: VehicleSim, stats: RealtimeStats) -> str:

@@ -46,6 +46,18 @@ class RandomSource:
         self._ni += 1
         return value
 
+    def normals(self, n: int) -> list[float]:
+        """The next n standard normal draws (the same numbers as n calls of normal())."""
+        out: list[float] = []
+        while len(out) < n:
+            if self._ni >= len(self._normal):
+                self._normal = self._gen.standard_normal(_BLOCK).tolist()
+                self._ni = 0
+            take = min(n - len(out), len(self._normal) - self._ni)
+            out.extend(self._normal[self._ni:self._ni + take])
+            self._ni += take
+        return out
+
     def uniform(self) -> float:
         """One uniform draw in [0, 1)."""
         if self._ui >= len(self._uniform):

@@ -5,7 +5,7 @@ type, default, allowed range (or choices) and a one-line doc in `dataclasses.fie
 metadata; `schema_table()` lists them as rows (key, type, default, allowed, doc).
 A scenario file is TOML with the tables
 
-    [sim]            internal integration substep
+    [sim]            firmware tick / plant substep (default 10 ms)
     [vehicle]        type = "diffdrive" | "ackermann", nominal parameters, limits,
                      motor parameters and the true vehicle's deviation from nominal
     [battery]        battery voltage model
@@ -101,7 +101,9 @@ def _section(cls: type, doc: str) -> Any:
 class SimParams:
     """[sim]: integration settings."""
 
-    substep_s: float = _num(0.001, 0.0001, 0.01, "fixed internal plant/firmware substep [s]")
+    substep_s: float = _num(
+        0.01, 0.0001, 0.01, "firmware tick and plant substep [s] (sensor rates <= 1/substep)"
+    )
 
 
 @dataclass(frozen=True, slots=True)
@@ -500,6 +502,15 @@ def _cross_check(s: Scenario) -> None:
             f"battery.start_v = {b.start_v} is out of range; allowed "
             f"[battery.empty_v = {b.empty_v}, battery.full_v = {b.full_v}]"
         )
+    h = s.sim.substep_s
+    for name in ("encoder", "imu", "dock", "steer", "status"):
+        rate = getattr(s.sensors, name).rate_hz
+        if rate * h > 1.0 + 1e-9:
+            raise ScenarioError(
+                f"sensors.{name}.rate_hz = {rate} is out of range; allowed "
+                f"[1, 1/sim.substep_s = {1.0 / h:g}] (the firmware samples once per substep: "
+                f"lower sim.substep_s for faster sensors)"
+            )
     d = s.sensors.dock
     if d.min_range_m >= d.max_range_m:
         raise ScenarioError(

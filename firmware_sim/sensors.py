@@ -3,7 +3,7 @@
 All sensors read the true plant state (firmware_sim.plant.PlantState) and add their
 own noise from their own random source. Values are clipped to the DBC signal range
 (the wire refuses out-of-range values; it never wraps silently), wrapping fields
-(encoder counters, vehicle time) are wrapped here with bridge.wire's helpers.
+(encoder counters, vehicle time) are wrapped here as bridge.wire's helpers do.
 
 - Encoders (ODOM): counter = floor(wheel angle / 2 pi * ticks_per_rev) + glitches,
   modulo 65536; VehicleTime = vehicle clock (sim time + clock_offset_s) modulo
@@ -27,14 +27,21 @@ own noise from their own random source. Values are clipped to the DBC signal ran
 - Steering feedback (STEER_FB, Ackermann only): steer angle + white noise.
 - Battery: voltage falls while the motors drive, rises while charging, + noise.
 
-A frozen sensor (fault `freeze=SENSOR@START:DURATION`) repeats its last output.
+A frozen sensor (fault `freeze=SENSOR@START:DURATION`) repeats its last output and sets
+its `frozen` attribute (the ECU notices a sensor whose sample counter stops: it reports
+ErrorFlag.SENSOR_FAULT); an implausible encoder jump (Encoders.implausible) does too.
+DOCK_POSE's Latency is filled in by VehicleSim when the frame is sent.
 """
 
 from __future__ import annotations
 
 import math
 
-from bridge.wire import Wire, wrap_ticks, wrap_vehicle_time_s
+from bridge.wire import (
+    TICKS_MODULO,
+    VEHICLE_TIME_RESOLUTION_S,
+    Wire,
+)
 from firmware_sim.plant import PlantState, wrap_angle
 from firmware_sim.rng import RandomSource
 from firmware_sim.scenario import (
@@ -50,6 +57,8 @@ from firmware_sim.scenario import (
 )
 
 TWO_PI = 2.0 * math.pi
+_TIME_RAW_MOD = 1 << 20
+"""ODOM VehicleTime is a 20-bit raw count of VEHICLE_TIME_RESOLUTION_S (bridge.wire)."""
 
 
 class _Clip:
@@ -57,6 +66,10 @@ class _Clip:
 
     def __init__(self, wire: Wire, message: str) -> None:
         self._ranges = {s.name: (s.minimum, s.maximum) for s in wire.message(message).user_signals}
+
+    def bounds(self, signal: str) -> tuple[float, float]:
+        """(minimum, maximum) of a signal."""
+        return self._ranges[signal]
 
     def __call__(self, signal: str, value: float) -> float:
         lo, hi = self._ranges[signal]
@@ -77,9 +90,18 @@ def _in_any(windows: tuple[Window, ...], t_s: float) -> bool:
 
 
 class Encoders:
-    """Wheel encoders + vehicle clock -> ODOM signals (uint16 counters, wrapping time)."""
+    """Wheel encoders + vehicle clock -> ODOM signals (uint16 counters, wrapping time).
 
-    def __init__(self, vp: VehicleParams, faults: FaultSpec) -> None:
+    `implausible` is True after a sample whose count change on either wheel exceeds
+    PLAUSIBLE_MARGIN x the most the wheel can turn in one sample period at the vehicle's
+    speed limit (an encoder glitch, or the jump after a frozen encoder): the firmware
+    reports it as ErrorFlag.SENSOR_FAULT. `frozen` is True while the freeze fault repeats
+    the last counts (the ECU sees the encoder's sample counter stop).
+    """
+
+    PLAUSIBLE_MARGIN = 3.0
+
+    def __init__(self, vp: VehicleParams, faults: FaultSpec, rate_hz: float = 100.0) -> None:
         self._ticks_per_rad = vp.ticks_per_rev / TWO_PI
         self._clock_offset_s = vp.clock_offset_s
         self._freeze = _freeze_windows(faults, "encoder")
@@ -88,6 +110,13 @@ class Encoders:
         self.glitch_left = 0
         self.glitch_right = 0
         self._last: tuple[int, int] | None = None
+        v_max = max(vp.motor_speed_limit_mps, vp.max_speed_mps, vp.max_wheel_speed_mps)
+        self.max_ticks_per_sample = (
+            self.PLAUSIBLE_MARGIN * v_max / rate_hz / vp.wheel_radius_m * self._ticks_per_rad + 2
+        )
+        """Largest plausible count change between two samples [ticks]."""
+        self.implausible = False
+        self.frozen = False
 
     def raw_counts(self, state: PlantState) -> tuple[int, int]:
         """Unwrapped counts (left, right) including glitch offsets."""
@@ -96,8 +125,39 @@ class Encoders:
             math.floor(state.right_angle_rad * self._ticks_per_rad) + self.glitch_right,
         )
 
+    FIELDS = ("VehicleTime", "LeftTicks", "RightTicks")
+    """ODOM signal names, the order of `values()`."""
+
     def sample(self, t_s: float, state: PlantState) -> dict[str, float]:
         """ODOM signals at sim time t_s [s]."""
+        return dict(zip(self.FIELDS, self.values(t_s, state), strict=True))
+
+    def values(self, t_s: float, state: PlantState) -> tuple[float, int, int]:
+        """ODOM signal values at sim time t_s [s], in FIELDS order."""
+        if self._gi < len(self._glitches):
+            self._apply_glitches(t_s)
+        last = self._last
+        if last is not None and self._freeze and _in_any(self._freeze, t_s):
+            left, right = last
+            self.frozen = True
+            self.implausible = False
+        else:
+            tpr = self._ticks_per_rad
+            left = math.floor(state.left_angle_rad * tpr) + self.glitch_left
+            right = math.floor(state.right_angle_rad * tpr) + self.glitch_right
+            self.frozen = False
+            if last is not None:
+                lim = self.max_ticks_per_sample
+                dl = left - last[0]
+                dr = right - last[1]
+                self.implausible = dl > lim or dl < -lim or dr > lim or dr < -lim
+            self._last = (left, right)
+        # bridge.wire.wrap_vehicle_time_s / wrap_ticks inlined (t_s >= 0 here; test_sensors)
+        raw_t = round((t_s + self._clock_offset_s) / VEHICLE_TIME_RESOLUTION_S) % _TIME_RAW_MOD
+        return (raw_t * VEHICLE_TIME_RESOLUTION_S, left % TICKS_MODULO, right % TICKS_MODULO)
+
+    def _apply_glitches(self, t_s: float) -> None:
+        """Add the counter jumps of every glitch due by t_s [s]."""
         while self._gi < len(self._glitches) and self._glitches[self._gi].t_s <= t_s:
             g = self._glitches[self._gi]
             if g.side in ("left", "both"):
@@ -105,16 +165,6 @@ class Encoders:
             if g.side in ("right", "both"):
                 self.glitch_right += g.ticks
             self._gi += 1
-        if self._last is not None and self._freeze and _in_any(self._freeze, t_s):
-            left, right = self._last
-        else:
-            left, right = self.raw_counts(state)
-            self._last = (left, right)
-        return {
-            "VehicleTime": wrap_vehicle_time_s(t_s + self._clock_offset_s),
-            "LeftTicks": wrap_ticks(left),
-            "RightTicks": wrap_ticks(right),
-        }
 
 
 class Imu:
@@ -127,21 +177,36 @@ class Imu:
         self._rw_step = p.yaw_rate_bias_rw_radps_rt_s * math.sqrt(1.0 / p.rate_hz)
         self._freeze = _freeze_windows(faults, "imu")
         self._clip = _Clip(wire, "IMU")
-        self._last: dict[str, float] | None = None
+        self._bounds = tuple(self._clip.bounds(n) for n in ("YawRate", "AccelX", "AccelY"))
+        self._gyro_std = p.yaw_rate_noise_std_radps
+        self._acc_std = p.accel_noise_std_mps2
+        self._last: tuple[float, float, float] | None = None
+        self.frozen = False
+        """The latest sample repeated the previous one (freeze fault)."""
+
+    FIELDS = ("YawRate", "AccelX", "AccelY")
+    """IMU signal names, the order of `values()`."""
 
     def sample(self, t_s: float, state: PlantState) -> dict[str, float]:
         """IMU signals at sim time t_s [s]."""
-        rng = self._rng
-        p = self.p
-        self.bias_radps += self._rw_step * rng.normal()
-        yaw = state.omega_radps + self.bias_radps + p.yaw_rate_noise_std_radps * rng.normal()
-        ax = state.accel_x_mps2 + p.accel_noise_std_mps2 * rng.normal()
-        ay = state.v_mps * state.omega_radps + p.accel_noise_std_mps2 * rng.normal()
+        return dict(zip(self.FIELDS, self.values(t_s, state), strict=True))
+
+    def values(self, t_s: float, state: PlantState) -> tuple[float, float, float]:
+        """IMU signal values at sim time t_s [s], in FIELDS order."""
+        n0, n1, n2, n3 = self._rng.normals(4)  # bias walk, gyro, accel x, accel y
+        self.bias_radps += self._rw_step * n0
+        w = state.omega_radps
+        yaw = w + self.bias_radps + self._gyro_std * n1
+        ax = state.accel_x_mps2 + self._acc_std * n2
+        ay = state.v_mps * w + self._acc_std * n3
         if self._last is not None and self._freeze and _in_any(self._freeze, t_s):
+            self.frozen = True
             return self._last
-        clip = self._clip
-        out = {"YawRate": clip("YawRate", yaw), "AccelX": clip("AccelX", ax),
-               "AccelY": clip("AccelY", ay)}
+        self.frozen = False
+        (ylo, yhi), (xlo, xhi), (alo, ahi) = self._bounds
+        out = (ylo if yaw < ylo else yhi if yaw > yhi else yaw,
+               xlo if ax < xlo else xhi if ax > xhi else ax,
+               alo if ay < alo else ahi if ay > ahi else ay)
         self._last = out
         return out
 
@@ -174,6 +239,8 @@ class DockCamera:
         self.latency_max_s = spec["Latency"].maximum
         """Largest Latency the DOCK_POSE frame can carry [s]."""
         self._last: dict[str, float] | None = None
+        self.frozen = False
+        """The latest sample repeated the previous one (freeze fault)."""
         self.last_outlier = False
         """Whether the latest valid sample was an outlier (side information for tests)."""
         self.outliers_injected = 0
@@ -207,7 +274,9 @@ class DockCamera:
         nx, ny, nyaw = rng.normal(), rng.normal(), rng.normal()
         latency = min(p.latency_s, self.latency_max_s)
         if self._last is not None and self._freeze and _in_any(self._freeze, t_s):
+            self.frozen = True
             return self._last
+        self.frozen = False
         self.last_outlier = False
         r, bearing, view = self.geometry(x, y, yaw)
         visible = (p.min_range_m <= r <= p.max_range_m and abs(bearing) <= self._fov
@@ -245,14 +314,25 @@ class SteeringSensor:
         self._rng = rng
         self._freeze = _freeze_windows(faults, "steer")
         self._clip = _Clip(wire, "STEER_FB")
-        self._last: dict[str, float] | None = None
+        self._last: tuple[float] | None = None
+        self.frozen = False
+        """The latest sample repeated the previous one (freeze fault)."""
+
+    FIELDS = ("SteerAngle",)
+    """STEER_FB signal names, the order of `values()`."""
 
     def sample(self, t_s: float, state: PlantState) -> dict[str, float]:
         """STEER_FB signals at sim time t_s [s]."""
+        return dict(zip(self.FIELDS, self.values(t_s, state), strict=True))
+
+    def values(self, t_s: float, state: PlantState) -> tuple[float]:
+        """STEER_FB signal values at sim time t_s [s], in FIELDS order."""
         value = state.steer_rad + self._std * self._rng.normal()
         if self._last is not None and self._freeze and _in_any(self._freeze, t_s):
+            self.frozen = True
             return self._last
-        out = {"SteerAngle": self._clip("SteerAngle", value)}
+        self.frozen = False
+        out = (self._clip("SteerAngle", value),)
         self._last = out
         return out
 
@@ -269,11 +349,15 @@ class Battery:
         self._rng = rng
         self._freeze = _freeze_windows(faults, "battery")
         self._last: float | None = None
+        self.frozen = False
+        """The latest measurement repeated the previous one (freeze fault)."""
         self.low_v = p.empty_v + 0.1 * (p.full_v - p.empty_v)
         """Below this the firmware flags LOW_BATTERY [V]."""
 
     def update(self, h_s: float, driving: bool, charging: bool) -> None:
         """Advance the voltage by one substep h_s [s]."""
+        if not (driving or charging):
+            return
         v = self.voltage_v
         if driving:
             v -= self.p.drain_v_per_s * h_s
@@ -285,6 +369,8 @@ class Battery:
         """Measured voltage [V] at sim time t_s [s] (>= 0)."""
         value = max(0.0, self.voltage_v + self._std * self._rng.normal())
         if self._last is not None and self._freeze and _in_any(self._freeze, t_s):
+            self.frozen = True
             return self._last
+        self.frozen = False
         self._last = value
         return value

@@ -8,17 +8,33 @@ Lockstep contract (used by the SIL runner and the tests)::
         link.read(...)          # controller reads what step() sent, writes its command
     vehicle.truth               # ground truth (side API, never on the wire)
 
-`step(dt_s)` first drains every frame waiting on the bus and hands it (through the
-rx fault injector) to the firmware at the current sim time, then runs dt_s /
-substep_s fixed substeps. Each substep: release due rx frames to the firmware,
-firmware tick, plant substep, time += substep, sample every sensor that is due,
-pass its frames through the tx fault injector, send the released ones with
-bus.send. So a command written after step() returns is consumed at the start of
-the next step(). Nothing reads wall time: the same seed gives bit-identical ground
-truth and frames (python-can's virtual bus delivers synchronously).
+Time is integer microseconds. The firmware runs on a fixed grid of substeps
+h = sim.substep_s (default 10 ms, a 100 Hz ECU), independent of the caller:
+
+- `step(dt_s)` first drains every frame waiting on the bus (bus.recv(timeout=0)) into
+  the rx fault injector at the current time, then advances dt_s (any whole number of microseconds);
+- at each grid time k*h (a firmware tick): release the due rx frames to the firmware,
+  firmware tick (watchdog, limits, ramps, inner speed loop), draw the wheel slip;
+- between ticks the plant is integrated exactly for the tick's constant inputs
+  (firmware_sim.plant); a caller's step ending inside a substep splits that piece;
+- at the end of each substep (time (k+1)*h): encoder rim speeds for the next tick,
+  every sensor that is due (event-driven: the earliest due time is kept, nothing is
+  checked in between), their frames through the tx fault injector, the released ones
+  sent with bus.send.
+
+So a command written after step() returns is consumed at the start of the next step()
+and used from the tick at that time. Nothing reads wall time: the same seed gives
+bit-identical ground truth and frames (python-can's virtual bus delivers synchronously),
+and any caller dt that is a multiple of h gives the same run as any other (step(0.05)
+== five step(0.01)). A dt that is not a multiple of h splits the plant integration of
+a substep in two; frames, their times and the firmware are unchanged, the pose then
+agrees to rounding only (the pieces' loads are re-evaluated at the split).
 
 Sensor schedules: frame k of a stream with period P is due at sim time k * P
-(k = 1, 2, ...), computed from k in integer microseconds, so 15 Hz does not drift.
+(k = 1, 2, ...), computed from k in integer microseconds so 15 Hz does not drift, and
+sent at the first grid time >= that (a 10 ms grid puts the 15 Hz images at 70, 140,
+200, ... ms; DOCK_POSE Latency is the actual image-to-send time). Sensor rates above
+1/h are refused by the scenario check.
 """
 
 from __future__ import annotations
@@ -26,10 +42,12 @@ from __future__ import annotations
 import math
 from collections import deque
 from collections.abc import Callable
-from dataclasses import dataclass
+from typing import NamedTuple
 
 import can
 
+from bridge.bus import FastCopyMessage
+from bridge.fastpack import Packer
 from bridge.wire import Wire
 from firmware_sim.faults import FrameFaults
 from firmware_sim.firmware import Firmware, FirmwareState
@@ -43,12 +61,14 @@ FrameTap = Callable[[float, int, bytes], None]
 
 
 
-@dataclass(frozen=True, slots=True)
-class Truth:
+class Truth(NamedTuple):
     """Ground truth at t_s [s]: reference-point pose in the dock frame and what the vehicle does.
 
+    An immutable named tuple (cheap to take every control tick), compared field by field.
+
     x_m, y_m [m], yaw_rad [rad, [-pi, pi)]: pose_dock of the reference point (axle centre /
-    rear axle); v_mps [m/s] and omega_radps [rad/s]: body velocity of that point;
+    rear axle); v_mps [m/s] and omega_radps [rad/s]: body velocity of that point (mean over
+    the latest integration piece, normally the latest substep);
     left_mps / right_mps [m/s]: ground speeds of the (rear) wheels; steer_rad [rad];
     contact: the plate is touched; press_m [m]: press-in depth (<= 0: no contact);
     docked: the docked condition holds; state: firmware state; charging; battery_v [V].
@@ -89,10 +109,14 @@ class _Schedule:
     def due(self, t_us: int) -> bool:
         """True (and advance) if the next due time is <= t_us."""
         if t_us >= self.next_us:
-            self.k += 1
-            self.next_us = round(self.k * self.period_us)
+            self.advance()
             return True
         return False
+
+    def advance(self) -> None:
+        """Move on to the next due time."""
+        self.k += 1
+        self.next_us = round(self.k * self.period_us)
 
 
 class VehicleSim:
@@ -112,7 +136,15 @@ class VehicleSim:
         self.seed = seed
         self.tap = tap
         self.wire = wire if wire is not None else Wire()
-        self._sender = self.wire.sender()
+        # compiled DBC packers (bridge.wire): name -> (arb_id, signal order, pack or None)
+        self._packers: dict[str, tuple[int, tuple[str, ...], Packer | None]] = {}
+        fields = {"ODOM": Encoders.FIELDS, "IMU": Imu.FIELDS, "STEER_FB": SteeringSensor.FIELDS}
+        for name in ("ODOM", "IMU", "DOCK_POSE", "STEER_FB", "VEH_STATUS"):
+            order = fields.get(name) or tuple(
+                sig.name for sig in self.wire.message(name).user_signals)
+            self._packers[name] = (self.wire.message(name).arb_id, order,
+                                   self.wire.packer(name, order))
+        self._counters = dict.fromkeys(self._packers, 0)  # E2E alive counters, 0..15
         vp = scenario.vehicle
         self.is_car = vp.type == "ackermann"
         self.h_us = round(scenario.sim.substep_s * 1e6)
@@ -132,7 +164,7 @@ class VehicleSim:
         self.firmware = Firmware(vp, self.wire, self.h_us)
         f = scenario.faults
         sens = scenario.sensors
-        self.encoders = Encoders(vp, f)
+        self.encoders = Encoders(vp, f, sens.encoder.rate_hz)
         self.imu = Imu(sens.imu, f, streams.get("imu"), self.wire)
         self.camera = DockCamera(sens.dock, scenario.dock, vp.camera_offset_m, f,
                                  streams.get("dock"), self.wire)
@@ -153,9 +185,12 @@ class VehicleSim:
         self._docked_since_us: int | None = 0 if self._docked else None
         self._charge_delay_us = round(scenario.dock.charge_delay_s * 1e6)
         self.charging = False
-        self._r_nom = vp.wheel_radius_m
-        self._prev_angles = (0.0, 0.0)
-        self._rim_speeds = (0.0, 0.0)
+        self._rim_per_rad = vp.wheel_radius_m / self.h_s  # angle change per tick -> rim speed
+        self._prev_left_rad = self._prev_right_rad = 0.0
+        self._rim_left = self._rim_right = 0.0
+        self._next_tick_us = 0
+        self._split = False
+        self._docked_press_m = scenario.dock.docked_press_m
         self.frames_sent = 0
         self.frames_received = 0
         self.tx_errors = 0
@@ -177,36 +212,44 @@ class VehicleSim:
     def truth(self) -> Truth:
         """Ground truth now (frozen snapshot; never sent on the wire)."""
         s = self.plant.s
-        return Truth(
-            t_s=self.t_s, x_m=s.x_m, y_m=s.y_m, yaw_rad=s.yaw_rad, v_mps=s.v_mps,
-            omega_radps=s.omega_radps, left_mps=s.left_mps, right_mps=s.right_mps,
-            steer_rad=s.steer_rad, docked=self._docked, contact=s.press_m > 0.0,
-            press_m=s.press_m, state=self.firmware.state, charging=self.charging,
-            battery_v=self.battery.voltage_v,
-        )
+        return Truth(self._t_us * 1e-6, s.x_m, s.y_m, s.yaw_rad, s.v_mps, s.omega_radps,
+                     s.left_mps, s.right_mps, s.steer_rad, self._docked, s.press_m > 0.0,
+                     s.press_m, self.firmware.state, self.charging, self.battery.voltage_v)
 
     # ------------------------------------------------------------------ lockstep
     def step(self, dt_s: float) -> None:
-        """Advance dt_s [s] (a positive multiple of the substep): consume commands, send frames."""
-        n = round(dt_s / self.h_s)
-        if n < 1 or not math.isfinite(dt_s) or abs(n * self.h_s - dt_s) > 1e-9 * max(1.0, dt_s):
+        """Advance dt_s [s] (> 0, whole microseconds): consume commands, tick, send frames."""
+        n_us = round(dt_s * 1e6) if math.isfinite(dt_s) else 0
+        if n_us < 1 or abs(n_us * 1e-6 - dt_s) > 1e-9 * max(1.0, dt_s):
             raise ValueError(
-                f"dt_s = {dt_s!r}: expected a positive multiple of the substep "
-                f"sim.substep_s = {self.h_s} s"
+                f"dt_s = {dt_s!r}: expected a positive time in whole microseconds [s] "
+                f"(the firmware ticks every sim.substep_s = {self.h_s} s)"
             )
         self._drain_bus()
-        for _ in range(n):
-            self._substep()
+        end_us = self._t_us + n_us
+        while True:
+            t_us = self._t_us
+            if t_us == self._next_tick_us:
+                self._tick(t_us)
+            grid_us = self._next_tick_us
+            if end_us >= grid_us:  # the whole rest of the substep (the usual case)
+                self._advance(grid_us - t_us, grid_us)
+                self._at_grid(grid_us)
+                if end_us == grid_us:
+                    return
+            else:  # the caller's step ends inside the substep: split the plant integration
+                self._advance(end_us - t_us, end_us)
+                return
 
     def _drain_bus(self) -> None:
         """Read every frame waiting on the bus into the rx fault injector (now)."""
-        bus = self.bus
+        recv = self.bus.recv
         t_us = self._t_us
         ctrl = self._ctrl_ids
         rx = self.rx_faults
         while True:
             try:
-                msg = bus.recv(timeout=0)
+                msg = recv(timeout=0)
             except can.CanError:
                 break
             if msg is None:
@@ -216,35 +259,57 @@ class VehicleSim:
             self.frames_received += 1
             rx.push(t_us, msg.arbitration_id, bytes(msg.data))
 
-    def _substep(self) -> None:
-        t_us = self._t_us
+    def _tick(self, t_us: int) -> None:
+        """Firmware tick at grid time t_us [us]: due commands, watchdog/limits, new slip."""
         fw = self.firmware
-        for arb_id, data in self.rx_faults.pop_due(t_us):
-            fw.receive(t_us, arb_id, data)
-        fw.tick(t_us, *self._rim_speeds)
-        plant = self.plant
-        if self.is_car:
-            plant.step(fw.force_n, fw.target_steer_rad, fw.brake_decel_mps2)  # type: ignore[call-arg]
+        rx = self.rx_faults
+        if rx.pending:
+            for arb_id, data in rx.pop_due(t_us):
+                fw.receive(t_us, arb_id, data)
+        fw.tick(t_us, self._rim_left, self._rim_right)
+        self.plant.begin_substep()
+        self._split = False
+        self._next_tick_us = t_us + self.h_us
+
+    def _advance(self, h_us: int, t_end_us: int) -> None:
+        """Plant, dock contact, charging and battery over h_us [us] (a substep or part of one)."""
+        fw = self.firmware
+        if h_us == self.h_us:
+            h_s = self.h_s
         else:
-            plant.step(fw.setpoint_left_mps, fw.setpoint_right_mps)  # type: ignore[call-arg]
-        s = plant.s
-        a0, a1 = self._prev_angles
-        k = self._r_nom / self.h_s
-        self._rim_speeds = ((s.left_angle_rad - a0) * k, (s.right_angle_rad - a1) * k)
-        self._prev_angles = (s.left_angle_rad, s.right_angle_rad)
-        t_us += self.h_us
-        self._t_us = t_us
-        docked = self.dock.docked(s.x_m, s.y_m, s.yaw_rad, s.press_m)
-        if docked and not self._docked:
-            self._docked_since_us = t_us
-        elif not docked:
-            self._docked_since_us = None
-        self._docked = docked
-        self.charging = (
-            self._docked_since_us is not None
-            and t_us - self._docked_since_us >= self._charge_delay_us
-        )
-        self.battery.update(self.h_s, fw.motors_driving, self.charging)
+            h_s = h_us * 1e-6
+            self._split = True
+        if self.is_car:
+            self.plant.advance(fw.force_n, fw.target_steer_rad, fw.brake_decel_mps2,  # type: ignore[call-arg]
+                               h_s)
+        else:
+            self.plant.advance(fw.setpoint_left_mps, fw.setpoint_right_mps, h_s)  # type: ignore[call-arg]
+        self._t_us = t_end_us
+        s = self.plant.s
+        if s.press_m >= self._docked_press_m or self._docked:
+            docked = self.dock.docked(s.x_m, s.y_m, s.yaw_rad, s.press_m)
+            if docked and not self._docked:
+                self._docked_since_us = t_end_us
+            elif not docked:
+                self._docked_since_us = None
+            self._docked = docked
+            self.charging = (
+                self._docked_since_us is not None
+                and t_end_us - self._docked_since_us >= self._charge_delay_us
+            )
+        self.battery.update(h_s, fw.motors_driving, self.charging)
+
+    def _at_grid(self, t_us: int) -> None:
+        """End of a substep at t_us [us]: encoder rim speeds, due sensor frames, tx release."""
+        if self._split:
+            self.plant.end_split_substep()
+        s = self.plant.s
+        k = self._rim_per_rad
+        la, ra = s.left_angle_rad, s.right_angle_rad
+        self._rim_left = (la - self._prev_left_rad) * k
+        self._rim_right = (ra - self._prev_right_rad) * k
+        self._prev_left_rad = la
+        self._prev_right_rad = ra
         if t_us >= self._next_sensor_us:
             self._sample_sensors(t_us)
         tx = self.tx_faults
@@ -255,42 +320,80 @@ class VehicleSim:
         t_s = t_us * 1e-6
         s = self.plant.s
         push = self._emit
-        if self._sched_odom.due(t_us):
-            push(t_us, "ODOM", self.encoders.sample(t_s, s))
-        if self._sched_imu.due(t_us):
-            push(t_us, "IMU", self.imu.sample(t_s, s))
-        if self.is_car and self._sched_steer.due(t_us):
-            push(t_us, "STEER_FB", self.steer_sensor.sample(t_s, s))
-        if self._sched_dock.due(t_us):
-            self._dock_pending.append(
-                (t_us + self._dock_latency_us, t_us, self.camera.sample(t_s, s)))
+        fw = self.firmware
+        so, si, sd, st, ss = (self._sched_odom, self._sched_imu, self._sched_dock,
+                              self._sched_steer, self._sched_status)
+        push_values = self._emit_values
+        if t_us >= so.next_us:
+            so.advance()
+            enc = self.encoders
+            push_values(t_us, "ODOM", enc.values(t_s, s))
+            if enc.implausible or enc.frozen:
+                fw.note_sensor_fault()
+        if t_us >= si.next_us:
+            si.advance()
+            push_values(t_us, "IMU", self.imu.values(t_s, s))
+            if self.imu.frozen:
+                fw.note_sensor_fault()
+        if self.is_car and t_us >= st.next_us:
+            st.advance()
+            push_values(t_us, "STEER_FB", self.steer_sensor.values(t_s, s))
+            if self.steer_sensor.frozen:
+                fw.note_sensor_fault()
         pending = self._dock_pending
+        if t_us >= sd.next_us:
+            sd.advance()
+            pending.append((t_us + self._dock_latency_us, t_us, self.camera.sample(t_s, s)))
+            if self.camera.frozen:
+                fw.note_sensor_fault()
         while pending and pending[0][0] <= t_us:
             _, t_image_us, signals = pending.popleft()
             # Latency = image time to transmission, as the sensor knows it (substep grid)
-            latency = min((t_us - t_image_us) * 1e-6, self.camera.latency_max_s)
-            push(t_us, "DOCK_POSE", {**signals, "Latency": latency})
-        if self._sched_status.due(t_us):
+            signals["Latency"] = min((t_us - t_image_us) * 1e-6, self.camera.latency_max_s)
+            push(t_us, "DOCK_POSE", signals)
+        if t_us >= ss.next_us:
+            ss.advance()
             self._emit_status(t_us, t_s)
-        self._next_sensor_us = min(
-            self._sched_odom.next_us, self._sched_imu.next_us, self._sched_dock.next_us,
-            self._sched_steer.next_us if self.is_car else self._sched_status.next_us,
-            self._sched_status.next_us, pending[0][0] if pending else self._sched_dock.next_us,
-        )
+        nxt = min(so.next_us, si.next_us, sd.next_us, ss.next_us)
+        if self.is_car and st.next_us < nxt:
+            nxt = st.next_us
+        if pending and pending[0][0] < nxt:
+            nxt = pending[0][0]
+        self._next_sensor_us = nxt
 
     def _emit_status(self, t_us: int, t_s: float) -> None:
         """Encode the VEH_STATUS frame: state, dock contact, charging, battery, error flags."""
         fw = self.firmware
+        voltage = min(self.battery.measure(t_s), 655.35)
+        if self.battery.frozen:
+            fw.note_sensor_fault()
         self._emit(t_us, "VEH_STATUS", {
             "State": int(fw.state),
             "DockContact": int(self._docked),
             "Charging": int(self.charging),
-            "BatteryVoltage": min(self.battery.measure(t_s), 655.35),
+            "BatteryVoltage": voltage,
             "ErrorFlags": fw.status_flags(self.battery.voltage_v < self.battery.low_v),
         })
 
+    def _emit_values(self, t_us: int, name: str, values: tuple[float, ...]) -> None:
+        """As _emit, with the values in DBC signal order (the sensors' FIELDS)."""
+        arb_id, _, pack = self._packers[name]
+        counter = self._counters[name]
+        self._counters[name] = (counter + 1) & 15
+        data = pack(counter, *values) if pack is not None else None
+        if data is None:
+            data = self.wire.encode_checked(name, dict(zip(self._packers[name][1], values,
+                                                           strict=True)), counter)[1]
+        self.tx_faults.push(t_us, arb_id, data)
+
     def _emit(self, t_us: int, name: str, signals: dict[str, float]) -> None:
-        arb_id, data = self._sender.encode(name, signals)
+        """Encode one frame (next alive counter) and offer it to the tx fault injector."""
+        arb_id, order, pack = self._packers[name]
+        counter = self._counters[name]
+        self._counters[name] = (counter + 1) & 15
+        data = pack(counter, *[signals[n] for n in order]) if pack is not None else None
+        if data is None:  # not compiled, or a value the checked path must judge (it raises)
+            data = self.wire.encode_checked(name, signals, counter)[1]
         self.tx_faults.push(t_us, arb_id, data)
 
     def _flush_tx(self, t_us: int) -> None:
@@ -303,13 +406,13 @@ class VehicleSim:
         if not frames:
             return
         t_s = t_us * 1e-6
-        bus = self.bus
+        send = self.bus.send
         tap = self.tap
         for arb_id, data in frames:
-            msg = can.Message(timestamp=t_s, arbitration_id=arb_id, data=data,
-                              is_extended_id=False)
             try:
-                bus.send(msg, timeout=0.005)
+                # FastCopyMessage: python-can's virtual bus deep-copies it cheaply (bridge.bus)
+                send(FastCopyMessage(timestamp=t_s, arbitration_id=arb_id, data=data,
+                                     is_extended_id=False), timeout=0.005)
             except can.CanError as exc:
                 self.tx_errors += 1
                 self.last_tx_error = str(exc)

@@ -2,6 +2,7 @@
 
     dockpilot emulate --link can:remote:ws://127.0.0.1:54701/ [--vehicle diffdrive|ackermann]
                       [--scenario FILE] [--faults SPEC] [--seed N] [--rate HZ]
+                      [--duration S] [--print-schema]
 
 Runs at a fixed rate with absolute deadlines until SIGINT or SIGTERM (exit code 0),
 printing a one-line status every second. `--print-schema` lists every scenario key.
@@ -33,8 +34,9 @@ def configure(parser: argparse.ArgumentParser) -> None:
                              "jitter=0.002,reorder=0.01,busoff=10.0:0.5,freeze=imu@20:5,"
                              "encoder_glitch=left@12,dock_blackout=30:4' (overrides [faults])")
     parser.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
-    parser.add_argument("--rate", type=float, default=200.0, metavar="HZ",
-                        help="loop rate [Hz] (default 200; rounded to whole substeps)")
+    parser.add_argument("--rate", type=float, default=100.0, metavar="HZ",
+                        help="loop rate [Hz], 1..1000 (default 100: one loop per 10 ms "
+                             "firmware tick)")
     parser.add_argument("--duration", type=float, default=None, metavar="S",
                         help="stop after this much time [s] (default: run until interrupted)")
     parser.add_argument("--print-schema", action="store_true",

@@ -2,10 +2,11 @@
 
 from __future__ import annotations
 
+import dataclasses
 import hashlib
 import math
 
-from firmware_sim.scenario import Scenario, with_faults
+from firmware_sim.scenario import Scenario, SimParams, with_faults
 from firmware_sim.vehicle import Truth
 from tests.firmware_sim.harness import Harness
 
@@ -62,19 +63,39 @@ def test_a_different_seed_gives_a_different_run() -> None:
     assert truth_a[-1] != truth_c[-1]
 
 
-def test_caller_dt_does_not_change_the_run() -> None:
-    """step(0.01) and ten step(0.001) give the same truth and frames (commands every 10 ms)."""
-    runs = []
-    for sub in (1, 10):
-        h = Harness(with_faults(Scenario(), "loss=0.05,jitter=0.003"), seed=9)
-        try:
-            truths = []
-            for i in range(500):
-                h.dd(0.3, 0.3 + 0.1 * math.sin(0.01 * i))
-                for _ in range(sub):
-                    h.sim.step(0.01 / sub)
-                truths.append(h.sim.truth)
-            runs.append((truths, list(h.frames)))
-        finally:
-            h.close()
-    assert runs[0] == runs[1]
+def _split_run(scenario: Scenario, cmd_every_s: float, split: int,
+               n_cmds: int = 250) -> tuple[list[Truth], list[tuple[float, int, bytes]]]:
+    """Commands every cmd_every_s; each command period stepped as `split` equal steps."""
+    h = Harness(with_faults(scenario, "loss=0.05,jitter=0.003"), seed=9)
+    try:
+        truths = []
+        for i in range(n_cmds):
+            h.dd(0.3, 0.3 + 0.1 * math.sin(0.02 * i))
+            for _ in range(split):
+                h.sim.step(cmd_every_s / split)
+            truths.append(h.sim.truth)
+        return truths, list(h.frames)
+    finally:
+        h.close()
+
+
+def test_caller_dt_that_is_a_multiple_of_the_substep_does_not_change_the_run() -> None:
+    """Default 10 ms substep: step(0.02) == two step(0.01); 1 ms substep: step(0.01) == 10 x."""
+    assert _split_run(Scenario(), 0.02, 1) == _split_run(Scenario(), 0.02, 2)
+    fine = dataclasses.replace(Scenario(), sim=SimParams(substep_s=0.001))
+    assert _split_run(fine, 0.01, 1) == _split_run(fine, 0.01, 10)
+
+
+def test_caller_dt_inside_a_substep_splits_only_the_plant_integration() -> None:
+    """Ten step(0.001) on the 10 ms grid: same frames (ids, times), pose equal to rounding."""
+    truth_a, frames_a = _split_run(Scenario(), 0.01, 1)
+    truth_b, frames_b = _split_run(Scenario(), 0.01, 10)
+    assert [(t, a) for t, a, _ in frames_a] == [(t, a) for t, a, _ in frames_b]
+    worst = max(math.hypot(a.x_m - b.x_m, a.y_m - b.y_m) for a, b in zip(truth_a, truth_b,
+                                                                         strict=True))
+    assert worst < 1e-6
+    assert math.hypot(truth_a[-1].x_m - truth_a[0].x_m, truth_a[-1].y_m - truth_a[0].y_m) > 0.5
+    same = sum(fa == fb for fa, fb in zip(frames_a, frames_b, strict=True))
+    assert same >= 0.95 * len(frames_a)  # a rounding difference may flip an LSB, rarely
+    print(f"\n10 x step(0.001) vs step(0.01): worst pose difference {worst:.1e} m, "
+          f"{same}/{len(frames_a)} frames bit-identical")

@@ -11,7 +11,13 @@ import pytest
 from bridge.e2e import E2EStatus
 from bridge.wire import ErrorFlag
 from firmware_sim.firmware import FirmwareState
-from firmware_sim.scenario import Scenario, VehicleParams, default_scenario
+from firmware_sim.scenario import (
+    Scenario,
+    SimParams,
+    VehicleParams,
+    default_scenario,
+    with_faults,
+)
 from tests.firmware_sim.harness import Harness
 
 TICK = 0.001
@@ -43,27 +49,41 @@ def _states(h: Harness) -> list[int]:
             if r.name == "VEH_STATUS" and r.signals is not None]
 
 
-def test_watchdog_zeroes_setpoint_in_time_and_wheels_stop_at_the_decel_limit(h: Harness) -> None:
-    """Stream stops -> target 0 by 100 ms + 1 tick; ramp at 1 m/s^2; wheels at rest in time."""
+@pytest.mark.parametrize("tick_s", [0.01, 0.001])
+def test_watchdog_zeroes_setpoint_in_time_and_wheels_stop_at_the_decel_limit(
+    tick_s: float,
+) -> None:
+    """Stream stops -> target 0 by 100 ms + 1 tick; ramp at 1 m/s^2; wheels at rest in time.
+
+    Both the default 10 ms firmware tick and a 1 ms one (sim.substep_s).
+    """
+    h = Harness(dataclasses.replace(_quiet(Scenario()), sim=SimParams(substep_s=tick_s)))
+    try:
+        _check_watchdog(h, tick_s)
+    finally:
+        h.close()
+
+
+def _check_watchdog(h: Harness, tick: float) -> None:
     v0 = 0.8
     _drive(h, v0, v0, 1.0)
     fw, plant = h.sim.firmware, h.sim.plant
     assert plant.left.speed_mps == pytest.approx(v0)  # type: ignore[union-attr]
     t_last = h.sim.t_s - 0.01  # the last command was consumed at the start of the last step
-    h.sim.step(TICK)
+    h.sim.step(tick)
     trace = []
     while h.sim.t_s < t_last + 2.0:
         trace.append((h.sim.t_s, fw.state, fw.target_left_mps, fw.setpoint_left_mps,
                       plant.left.speed_mps, plant.right.speed_mps))  # type: ignore[union-attr]
-        h.sim.step(TICK)
+        h.sim.step(tick)
     trip = fw.watchdog_trip_us * 1e-6  # type: ignore[operator]
-    assert 0.1 - 1e-9 <= trip - t_last <= 0.1 + TICK + 1e-9
+    assert 0.1 - 1e-9 <= trip - t_last <= 0.1 + tick + 1e-9
     t_target_zero = next(t for t, st, tgt, *_ in trace if st is FirmwareState.WATCHDOG and tgt == 0)
-    assert t_target_zero - t_last <= 0.1 + TICK + 1e-9
+    assert t_target_zero - t_last <= 0.1 + tick + 1e-9
     decel = h.sim.scenario.vehicle.decel_limit_mps2
     tau = h.sim.scenario.vehicle.motor_time_constant_s
     t_sp_zero = next(t for t, _, _, sp, *_ in trace if sp == 0.0)
-    assert t_sp_zero - trip == pytest.approx(v0 / decel, abs=2 * TICK)
+    assert t_sp_zero - trip == pytest.approx(v0 / decel, abs=2 * tick)
     t_rest = next(t for t, *_, vl, vr in trace if vl == 0.0 and vr == 0.0)
     # prediction: ramp time v0/decel, plus the motor's first-order lag (tau) behind the ramp
     assert t_rest - trip <= v0 / decel + 2 * tau
@@ -71,12 +91,13 @@ def test_watchdog_zeroes_setpoint_in_time_and_wheels_stop_at_the_decel_limit(h: 
     # while the ramp is above the deadband the wheel decelerates no faster than the limit
     speeds = [(t, vl) for t, _, _, sp, vl, _ in trace if t >= trip and sp >= 0.01]
     for (_, a), (_, b) in zip(speeds, speeds[1:], strict=False):
-        assert a - b <= decel * TICK * (1 + 1e-6)
+        assert a - b <= decel * tick * (1 + 1e-6)
     assert FirmwareState.WATCHDOG in {FirmwareState(s) for s in _states(h)}
-    print(f"\nwatchdog: trip {(trip - t_last) * 1e3:.1f} ms after the last command (target 0 at "
-          f"{(t_target_zero - t_last) * 1e3:.1f} ms), ramp at zero {t_sp_zero - trip:.3f} s after "
-          f"the trip (v0/decel = {v0 / decel:.3f} s), wheels at rest {t_rest - trip:.3f} s after "
-          f"(bound v0/decel + 2 tau = {v0 / decel + 2 * tau:.3f} s)")
+    print(f"\nwatchdog ({tick * 1e3:g} ms tick): trip {(trip - t_last) * 1e3:.1f} ms after the "
+          f"last command (target 0 at {(t_target_zero - t_last) * 1e3:.1f} ms), ramp at zero "
+          f"{t_sp_zero - trip:.3f} s after the trip (v0/decel = {v0 / decel:.3f} s), wheels at "
+          f"rest {t_rest - trip:.3f} s after (bound v0/decel + 2 tau = "
+          f"{v0 / decel + 2 * tau:.3f} s)")
 
 
 def test_replayed_old_commands_never_restart_motion(h: Harness) -> None:
@@ -247,3 +268,46 @@ def test_ackermann_speed_loop_throttle_and_watchdog_brake() -> None:
         assert math.isclose(h.sim.truth.v_mps, 0.0, abs_tol=1e-12)
     finally:
         h.close()
+
+
+def _status_frames(h: Harness) -> list[tuple[float, dict[str, float]]]:
+    """(time [s], signals) of every VEH_STATUS frame the vehicle sent so far."""
+    arb = h.sim.wire.message("VEH_STATUS").arb_id
+    return [(t, h.sim.wire.decode(a, d)[1]) for t, a, d in h.frames if a == arb]
+
+
+def test_sensor_faults_set_the_sensor_fault_flag() -> None:
+    """A frozen IMU (1.0-1.5 s) and an encoder glitch (2.5 s) set SENSOR_FAULT; else clear."""
+    h = Harness(with_faults(_quiet(Scenario()), "freeze=imu@1:0.5,encoder_glitch=left@2.5"))
+    try:
+        _drive(h, 0.3, 0.3, 3.5)
+        flagged = [round(t, 2) for t, sig in _status_frames(h)
+                   if int(sig["ErrorFlags"]) & ErrorFlag.SENSOR_FAULT]
+    finally:
+        h.close()
+    # status frames every 100 ms report the events since the previous one; at a common grid
+    # time the sensors are sampled before the status frame: the frozen IMU samples at
+    # 1.00 .. 1.49 s are in the frames at 1.0 .. 1.5 s, the glitch at 2.5 s in the one at 2.5 s
+    assert flagged == [1.0, 1.1, 1.2, 1.3, 1.4, 1.5, 2.5]
+    print(f"\nSENSOR_FAULT in the status frames at {flagged} s")
+
+
+def test_a_watchdog_trip_cleared_between_status_frames_is_still_reported() -> None:
+    """Trip at 1.10 s, cleared and resumed by 1.14 s: the 1.2 s status (state OK) says so."""
+    h = Harness(_quiet(Scenario()))
+    try:
+        _drive(h, 0.3, 0.3, 1.01)  # the last command is consumed at 1.00 s
+        for _ in range(10):
+            h.sim.step(0.01)  # the tick at 1.10 s trips
+        assert h.sim.firmware.state is FirmwareState.WATCHDOG
+        h.clear()
+        h.sim.step(0.01)
+        _drive(h, 0.3, 0.3, 0.08)  # three fresh commands resume, then keep driving
+        assert h.sim.firmware.state is FirmwareState.OK
+        status = dict((round(t, 2), sig) for t, sig in _status_frames(h))
+    finally:
+        h.close()
+    assert status[1.1]["State"] == FirmwareState.OK  # sampled just before the trip
+    assert not int(status[1.1]["ErrorFlags"]) & ErrorFlag.WATCHDOG_TRIPPED
+    assert status[1.2]["State"] == FirmwareState.OK
+    assert int(status[1.2]["ErrorFlags"]) & ErrorFlag.WATCHDOG_TRIPPED

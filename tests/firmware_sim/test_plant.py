@@ -32,10 +32,10 @@ def _vp(**kw: object) -> VehicleParams:
 
 
 def _car(vp: VehicleParams, slope: tuple[SlopeRegion, ...] = (), x: float = -50.0,
-         yaw: float = 0.0) -> AckermannPlant:
+         yaw: float = 0.0, h: float = H) -> AckermannPlant:
     rs = RandomStreams(0)
     return AckermannPlant(vp, Dock(DockGeometry(), vp.contact_offset_m), Floor(slope),
-                          x, 0.0, yaw, H, rs.get("slip_left"), rs.get("slip_right"))
+                          x, 0.0, yaw, h, rs.get("slip_left"), rs.get("slip_right"))
 
 
 def _dd(vp: VehicleParams, slope: tuple[SlopeRegion, ...] = (), x: float = -50.0,
@@ -277,3 +277,91 @@ def test_default_scenario_starts_about_four_metres_out_at_an_angle() -> None:
     assert s.vehicle.type == "diffdrive"
     assert 3.5 < math.hypot(s.start.x_m, s.start.y_m) < 4.5
     assert s.start.yaw_deg == 30.0
+
+
+# --------------------------------------------------------------------------- coarse substeps
+def test_accel_limited_start_matches_the_closed_form_at_10_ms_steps() -> None:
+    """0 -> 0.6 m/s, a_max 2, tau 0.05: ramp to 0.5 m/s at 0.25 s, then 0.6 - 0.1 e^-(t-t1)/tau."""
+    tau, acc, target, h = 0.05, 2.0, 0.6, 0.01
+    mot = WheelMotor(tau, acc, 2.0, 0.01)
+    t1 = (target - tau * acc) / acc
+    worst_v = worst_d = 0.0
+    dist = 0.0
+    for k in range(1, 101):
+        v = mot.step(target, 0.0, h)
+        dist += mot.distance_m
+        t = k * h
+        if t <= t1:
+            v_ref, d_ref = acc * t, 0.5 * acc * t * t
+        else:
+            e = math.exp(-(t - t1) / tau)
+            v_ref = target - tau * acc * e
+            d_ref = 0.5 * acc * t1 * t1 + target * (t - t1) - tau * acc * tau * (1.0 - e)
+        worst_v = max(worst_v, abs(v - v_ref))
+        worst_d = max(worst_d, abs(dist - d_ref))
+    assert worst_v < 1e-12 and worst_d < 1e-12
+    print(f"\naccel-limited start, 10 ms steps: max |v - closed form| {worst_v:.1e} m/s, "
+          f"max |distance - closed form| {worst_d:.1e} m")
+
+
+@settings(max_examples=60, deadline=None)
+@given(v0=st.floats(-1.5, 1.5), target=st.sampled_from([0.0, 0.005, 0.3, -0.8, 1.4, 3.0]),
+       a_d=st.floats(-3.0, 3.0), acc=st.floats(0.5, 5.0), tau=st.floats(0.01, 0.3))
+def test_one_10_ms_motor_step_equals_a_thousand_10_us_steps(
+    v0: float, target: float, a_d: float, acc: float, tau: float
+) -> None:
+    """The piecewise-exact solution does not depend on the step: speed and distance agree."""
+    coarse = WheelMotor(tau, acc, 1.5, 0.01)
+    fine = WheelMotor(tau, acc, 1.5, 0.01)
+    coarse.speed_mps = fine.speed_mps = v0
+    coarse.step(target, a_d, 0.01)
+    dist = 0.0
+    for _ in range(1000):
+        fine.step(target, a_d, 1e-5)
+        dist += fine.distance_m
+    # the speed limit and the stop/hold rules act at step ends: a fine grid resolves them
+    # 1000x better, so allow their size for those cases only
+    tol = 1e-9 if abs(coarse.speed_mps) < 1.5 and fine.speed_mps != 0.0 else 2e-3
+    assert coarse.speed_mps == pytest.approx(fine.speed_mps, abs=tol)
+    assert coarse.distance_m == pytest.approx(dist, abs=tol * 0.01 + 1e-12)
+
+
+@pytest.mark.parametrize("vehicle", ["diffdrive", "ackermann"])
+def test_pose_with_10_ms_substeps_matches_1_ms_to_micrometres(vehicle: str) -> None:
+    """A 20 s manoeuvre (accel-limited starts, turns, stops): 10 ms vs 1 ms substeps."""
+    def run(h: float) -> tuple[float, float, float]:
+        if vehicle == "diffdrive":
+            plant: DiffDrivePlant | AckermannPlant = _dd(_vp(), x=-40.0, h=h)
+        else:
+            plant = _car(_vp(type="ackermann"), x=-40.0, h=h)
+        n = round(20.0 / h)
+        for i in range(n):
+            t = i * h
+            phase = int(t // 5.0)  # 0: go, 1: turn, 2: reverse turn, 3: stop
+            if vehicle == "diffdrive":
+                left, right = [(0.6, 0.6), (0.3, 0.6), (-0.4, -0.2), (0.0, 0.0)][phase]
+                plant.step(left, right)  # type: ignore[call-arg]
+            else:
+                force, steer, brake = [(30.0, 0.0, 0.0), (30.0, 0.3, 0.0), (20.0, -0.3, 0.0),
+                                       (0.0, 0.0, 1.0)][phase]
+                plant.step(force, steer, brake)  # type: ignore[call-arg]
+        return plant.s.x_m, plant.s.y_m, plant.s.yaw_rad
+
+    fine, coarse = run(0.001), run(0.01)
+    err = math.hypot(coarse[0] - fine[0], coarse[1] - fine[1])
+    print(f"\n{vehicle}: 20 s manoeuvre, 10 ms vs 1 ms substeps: pose differs by {err:.2e} m, "
+          f"{abs(coarse[2] - fine[2]):.2e} rad")
+    assert err < 2e-4 and abs(wrap_angle(coarse[2] - fine[2])) < 2e-4
+
+
+def test_braking_car_stops_after_v0_squared_over_two_decel() -> None:
+    """Brake at 1 m/s^2 from 1 m/s with 10 ms steps: stops after exactly 0.5 m and 1 s."""
+    car = _car(_vp(type="ackermann"), h=0.01)
+    car.speed_cg_mps = 1.0
+    x0 = car.s.x_m
+    steps = 0
+    while car.speed_cg_mps > 0.0:
+        car.step(0.0, 0.0, 1.0)
+        steps += 1
+    assert steps == 100
+    assert car.s.x_m - x0 == pytest.approx(0.5, abs=1e-12)

@@ -47,16 +47,21 @@ def test_loop_keeps_sim_time_equal_to_wall_time_and_counts_missed_cycles() -> No
         h.close()
 
 
-def test_loop_period_rounds_to_whole_substeps_and_refuses_bad_rates() -> None:
-    """300 Hz -> 3 ms (whole 1 ms substeps); rates beyond the substep rate are refused."""
+def test_loop_period_is_whole_microseconds_and_bad_rates_are_refused() -> None:
+    """300 Hz -> 3333 us, 1 kHz -> 1 ms; 2 kHz and sub-microsecond steps are refused."""
     h = Harness(Scenario())
     try:
-        assert loop_period_s(h.sim, 300.0) == pytest.approx(0.003)
+        assert loop_period_s(h.sim, 300.0) == pytest.approx(0.003333)
         assert loop_period_s(h.sim, 1000.0) == pytest.approx(0.001)
+        assert loop_period_s(h.sim, 100.0) == pytest.approx(h.sim.h_s)  # one 10 ms tick
         with pytest.raises(ValueError, match="rate = 2000.0 Hz"):
             loop_period_s(h.sim, 2000.0)
-        with pytest.raises(ValueError, match=r"dt_s = 0\.0015"):
-            h.sim.step(0.0015)
+        with pytest.raises(ValueError, match=r"dt_s = 1\.5e-07"):
+            h.sim.step(1.5e-7)
+        with pytest.raises(ValueError, match=r"dt_s = -0\.01"):
+            h.sim.step(-0.01)
+        h.sim.step(0.0015)  # inside a substep: allowed (the plant piece is split)
+        assert h.sim.t_s == pytest.approx(0.0015)
     finally:
         h.close()
 

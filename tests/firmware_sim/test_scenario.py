@@ -175,3 +175,15 @@ def test_scenario_is_frozen() -> None:
     with pytest.raises(dataclasses.FrozenInstanceError):
         Scenario().vehicle.mass_kg = 3.0  # type: ignore[misc]
     assert FaultSpec().frame_faults_active() is False
+
+
+def test_sensor_rates_above_the_firmware_tick_rate_are_refused() -> None:
+    """The firmware samples once per substep: a 200 Hz IMU needs sim.substep_s <= 5 ms."""
+    assert Scenario().sim.substep_s == 0.01
+    with pytest.raises(ScenarioError, match=r"sensors\.imu\.rate_hz = 200\.0 is out of range; "
+                                            r"allowed \[1, 1/sim\.substep_s = 100\]"):
+        scenario_from_dict({"sensors": {"imu": {"rate_hz": 200.0}}})
+    fast = scenario_from_dict({"sim": {"substep_s": 0.005}, "sensors": {"imu": {"rate_hz": 200}}})
+    assert fast.sensors.imu.rate_hz == 200.0
+    with pytest.raises(ScenarioError, match=r"sensors\.status\.rate_hz = 1000\.0"):
+        scenario_from_dict({"sim": {"substep_s": 0.002}, "sensors": {"status": {"rate_hz": 1000}}})

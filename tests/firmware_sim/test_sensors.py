@@ -7,8 +7,10 @@ import math
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
-from bridge.wire import VEHICLE_TIME_PERIOD_S, Wire
+from bridge.wire import VEHICLE_TIME_PERIOD_S, Wire, wrap_ticks, wrap_vehicle_time_s
 from firmware_sim.plant import PlantState
 from firmware_sim.rng import RandomStreams
 from firmware_sim.scenario import (
@@ -181,3 +183,44 @@ def test_encoder_glitch_and_freeze() -> None:
     s.left_angle_rad = 10.0
     assert enc.sample(2.5, s)["LeftTicks"] == held["LeftTicks"]
     assert enc.sample(3.0, s)["LeftTicks"] != held["LeftTicks"]
+
+
+@settings(max_examples=50, deadline=None)
+@given(t_s=st.floats(0.0, 5000.0), offset_s=st.floats(0.0, 1000.0),
+       left=st.floats(-1e4, 1e4), right=st.floats(-1e4, 1e4))
+def test_encoder_wraps_equal_the_bridge_helpers(t_s: float, offset_s: float, left: float,
+                                                right: float) -> None:
+    """The inlined VehicleTime / tick wraps give exactly bridge.wire's helper values."""
+    vp = dataclasses.replace(VehicleParams(), clock_offset_s=offset_s)
+    enc = Encoders(vp, FaultSpec())
+    s = PlantState(left_angle_rad=left, right_angle_rad=right)
+    d = enc.sample(t_s, s)
+    per_rad = vp.ticks_per_rev / (2 * math.pi)
+    assert d["VehicleTime"] == wrap_vehicle_time_s(t_s + offset_s)
+    assert d["LeftTicks"] == wrap_ticks(math.floor(left * per_rad))
+    assert d["RightTicks"] == wrap_ticks(math.floor(right * per_rad))
+
+
+def test_block_draws_equal_single_draws() -> None:
+    """RandomSource.normals(n) gives the same numbers as n calls of normal() (across blocks)."""
+    a, b = RandomStreams(5).get("imu"), RandomStreams(5).get("imu")
+    singles = [a.normal() for _ in range(3000)]
+    blocks = b.normals(7) + b.normals(1500) + b.normals(1493)
+    assert singles == blocks
+
+
+def test_implausible_encoder_jump_is_detected_only_beyond_the_speed_limit() -> None:
+    """A count change above 3 x the speed-limit motion per sample is implausible."""
+    vp = VehicleParams()
+    enc = Encoders(vp, FaultSpec(encoder_glitch=(GlitchEvent("right", 0.5, 300),)), 100.0)
+    s = PlantState()
+    per_rad = vp.ticks_per_rev / (2 * math.pi)
+    enc.sample(0.0, s)
+    s.left_angle_rad = s.right_angle_rad = vp.motor_speed_limit_mps * 0.01 / vp.wheel_radius_m
+    enc.sample(0.01, s)  # flat out for one period: plausible
+    assert not enc.implausible
+    assert enc.max_ticks_per_sample == pytest.approx(3 * s.left_angle_rad * per_rad + 2)
+    enc.sample(0.5, s)  # the +300 tick glitch
+    assert enc.implausible
+    enc.sample(0.51, s)
+    assert not enc.implausible

@@ -1,15 +1,17 @@
-"""Acceptance 6: `dockpilot emulate` as its own process on a python-can-remote virtual bus."""
+"""Acceptance 6: `dockpilot emulate` as its own process on a python-can-remote virtual bus.
+
+The python-can-remote server on 127.0.0.1 is the shared `can_remote_url` fixture
+(tests/conftest.py).
+"""
 
 from __future__ import annotations
 
 import signal
-import socket
 import subprocess
 import sys
 import threading
 import time
 from collections import Counter
-from collections.abc import Iterator
 from pathlib import Path
 
 import can
@@ -20,44 +22,6 @@ from bridge.wire import Wire
 from tools.cli import main
 
 ROOT = Path(__file__).resolve().parents[2]
-
-
-def _free_port() -> int:
-    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as s:
-        s.bind(("127.0.0.1", 0))
-        return int(s.getsockname()[1])
-
-
-def _wait_port(port: int, timeout_s: float = 15.0) -> None:
-    deadline = time.monotonic() + timeout_s
-    while time.monotonic() < deadline:
-        try:
-            with socket.create_connection(("127.0.0.1", port), timeout=0.2):
-                return
-        except OSError:
-            time.sleep(0.05)
-    raise TimeoutError(f"nothing listens on 127.0.0.1:{port} after {timeout_s} s")
-
-
-@pytest.fixture
-def remote_url(tmp_path: Path) -> Iterator[str]:
-    """`python -m can_remote -i virtual -c dock0 -H 127.0.0.1 -p PORT`; yields its ws:// URL."""
-    port = _free_port()
-    log = (tmp_path / "can_remote.log").open("w")
-    proc = subprocess.Popen(
-        [sys.executable, "-m", "can_remote", "-i", "virtual", "-c", "dock0",
-         "-H", "127.0.0.1", "-p", str(port)], stdout=log, stderr=subprocess.STDOUT)
-    try:
-        _wait_port(port)
-        yield f"ws://127.0.0.1:{port}/"
-    finally:
-        proc.terminate()
-        try:
-            proc.wait(timeout=5)
-        except subprocess.TimeoutExpired:
-            proc.kill()
-            proc.wait()
-        log.close()
 
 
 class _Emulator:
@@ -99,12 +63,12 @@ class _Emulator:
 
 
 def test_emulate_process_serves_frames_and_stops_cleanly_on_sigint_and_sigterm(
-    remote_url: str,
+    can_remote_url: str,
 ) -> None:
     """Frames for 3 s through a plain python-can remote client; exit 0 on SIGINT and SIGTERM."""
     wire = Wire()
-    emu = _Emulator(remote_url)
-    client = can.Bus(interface="remote", channel=remote_url)
+    emu = _Emulator(can_remote_url)
+    client = can.Bus(interface="remote", channel=can_remote_url)
     try:
         emu.wait_for("dockpilot emulate:")
         rx = wire.receiver("VEH")
@@ -145,7 +109,7 @@ def test_emulate_process_serves_frames_and_stops_cleanly_on_sigint_and_sigterm(
     assert len(status_lines) >= 2
     assert "cmd_ok=0 " not in status_lines[-1]
 
-    emu2 = _Emulator(remote_url, "--vehicle", "ackermann")
+    emu2 = _Emulator(can_remote_url, "--vehicle", "ackermann")
     try:
         emu2.wait_for("t=")
         rc2 = emu2.stop(signal.SIGTERM)
@@ -176,7 +140,7 @@ def test_emulate_runs_for_a_duration_in_process_and_prints_schema(
 ) -> None:
     """--duration ends a run by itself (exit 0) with status lines; --print-schema lists keys."""
     assert main(["emulate", "--link", "can:virtual:emulate-test", "--duration", "1.0",
-                 "--rate", "500"]) == 0
+                 "--rate", "200"]) == 0
     out = capsys.readouterr().out
     assert "t=    1.0s state=OK" in out
     assert main(["emulate", "--print-schema"]) == 0
