@@ -281,7 +281,8 @@ def _default_navigate() -> PoseRegulatorParams:
     """Regulator towards staging: fast, 2 cm / 2 deg, arriving forwards.
 
     Forward arrival (no latched reverse) keeps the dock camera looking at the dock over the
-    last metres, so the estimator gets dock fixes and cancels the odometry drift before staging.
+    last metres, so the estimator gets dock fixes and cancels the odometry drift before staging;
+    a heading error left on the staging point is turned out on the spot.
     """
     return PoseRegulatorParams(
         v_max_mps=0.5,
@@ -289,6 +290,7 @@ def _default_navigate() -> PoseRegulatorParams:
         position_tolerance_m=0.02,
         heading_tolerance_rad=math.radians(2.0),
         allow_reverse=False,
+        align_in_place=True,
     )
 
 
@@ -312,6 +314,7 @@ def _default_backout() -> PoseRegulatorParams:
         position_tolerance_m=0.02,
         heading_tolerance_rad=math.radians(2.0),
         allow_reverse=True,
+        align_in_place=True,
     )
 
 
@@ -359,8 +362,9 @@ class MissionParams:
     retry, or after dock_lost_resume_s [s] even if still unseen (back to staging to look
     again). wait_settle_s: stable detection this long before the approach; if the detection
     then puts the vehicle more than restage_position_m [m] / restage_heading_rad [rad] from
-    staging, it re-stages (NAVIGATE again, at most max_restages times, not a retry). Diff
-    drive: no detection after scan_after_s [s] at staging -> turn in place within
+    staging (car: outside the car_staging_* tolerances), it re-stages (NAVIGATE again, at most
+    max_restages times, not a retry). Diff drive: no detection after scan_after_s [s] at
+    staging -> turn in place within
     +-scan_amplitude_rad at scan_rate_radps [rad/s] until the dock is seen (0: no scan).
     *_timeout_s: per-phase timeouts. fault_clear_s: a fault must be clear this long to resume.
     max_retries: retries before ABORTED.
@@ -852,10 +856,15 @@ class DockingMission:
                 and t_s - self._phase_t0 >= p.wait_settle_s
             ):
                 local = None if pose is None else to_goal_frame(pose, p.staging_pose_dock)
-                off = local is not None and (
-                    math.hypot(local.x_m, local.y_m) > p.restage_position_m
-                    or abs(local.yaw_rad) > p.restage_heading_rad
-                )
+                if local is None:
+                    off = False
+                elif p.vehicle == ACKERMANN:  # the same check NAVIGATE ends on
+                    off = not self._car_at_staging(pose)
+                else:
+                    off = (
+                        math.hypot(local.x_m, local.y_m) > p.restage_position_m
+                        or abs(local.yaw_rad) > p.restage_heading_rad
+                    )
                 if off and self._restages < p.max_restages:
                     assert local is not None
                     self._restages += 1

@@ -272,6 +272,10 @@ class PoseRegulatorParams:
     rho * v_min_rate_max_hz, so it cannot ask to cover the remaining distance in less than
     1 / v_min_rate_max_hz seconds (keeps v/rho, the angular coupling, small against the
     control period: v_min_rate_max_hz * period <= 0.1 keeps V monotone in discrete time).
+    align_in_place: inside the position tolerance but outside the heading tolerance, turn on
+    the spot (v = 0, omega = -k_alpha * heading error) instead of regulating a pose whose
+    bearing is pure noise; for vehicles that can turn in place (diff drive) with a motor
+    deadband that would stall the polar law's millimetre manoeuvres.
     """
 
     gains: Gains = field(default_factory=LyapunovGains)
@@ -284,6 +288,7 @@ class PoseRegulatorParams:
     v_min_mps: float = 0.0
     v_min_alpha_max_rad: float = 0.3
     v_min_rate_max_hz: float = 10.0
+    align_in_place: bool = False
 
     def __post_init__(self) -> None:
         """Validate limits and tolerances, naming the field, its value and the expected range."""
@@ -324,7 +329,8 @@ class PoseRegulatorStatus:
     rho_m [m]; alpha_rad, theta_rad, beta_rad [rad] in the current driving frame (mirrored when
     reversing); heading_error_rad [rad] = robot yaw - goal yaw; direction +1 forward / -1 reverse
     (latched); direction_changes: latch flips since reset; saturated / scale: common saturation
-    factor (1 = none); v_min_active: the deadband floor raised |v|; at_goal: stop rule met.
+    factor (1 = none); v_min_active: the deadband floor raised |v|; at_goal: stop rule met;
+    aligning_in_place: turning on the spot to the goal heading (align_in_place).
     """
 
     rho_m: float
@@ -338,6 +344,7 @@ class PoseRegulatorStatus:
     scale: float
     v_min_active: bool
     at_goal: bool
+    aligning_in_place: bool = False
 
 
 class PoseRegulator:
@@ -425,6 +432,14 @@ class PoseRegulator:
                 True,
             )
         gains = p.gains
+        if p.align_in_place and fwd.rho_m <= p.position_tolerance_m:
+            _, omega, scale = saturate_twist(
+                0.0, -gains.k_alpha * heading_err, p.v_max_mps, p.omega_max_radps
+            )
+            return Twist(0.0, omega), PoseRegulatorStatus(
+                err.rho_m, err.alpha_rad, err.theta_rad, -err.theta_rad, heading_err, d,
+                self._changes, scale < 1.0, scale, False, False, True,
+            )  # fmt: skip
         v_min_active = False
         if isinstance(gains, LyapunovGains):
             v, omega = lyapunov_law(err, gains)

@@ -419,3 +419,24 @@ def test_v_min_keeps_lyapunov_function_decreasing():
             v_prev = V
             x, y, psi = unicycle_step(x, y, psi, twist.v_mps, twist.omega_radps, 0.01)
         assert st_.at_goal and floor_used
+
+
+def test_align_in_place_inside_the_position_tolerance():
+    """On the goal point but 10 deg off: with align_in_place the robot turns on the spot (v = 0)
+    and stops at the heading tolerance; without it the polar law needs to move."""
+    params = PoseRegulatorParams(
+        position_tolerance_m=0.02, heading_tolerance_rad=math.radians(1), align_in_place=True
+    )
+    reg = PoseRegulator(params)
+    x, y, psi = -0.005, 0.003, math.radians(10.0)
+    for _ in range(500):
+        twist, st_ = reg.update(Pose2D(x, y, psi))
+        if st_.at_goal:
+            break
+        assert twist.v_mps == 0.0 and st_.aligning_in_place and twist.omega_radps < 0.0
+        x, y, psi = unicycle_step(x, y, psi, twist.v_mps, twist.omega_radps, 0.01)
+    assert st_.at_goal and abs(math.degrees(psi)) <= 1.0 and (x, y) == (-0.005, 0.003)
+    twist, st_ = PoseRegulator(PoseRegulatorParams(position_tolerance_m=0.02)).update(
+        Pose2D(-0.005, 0.003, math.radians(10.0))
+    )
+    assert not st_.aligning_in_place and twist.v_mps != 0.0
