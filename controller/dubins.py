@@ -27,7 +27,7 @@ import numpy as np
 
 from controller.angles import wrap_angle
 from controller.kinematics import arc_step
-from controller.path import Path
+from controller.path import MIN_SEGMENT_M, Path
 from controller.types import Pose2D
 
 TWO_PI = 2.0 * math.pi
@@ -35,6 +35,8 @@ WORDS: tuple[str, ...] = ("LSL", "RSR", "LSR", "RSL", "RLR", "LRL")
 """The six Dubins words, in the order they are tried (ties keep this order)."""
 
 _SIGN = {"L": 1.0, "S": 0.0, "R": -1.0}
+_EPS = 1e-12
+"""Rounding slack on the feasibility tests (p^2 >= 0, |cos| <= 1): tangent cases count."""
 
 
 def _mod2pi(a: float) -> float:
@@ -150,7 +152,11 @@ class DubinsPath:
         return np.asarray(xs), np.asarray(ys)
 
     def to_path(self, spacing_m: float = 0.05, name: str | None = None) -> Path:
-        """The path sampled into a controller.path.Path (start heading = start yaw)."""
+        """The path sampled into a controller.path.Path (start heading = start yaw); a path of
+        zero length (start == goal) has no polyline and raises ValueError."""
+        if self.length_m < MIN_SEGMENT_M:
+            raise ValueError(
+                f"{self.word}: length_m={self.length_m!r} (start equals goal); expected > 0")
         xs, ys = self.sample_xy(spacing_m)
         return Path(xs, ys, initial_yaw_rad=self.start.yaw_rad,
                     name=name if name is not None else f"dubins:{self.word}")
@@ -230,44 +236,46 @@ def _word_tpq(word: str, d: float, a: float, b: float) -> tuple[float, float, fl
     """Normalised segment lengths (t, p, q) [R units] of a word, or None if infeasible."""
     sa, ca, sb, cb = math.sin(a), math.cos(a), math.sin(b), math.cos(b)
     cab = math.cos(a - b)
+    # 2 - 2 cos(a - b) without cancellation when a ~ b (nearly parallel start and goal).
+    one_minus_cab_x2 = 4.0 * math.sin(0.5 * (a - b)) ** 2
     if word == "LSL":
-        p2 = 2.0 + d * d - 2.0 * cab + 2.0 * d * (sa - sb)
-        if p2 < 0.0:
+        p2 = one_minus_cab_x2 + d * d + 2.0 * d * (sa - sb)
+        if p2 < -_EPS:
             return None
         tmp = math.atan2(cb - ca, d + sa - sb)
-        return (_mod2pi(tmp - a), math.sqrt(p2), _mod2pi(b - tmp))
+        return (_mod2pi(tmp - a), math.sqrt(max(p2, 0.0)), _mod2pi(b - tmp))
     if word == "RSR":
-        p2 = 2.0 + d * d - 2.0 * cab + 2.0 * d * (sb - sa)
-        if p2 < 0.0:
+        p2 = one_minus_cab_x2 + d * d + 2.0 * d * (sb - sa)
+        if p2 < -_EPS:
             return None
         tmp = math.atan2(ca - cb, d - sa + sb)
-        return (_mod2pi(a - tmp), math.sqrt(p2), _mod2pi(tmp - b))
+        return (_mod2pi(a - tmp), math.sqrt(max(p2, 0.0)), _mod2pi(tmp - b))
     if word == "LSR":
-        p2 = -2.0 + d * d + 2.0 * cab + 2.0 * d * (sa + sb)
-        if p2 < 0.0:
+        p2 = d * d - one_minus_cab_x2 + 2.0 * d * (sa + sb)
+        if p2 < -_EPS:
             return None
-        p = math.sqrt(p2)
+        p = math.sqrt(max(p2, 0.0))
         tmp = math.atan2(-ca - cb, d + sa + sb) - math.atan2(-2.0, p)
         return (_mod2pi(tmp - a), p, _mod2pi(tmp - b))
     if word == "RSL":
-        p2 = -2.0 + d * d + 2.0 * cab - 2.0 * d * (sa + sb)
-        if p2 < 0.0:
+        p2 = d * d - one_minus_cab_x2 - 2.0 * d * (sa + sb)
+        if p2 < -_EPS:
             return None
-        p = math.sqrt(p2)
+        p = math.sqrt(max(p2, 0.0))
         tmp = math.atan2(ca + cb, d - sa - sb) - math.atan2(2.0, p)
         return (_mod2pi(a - tmp), p, _mod2pi(b - tmp))
     if word == "RLR":
         c = (6.0 - d * d + 2.0 * cab + 2.0 * d * (sa - sb)) / 8.0
-        if abs(c) > 1.0:
+        if abs(c) > 1.0 + _EPS:
             return None
-        p = _mod2pi(TWO_PI - math.acos(c))
+        p = _mod2pi(TWO_PI - math.acos(min(max(c, -1.0), 1.0)))
         t = _mod2pi(a - math.atan2(ca - cb, d - sa + sb) + 0.5 * p)
         return (t, p, _mod2pi(a - b - t + p))
     if word == "LRL":
         c = (6.0 - d * d + 2.0 * cab + 2.0 * d * (sb - sa)) / 8.0
-        if abs(c) > 1.0:
+        if abs(c) > 1.0 + _EPS:
             return None
-        p = _mod2pi(TWO_PI - math.acos(c))
+        p = _mod2pi(TWO_PI - math.acos(min(max(c, -1.0), 1.0)))
         t = _mod2pi(-a - math.atan2(ca - cb, d + sa - sb) + 0.5 * p)
         return (t, p, _mod2pi(b - a - t + p))
     raise ValueError(f"word={word!r}: expected one of {WORDS}")

@@ -1,0 +1,198 @@
+"""Dubins paths: exact endpoints, analytic lengths, curvature bound, shortest word, bounds."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from controller.angles import angle_diff
+from controller.dubins import (
+    WORDS,
+    arc_bounds,
+    dubins_path,
+    dubins_paths,
+    dubins_shortest,
+    dubins_word,
+)
+from controller.path import MIN_SEGMENT_M
+from controller.types import Pose2D
+
+coord = st.floats(-8.0, 8.0, allow_nan=False)
+yaw = st.floats(-math.pi, math.pi, allow_nan=False)
+poses = st.builds(Pose2D, coord, coord, yaw)
+radii = st.floats(0.2, 3.0, allow_nan=False)
+
+
+def _pose_error(a: Pose2D, b: Pose2D) -> float:
+    """Largest of |dx|, |dy| [m] and |dyaw| [rad]."""
+    return max(abs(a.x_m - b.x_m), abs(a.y_m - b.y_m), abs(angle_diff(a.yaw_rad, b.yaw_rad)))
+
+
+def _mod2pi(a: float) -> float:
+    return a % (2.0 * math.pi)
+
+
+def _csc_length_geometric(start: Pose2D, goal: Pose2D, r: float, word: str) -> float | None:
+    """Independent CSC length from the tangent lines between the two turning circles."""
+    s1, s2 = (1.0 if word[0] == "L" else -1.0), (1.0 if word[2] == "L" else -1.0)
+    c1 = (start.x_m - s1 * r * math.sin(start.yaw_rad),
+          start.y_m + s1 * r * math.cos(start.yaw_rad))
+    c2 = (goal.x_m - s2 * r * math.sin(goal.yaw_rad), goal.y_m + s2 * r * math.cos(goal.yaw_rad))
+    dx, dy = c2[0] - c1[0], c2[1] - c1[1]
+    dist = math.hypot(dx, dy)
+    theta = math.atan2(dy, dx)
+    if s1 == s2:  # outer tangent: parallel to the centre line
+        straight, psi = dist, theta
+    else:  # inner tangent crossing the centre line
+        if dist < 2.0 * r * (1.0 - 1e-9):
+            return None
+        straight = math.sqrt(max(dist * dist - 4.0 * r * r, 0.0))
+        psi = theta + s1 * math.atan2(2.0 * r, straight)
+    arc1 = _mod2pi(s1 * (psi - start.yaw_rad))
+    arc2 = _mod2pi(s2 * (goal.yaw_rad - psi))
+    return r * (arc1 + arc2) + straight
+
+
+@settings(max_examples=150, deadline=None)
+@given(poses, poses, radii)
+def test_every_feasible_word_ends_exactly_on_the_goal(start: Pose2D, goal: Pose2D,
+                                                      r: float) -> None:
+    paths = dubins_paths(start, goal, r)
+    assert {"LSL", "RSR"} & {p.word for p in paths}  # one of the two always exists
+    for p in paths:
+        assert _pose_error(p.end_pose(), goal) <= 1e-9
+        assert all(length >= 0.0 for length in p.lengths_m)
+        if p.length_m < 1e-9:  # start == goal: nothing to sample
+            with pytest.raises(ValueError, match="start equals goal"):
+                p.to_path(0.05)
+            continue
+        sampled = p.to_path(0.2)
+        assert sampled.vertex(0) == pytest.approx((start.x_m, start.y_m), abs=1e-12)
+        end = sampled.vertex(sampled.n_vertices - 1)
+        # (Path drops a vertex within MIN_SEGMENT_M of the previous one, even the last.)
+        assert math.hypot(end[0] - goal.x_m, end[1] - goal.y_m) <= 1e-9 + MIN_SEGMENT_M
+        assert sampled.length_m <= p.length_m + 1e-9  # chords never exceed the arcs
+
+
+@settings(max_examples=150, deadline=None)
+@given(poses, poses, radii)
+def test_csc_lengths_match_the_tangent_line_construction(start: Pose2D, goal: Pose2D,
+                                                         r: float) -> None:
+    for word in ("LSL", "RSR", "LSR", "RSL"):
+        path = dubins_word(start, goal, r, word)
+        expected = _csc_length_geometric(start, goal, r, word)
+        if expected is None:
+            assert path is None or path.lengths_m[1] <= 1e-5 * r  # None, or tangent circles
+        else:
+            assert path is not None
+            # An arc of ~2 pi is the arc of ~0 up to rounding (start ~ goal): compare mod 2 pi R.
+            diff = abs(path.length_m - expected) % (2.0 * math.pi * r)
+            assert min(diff, 2.0 * math.pi * r - diff) <= 1e-7 * (1.0 + expected)
+
+
+@pytest.mark.parametrize(
+    ("goal", "r", "length", "first"),
+    [
+        (Pose2D(2.5, 0.0, 0.0), 1.0, 2.5, "LR"),  # straight ahead (any word with empty arcs)
+        (Pose2D(1.2, 1.2, 0.5 * math.pi), 1.2, 0.5 * math.pi * 1.2, "L"),  # quarter turn left
+        (Pose2D(0.8, -0.8, -0.5 * math.pi), 0.8, 0.5 * math.pi * 0.8, "R"),  # quarter right
+        (Pose2D(0.0, 2.0, math.pi), 1.0, math.pi, "L"),  # U-turn on one circle
+        (Pose2D(3.0, 2.0, math.pi), 1.0, 3.0 + math.pi, "LR"),  # straight then half circle
+    ],
+)
+def test_simple_cases_have_the_analytic_length(goal: Pose2D, r: float, length: float,
+                                               first: str) -> None:
+    best = dubins_shortest(Pose2D(0.0, 0.0, 0.0), goal, r)
+    assert best.length_m == pytest.approx(length, abs=1e-9)
+    # Degenerate words tie (a quarter turn is LSL and LSR with empty S and last arcs); the
+    # first arc that is driven must turn the expected way.
+    driven = [c for c, seg in zip(best.word, best.lengths_m, strict=True) if seg > 1e-9]
+    assert driven[0] in first + "S"
+
+
+def test_a_ccc_word_wins_for_a_close_reversed_goal() -> None:
+    # Goal 0.5 R ahead facing back: every CSC needs a long detour, RLR/LRL do it in ~7.26 R.
+    paths = dubins_paths(Pose2D(0.0, 0.0, 0.0), Pose2D(0.5, 0.0, math.pi), 1.0)
+    assert paths[0].word in ("RLR", "LRL")
+    assert paths[0].length_m < min(p.length_m for p in paths if p.word[1] == "S")
+    assert paths[0].lengths_m[1] > math.pi  # the middle arc of an optimal CCC exceeds pi R
+
+
+@settings(max_examples=100, deadline=None)
+@given(poses, poses, radii)
+def test_the_chosen_word_is_the_shortest_feasible_one(start: Pose2D, goal: Pose2D,
+                                                      r: float) -> None:
+    best = dubins_shortest(start, goal, r)
+    feasible = [w for w in (dubins_word(start, goal, r, word) for word in WORDS) if w is not None]
+    assert best.length_m == min(w.length_m for w in feasible)
+    assert [p.length_m for p in dubins_paths(start, goal, r)] == sorted(
+        w.length_m for w in feasible)
+    assert best.length_m >= math.hypot(goal.x_m - start.x_m, goal.y_m - start.y_m) - 1e-9
+
+
+@settings(max_examples=100, deadline=None)
+@given(poses, poses, radii)
+def test_sampled_curvature_never_exceeds_one_over_r(start: Pose2D, goal: Pose2D,
+                                                    r: float) -> None:
+    if dubins_shortest(start, goal, r).length_m < 1e-9:
+        goal = Pose2D(goal.x_m + 1.0, goal.y_m, goal.yaw_rad)  # start == goal has no polyline
+    path = dubins_path(start, goal, r, spacing_m=0.05)
+    assert float(np.max(np.abs(path.curvature_1pm))) <= (1.0 + 1e-9) / r
+    best = dubins_shortest(start, goal, r)
+    for s in np.linspace(0.0, best.length_m, 7):
+        assert abs(best.curvature_at(float(s))) in (0.0, pytest.approx(1.0 / r))
+
+
+@settings(max_examples=40, deadline=None)
+@given(poses, poses, radii)
+def test_bounds_are_exact(start: Pose2D, goal: Pose2D, r: float) -> None:
+    for p in dubins_paths(start, goal, r):
+        xs, ys = p.sample_xy(0.005)
+        box = p.bounds()
+        sagitta = 0.005**2 / (8.0 * r) + 1e-9
+        assert box[0] <= xs.min() + 1e-9 and box[1] >= xs.max() - 1e-9
+        assert box[2] <= ys.min() + 1e-9 and box[3] >= ys.max() - 1e-9
+        assert box[0] >= xs.min() - sagitta and box[1] <= xs.max() + sagitta
+        assert box[2] >= ys.min() - sagitta and box[3] <= ys.max() + sagitta
+        assert p.max_x_m() == pytest.approx(box[1], abs=1e-12)
+
+
+def test_pose_at_walks_the_segments_continuously() -> None:
+    p = dubins_shortest(Pose2D(-3.5, 1.0, 0.26), Pose2D(-1.8, 0.0, 0.0), 1.35)
+    assert min(p.lengths_m) > 0.0  # three real segments, two junctions
+    poses_along = [p.pose_at(s) for s in np.linspace(0.0, p.length_m, 400)]
+    steps = [math.hypot(b.x_m - a.x_m, b.y_m - a.y_m) for a, b in zip(poses_along,
+                                                                       poses_along[1:],
+                                                                       strict=False)]
+    assert max(steps) <= p.length_m / 399 + 1e-12  # chords never longer than the arc step
+    assert _pose_error(p.pose_at(-1.0), p.start) == 0.0
+    assert _pose_error(p.pose_at(1e9), Pose2D(-1.8, 0.0, 0.0)) <= 1e-9
+
+
+def test_arc_bounds_of_a_full_circle_and_a_straight() -> None:
+    box = arc_bounds(Pose2D(0.0, 0.0, 0.0), 0.5, 2.0 * math.pi * 2.0)  # R = 2, CCW, centre (0,2)
+    assert box == pytest.approx((-2.0, 2.0, 0.0, 4.0), abs=1e-12)
+    box = arc_bounds(Pose2D(1.0, 1.0, 0.5 * math.pi), 0.0, 3.0)
+    assert box == pytest.approx((1.0, 1.0, 1.0, 4.0), abs=1e-12)
+
+
+@pytest.mark.parametrize(
+    ("call", "match"),
+    [
+        (lambda: dubins_shortest(Pose2D(0, 0, 0), Pose2D(1, 0, 0), 0.0), "radius_m=0.0"),
+        (lambda: dubins_shortest(Pose2D(0, 0, 0), Pose2D(1, 0, 0), math.inf), "radius_m=inf"),
+        (lambda: dubins_shortest(Pose2D(math.nan, 0, 0), Pose2D(1, 0, 0), 1.0), "start.x_m"),
+        (lambda: dubins_shortest(Pose2D(0, 0, 0), Pose2D(1, 0, math.inf), 1.0), "goal.yaw_rad"),
+        (lambda: dubins_word(Pose2D(0, 0, 0), Pose2D(1, 0, 0), 1.0, "LLL"), "word='LLL'"),
+        (lambda: dubins_path(Pose2D(0, 0, 0), Pose2D(1, 0, 0), 1.0, spacing_m=0.0),
+         "spacing_m=0.0"),
+        (lambda: arc_bounds(Pose2D(0, 0, 0), 1.0, -1.0), "length_m=-1.0"),
+    ],
+)
+def test_bad_input_names_the_field(call, match: str) -> None:
+    with pytest.raises(ValueError, match=match):
+        call()
