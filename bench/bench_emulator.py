@@ -176,8 +176,11 @@ def main() -> int:
             print(f"{vehicle:<10} {label:<28} {r['p50_us']:8.1f} {r['p99_us']:8.1f} "
                   f"{r['mean_us']:8.1f} {fps}")
         speedup = rows[-2][1]["p50_us"] / default["p50_us"]
+        verdicts = ", ".join(
+            f"{label.split(', ')[1]} {'met' if r['p50_us'] <= TARGET_P50_US else 'MISSED'}"
+            for label, r in rows if label.startswith("default"))
         print(f"{vehicle:<10} default vs 1 ms substeps (virtual bus): {speedup:.1f}x cheaper; "
-              f"p50 target {'met' if default['p50_us'] <= TARGET_P50_US else 'MISSED'}")
+              f"p50 target: {verdicts}")
     return status
 
 
