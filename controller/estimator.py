@@ -685,10 +685,15 @@ class DockEstimator:
                 s_g = s[2][2] + r2 - (g0 * t0 + g1 * t1)
                 y_g = y2 - (t0 * y0 + t1 * y1)
                 if s_g > 0.0 and y_g * y_g / s_g <= self._chi2_1:
-                    si = _inverse_sym(s, (r0, r1, r2))
-                    if si is not None:
-                        self._apply(si, (y0, y1, y2))
-                        fused = True
+                    # joint S^-1 by blocks: the odometry block's inverse and the Schur
+                    # complement s_g of the gyro row
+                    g = 1.0 / s_g
+                    i02, i12 = -t0 * g, -t1 * g
+                    si = [[i00 + t0 * t0 * g, i01 + t0 * t1 * g, i02],
+                          [i01 + t0 * t1 * g, i11 + t1 * t1 * g, i12],
+                          [i02, i12, g]]
+                    self._apply(si, (y0, y1, y2))
+                    fused = True
         if not fused:
             ok, _ = self._gated_update(self._Ht_odo, (y0, y1), (r0, r1), self._chi2_2)
             if not ok and self._should_resync(self._imu_reject_run, "imu", odo.t_s,
