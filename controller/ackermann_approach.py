@@ -19,8 +19,8 @@ Plan (`plan_docking_path`), tried in this order; the first that exists is used:
    words the shortest one that respects the keep-out is taken.
 2. "corridor" (not for retries): already near the dock axis, x <= 0, |y| <= corridor_lateral_m,
    |yaw| <= corridor_yaw_rad, and far enough from the dock for pure pursuit alone to close the
-   offset: -x >= corridor_decay_m * ln(e / corridor_tol_m), e = |y| + l_d |sin yaw| (the
-   offset decays by e about every l_d, see below). The plan is just the axis line to the end.
+   offset: -x >= l ln(e / corridor_tol_m), l = corridor_decay_m, e = |(y, y + l sin yaw)| (the
+   amplitude of the decaying lateral error, see below). The plan is just the axis line.
    This is what a replan after a dock-sensor correction on the final straight gives: no jerk,
    no reverse.
 3. "closer_staging" (not for retries): as 1 with the staging pose moved towards the dock in
@@ -260,7 +260,9 @@ def in_corridor(pose_dock: Pose2D, params: ApproachParams | None = None) -> bool
     if not (pose_dock.x_m <= GOAL_POSE_DOCK.x_m and abs(pose_dock.y_m) <= p.corridor_lateral_m
             and abs(yaw) <= p.corridor_yaw_rad):
         return False
-    offset = abs(pose_dock.y_m) + p.lookahead_min_m * abs(math.sin(yaw))
+    # e(s) = exp(-s/l) (A cos(s/l) + B sin(s/l)), A = y, B = y + l sin(yaw): amplitude |(A, B)|.
+    lat = pose_dock.y_m
+    offset = math.hypot(lat, lat + p.corridor_decay_m * math.sin(yaw))
     needed = p.corridor_decay_m * math.log(max(offset / p.corridor_tol_m, 1.0))
     return GOAL_POSE_DOCK.x_m - pose_dock.x_m >= needed
 
@@ -305,7 +307,8 @@ def _sample_forward(fwd: _Forward, p: ApproachParams, start: Pose2D) -> PlanSegm
         xs, ys = fwd.dubins.sample_xy(p.spacing_m)
         x0 = fwd.axis_start_x_m
         label = f"dubins:{fwd.dubins.word}+straight"
-        staging_s: float | None = fwd.dubins.length_m
+        # Arc length of the staging vertex along the polyline (chords, a bit under the arcs).
+        staging_s: float | None = float(np.sum(np.hypot(np.diff(xs), np.diff(ys))))
     else:
         # Corridor: the dock axis from just behind the car (its projection lies on the path).
         x0 = start.x_m - p.lookahead_max_m
