@@ -32,14 +32,19 @@ Plan (`plan_docking_path`), tried in this order; the first that exists is used:
    counted as one.
 Why staging at -1.8 m: on a straight, pure pursuit's linearised lateral error obeys
 e'' + (2/l_d) e' + (2/l_d^2) e = 0 in arc length (poles (-1 +- i)/l_d, damping 0.71), so an
-offset decays by e every l_d of travel. With l_d ~ 0.3-0.6 m, 1.8 m of final straight is 3-6
-decay lengths: a 5 cm residual from the arcs ends below 1 mm at the dock. The staging pose is
-also where the dock sensor sees the fiducial square-on before the final approach.
+offset decays by e every l_d of travel. With l_d = 0.2-0.4 m here, 1.8 m of final straight is
+4.5-9 decay lengths: the residual of the arcs (a few cm where the curvature jumps, which the
+steering rate limit cannot follow) is far below 1 mm at the dock. A shorter straight would also
+leave the dock sensor less time to see the fiducial square-on before the end.
+Why the keep-out (clearance_x_m = -1.0): until it is aligned on the axis the car never gets
+closer to the dock plane than it started or than x = -1 m, so its front (0.75 m ahead of the
+rear axle) stays about 1 m short of the plate while it is still turning.
 
 Following (`AckermannApproach`): pure pursuit (controller.pure_pursuit) on each leg, its path
 extended by a runout beyond the leg end so the target stays ahead on the dock axis (no end-point
-stiffness), lookahead K_dd |v| in [lookahead_min_m, lookahead_max_m], reduced to
-lookahead_near_m within near_dock_m of the end. Speed reference per leg:
+stiffness), lookahead K_dd |v| in [lookahead_min_m, lookahead_max_m], fixed at the smaller
+lookahead_near_m within near_dock_m of the end (the last residual decays faster: ~l_d per e).
+Speed reference per leg:
 
     v_ref = min(v_leg, sqrt(v_creep^2 + 2 a max(remaining - creep_distance, 0)))   >= v_creep
 
@@ -292,8 +297,6 @@ def _forward_leg(start: Pose2D, p: ApproachParams, x_limit_m: float,
     n_steps = math.floor((-p.final_straight_min_m - staging.x_m) / p.staging_step_m + 1e-9)
     for k in range(1, n_steps + 1):
         x_k = staging.x_m + k * p.staging_step_m
-        if x_k < start.x_m:
-            continue  # a staging behind the car needs a loop: the keep-out already refused it
         d = _dubins_within(start, Pose2D(x_k, 0.0, 0.0), r, x_limit_m)
         if d is not None:
             return _Forward("closer_staging", d, x_k, x_k, d.length_m + press_x - x_k)
@@ -475,6 +478,8 @@ class AckermannApproach:
 
     The first step plans from its pose if `replan` was not called. `replan(pose)` replaces the
     plan from the current (e.g. corrected) pose; `replan(pose, via_staging=True)` for a retry.
+    A failed plan commands zero speed (status.plan_ok False) until a replan succeeds. A leg
+    whose direction is opposite to the car's motion waits (zero speed) until the car stops.
     """
 
     def __init__(self, params: ApproachParams | None = None) -> None:
@@ -487,7 +492,7 @@ class AckermannApproach:
             lat_accel_max_mps2=p.lat_accel_max_mps2, decel_mps2=max(p.decel_mps2, 1.0),
             speed_min_mps=p.creep_speed_mps, goal_tolerance_m=p.end_tolerance_m)
         self._pp_near = replace(self._pp_far, lookahead_min_m=p.lookahead_near_m,
-                                lookahead_max_m=max(p.lookahead_near_m, p.lookahead_min_m))
+                                lookahead_max_m=p.lookahead_near_m)
         self._runout_m = p.lookahead_max_m + 0.2
         self.reset()
 
@@ -555,6 +560,8 @@ class AckermannApproach:
 
         p = self.params
         leg = plan.segments[self._leg]
+        if speed_mps * (-1.0 if leg.reverse else 1.0) < -p.stop_speed_mps:
+            return self._idle(plan, self._remaining, 0.0, waiting=True)  # stop before reversing
         pursuit = self._pursuit
         assert pursuit is not None
         last = self._leg == len(plan.segments) - 1
@@ -649,15 +656,15 @@ class AckermannApproach:
         assert self._plan is not None
         return sum(s.path.length_m for s in self._plan.segments[self._leg + 1:])
 
-    def _idle(self, plan: DockingPlan, remaining: float,
-              speed: float) -> tuple[AckermannSetpoint, ApproachStatus]:
+    def _idle(self, plan: DockingPlan, remaining: float, speed: float,
+              waiting: bool = False) -> tuple[AckermannSetpoint, ApproachStatus]:
         """Zero-speed output with the steering held (no plan, cusp wait, or at the end)."""
         n = len(plan.segments)
         leg = plan.segments[self._leg] if n else None
         status = ApproachStatus(
             plan_ok=plan.status.ok, segment_index=self._leg, n_segments=n,
             reverse=bool(leg and leg.reverse), at_end=self._at_end, at_staging=False,
-            past_staging=self._past_staging, waiting_at_cusp=self._cusp_wait,
+            past_staging=self._past_staging, waiting_at_cusp=self._cusp_wait or waiting,
             cross_track_m=math.nan, remaining_m=remaining,
             remaining_total_m=remaining + (self._later_legs_m() if n else 0.0),
             speed_ref_mps=speed, lookahead_m=math.nan, steer_saturated=False,

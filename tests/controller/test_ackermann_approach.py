@@ -339,3 +339,37 @@ def test_retry_from_a_missed_dock_backs_out_and_docks_with_two_changes() -> None
     assert run.reached_end
     assert approach.direction_changes == 2 == car.direction_changes  # fwd -> rev -> fwd
     assert abs(car.pose.y_m) <= 0.002 and abs(math.degrees(car.pose.yaw_rad)) <= 0.2
+
+
+def test_lookahead_is_small_near_the_dock_and_speed_profile_slows_to_creep() -> None:
+    p = ApproachParams()
+    run, statuses = drive(AckermannApproach(p), Car(Pose2D(-3.0, 0.5, 0.0)))
+    assert run.reached_end
+    tracking = [s for s in statuses if s.pursuit is not None and not s.at_end]
+    near = [s for s in tracking if s.remaining_m <= p.near_dock_m - 0.02]
+    far = [s for s in tracking if s.remaining_m > p.near_dock_m + 0.02]
+    assert near and far
+    assert all(s.lookahead_m == p.lookahead_near_m for s in near)
+    assert all(p.lookahead_min_m <= s.lookahead_m <= p.lookahead_max_m for s in far)
+    assert max(s.speed_ref_mps for s in far) == pytest.approx(p.cruise_speed_mps)
+    last = [s.speed_ref_mps for s in tracking if s.remaining_m <= p.creep_distance_m - 0.02]
+    assert last and all(v == pytest.approx(p.creep_speed_mps) for v in last)
+
+
+def test_replan_into_reverse_while_driving_forward_waits_for_a_stop() -> None:
+    approach = AckermannApproach()
+    car = Car(Pose2D(-3.0, 0.0, 0.0))
+    while car.pose.x_m < -1.0:
+        sp, _ = approach.step(car.pose, car.v_mps)
+        car.step(sp.longitudinal, sp.steer_rad)
+    assert car.v_mps > 0.5
+    status = approach.replan(Pose2D(car.pose.x_m, car.pose.y_m + 0.3, car.pose.yaw_rad),
+                             via_staging=True)
+    assert status.kind == "reverse"
+    sp, st = approach.step(car.pose, car.v_mps)
+    assert sp.longitudinal == 0.0 and st.waiting_at_cusp
+    while st.waiting_at_cusp:
+        car.step(sp.longitudinal, sp.steer_rad)
+        sp, st = approach.step(car.pose, car.v_mps)
+    assert abs(car.v_mps) <= ApproachParams().stop_speed_mps and sp.longitudinal < 0.0
+    assert approach.direction_changes == 1
