@@ -40,7 +40,6 @@ from controller.types import (
     WheelSpeeds,
 )
 
-_MOVING = frozenset((Phase.NAVIGATE, Phase.FINAL_APPROACH, Phase.RETRY, Phase.UNDOCK))
 _PHASE_NAMES = {p: p.name for p in Phase}
 _NUMBERS = re.compile(r"[-+]?\d+(\.\d+)?")
 
@@ -340,7 +339,8 @@ class DockingController:
         if vstate != VehicleState.OK and not kind:
             kind = "vehicle"
         w = self._wheels
-        moving = out.phase in _MOVING
+        tw = out.twist
+        moving = tw.v_mps != 0.0 or tw.omega_radps != 0.0  # e.g. a scan in place while waiting
         mode = DriveMode.DRIVE if (moving or w.left_mps != 0.0 or w.right_mps != 0.0
                                    or self._speed != 0.0) else DriveMode.IDLE
         max_dv = cfg.accel_limit_mps2 * dt_s
@@ -351,7 +351,7 @@ class DockingController:
                 self._car_mixer.mix(out.twist).steer_rad
             cmd = AckermannCommand(mode, self._speed, steer, True)
         else:
-            self._wheels = self._wheel_loop(out.twist, est, moving, dt_s)
+            self._wheels = self._wheel_loop(tw, est, moving, dt_s)
             cmd = DiffDriveCommand(mode, self._wheels.left_mps, self._wheels.right_mps)
 
         commands: list[Any] = [cmd]
@@ -383,11 +383,11 @@ class DockingController:
                     dt_s: float) -> WheelSpeeds:
         """Wheel setpoints [m/s]: mixer, then a PI loop on the estimated wheel speeds.
 
-        Not moving (or a zero twist): ramp to zero at the acceleration limit, integrators reset.
+        A zero twist (moving False): ramp to zero at the acceleration limit, integrators reset.
         """
         w = self._wheels
         pl, pr = self._wheel_pi
-        if not moving or (twist.v_mps == 0.0 and twist.omega_radps == 0.0):
+        if not moving:
             max_dv = self.config.accel_limit_mps2 * dt_s
             out = WheelSpeeds(_slew(0.0, w.left_mps, max_dv), _slew(0.0, w.right_mps, max_dv))
             pl.reset(out.left_mps)
