@@ -45,8 +45,9 @@ pose is the rear axle B = C - l_r (cos yaw, sin yaw).
 
 Integration: `step()` is one substep (`begin_substep()`: slip drawn, then `advance(h)`);
 VehicleSim calls `begin_substep()` once per firmware tick and `advance(inputs, h)` for the
-piece(s) of the substep (a caller's step boundary may split one; `end_split_substep()`
-then makes the reported velocities/acceleration the means over the whole substep).
+piece(s) of the substep (a caller's step boundary may split one). PlantState's
+velocities, wheel speeds and acceleration are the values at the end of the piece (what an
+IMU samples at that instant), not means over it.
 Over a piece with constant inputs the speeds are exact: a wheel motor through its
 accel-limited (linear) and first-order (exponential) pieces, (5.8) by its exponential
 solution, a braking car until it stops; the distance is the exact integral of that
@@ -163,7 +164,7 @@ class WheelMotor:
     """
 
     __slots__ = ("tau_s", "accel_limit", "speed_limit", "deadband", "hold", "speed_mps",
-                 "distance_m", "_e", "_h", "_band")
+                 "distance_m", "accel_mps2", "_e", "_h", "_band")
 
     def __init__(
         self, tau_s: float, accel_limit_mps2: float, speed_limit_mps: float, deadband_mps: float
@@ -176,6 +177,8 @@ class WheelMotor:
         self.speed_mps = 0.0
         self.distance_m = 0.0
         """Rim distance covered in the latest step [m]."""
+        self.accel_mps2 = 0.0
+        """Rim acceleration at the end of the latest step [m/s^2] (0 when held or limited)."""
         self._band = tau_s * accel_limit_mps2  # |target - v| above this: accel-limited
         self._h = -1.0
         self._e = 0.0
@@ -192,6 +195,7 @@ class WheelMotor:
         if target == 0.0 and abs(v) <= self.hold:
             self.speed_mps = 0.0
             self.distance_m = 0.0
+            self.accel_mps2 = 0.0
             return 0.0
         tau = self.tau_s
         band = self._band
@@ -210,19 +214,30 @@ class WheelMotor:
                 if t0 < h_s:
                     self.distance_m = v_eq * t0 + dv * tau * (1.0 - math.exp(-t0 / tau))
                     self.speed_mps = 0.0
+                    self.accel_mps2 = 0.0
                     return 0.0
             v_new = v_eq + dv * e
             dist = v_eq * h_s + dv * tau * (1.0 - e)
         else:
             v_new, dist = self._pieces(v, target, a_d, h_s)
+        limited = False
         if v_new > lim:
             v_new = lim
             dist = min(dist, lim * h_s)
+            limited = True
         elif v_new < -lim:
             v_new = -lim
             dist = max(dist, -lim * h_s)
+            limited = True
         if target == 0.0 and (v_new * v < 0.0 or abs(v_new) <= self.hold):
             v_new = 0.0
+            limited = True
+        if limited:
+            self.accel_mps2 = 0.0
+        else:
+            drive = (target - v_new) / tau
+            acc = self.accel_limit
+            self.accel_mps2 = (acc if drive > acc else -acc if drive < -acc else drive) + a_d
         self.speed_mps = v_new
         self.distance_m = dist
         return v_new
@@ -360,8 +375,6 @@ class DiffDrivePlant:
         self.slip_right = _Slip(vp.slip_noise_std, vp.slip_corr_time_s, h_s, slip_right)
         self._kl = self.scale_left * (1.0 + self.slip_left.value)
         self._kr = self.scale_right * (1.0 + self.slip_right.value)
-        self._v0 = (0.0, 0.0)
-        self._sum_l = self._sum_r = 0.0
         self.s = PlantState(x_m=x_m, y_m=y_m, yaw_rad=wrap_angle(yaw_rad))
         self.s.press_m = dock.press_m(x_m, y_m, self.s.yaw_rad)
 
@@ -378,21 +391,7 @@ class DiffDrivePlant:
         """Start a substep (once per firmware tick): draw its slip (held over it)."""
         self._kl = self.scale_left * (1.0 + self.slip_left.step())
         self._kr = self.scale_right * (1.0 + self.slip_right.step())
-        self._v0 = (self.left.speed_mps, self.right.speed_mps)
-        self._sum_l = self._sum_r = 0.0
 
-    def end_split_substep(self) -> None:
-        """After a substep integrated in pieces: velocities = means over the whole substep."""
-        s = self.s
-        inv_h = 1.0 / self.h_s
-        gl, gr = self._sum_l, self._sum_r
-        s.v_mps = 0.5 * (gl + gr) * inv_h
-        s.omega_radps = (gr - gl) / self.track_true_m * inv_h
-        s.left_mps = gl * inv_h
-        s.right_mps = gr * inv_h
-        vl0, vr0 = self._v0
-        s.accel_x_mps2 = ((self.left.speed_mps - vl0) * self.scale_left
-                          + (self.right.speed_mps - vr0) * self.scale_right) * (0.5 * inv_h)
 
     def step(self, left_set_mps: float, right_set_mps: float) -> None:
         """Advance one substep with wheel speed setpoints [m/s] (rim speeds, nominal radius)."""
@@ -405,22 +404,25 @@ class DiffDrivePlant:
         a_d = self.load_accel_mps2() if s.press_m > 0.0 or self.floor.sloped else 0.0
         left = self.left
         right = self.right
-        vl0 = left.speed_mps
-        vr0 = right.speed_mps
         vl1 = left.step(left_set_mps, a_d, h_s)
         vr1 = right.step(right_set_mps, a_d, h_s)
+        kl = self._kl
+        kr = self._kr
+        # velocities and acceleration now (end of the piece): what the IMU samples
+        vgl = vl1 * kl
+        vgr = vr1 * kr
+        s.left_mps = vgl
+        s.right_mps = vgr
+        s.v_mps = 0.5 * (vgl + vgr)
+        s.omega_radps = (vgr - vgl) / self.track_true_m
+        s.accel_x_mps2 = 0.5 * (left.accel_mps2 * self.scale_left
+                                + right.accel_mps2 * self.scale_right)
         dl = left.distance_m
         dr = right.distance_m
-        gl = dl * self._kl  # ground distances [m]
-        gr = dr * self._kr
-        self._sum_l += gl
-        self._sum_r += gr
-        inv_h = 1.0 / h_s
-        if gl == 0.0 and gr == 0.0:
-            s.v_mps = s.omega_radps = s.left_mps = s.right_mps = 0.0
-            s.accel_x_mps2 = ((vl1 - vl0) * self.scale_left + (vr1 - vr0) * self.scale_right) * (
-                0.5 * inv_h)
+        if dl == 0.0 and dr == 0.0:
             return
+        gl = dl * kl  # ground distances [m]
+        gr = dr * kr
         d = 0.5 * (gl + gr)
         dyaw = (gr - gl) / self.track_true_m
         chord = d * _sinc(0.5 * dyaw)
@@ -430,12 +432,6 @@ class DiffDrivePlant:
         s.yaw_rad = wrap_angle(s.yaw_rad + dyaw)
         s.left_angle_rad += dl * self.inv_r_nom
         s.right_angle_rad += dr * self.inv_r_nom
-        s.accel_x_mps2 = ((vl1 - vl0) * self.scale_left + (vr1 - vr0) * self.scale_right) * (
-            0.5 * inv_h)
-        s.v_mps = d * inv_h
-        s.omega_radps = dyaw * inv_h
-        s.left_mps = gl * inv_h
-        s.right_mps = gr * inv_h
         _apply_stop(self.dock, s)
 
 
@@ -486,8 +482,6 @@ class AckermannPlant:
         self.slip_right = _Slip(vp.slip_noise_std, vp.slip_corr_time_s, h_s, slip_right)
         self._kl = self.inv_r_left / (1.0 + self.slip_left.value)
         self._kr = self.inv_r_right / (1.0 + self.slip_right.value)
-        self._v0 = 0.0
-        self._sum_d = self._sum_yaw = 0.0
         yaw = wrap_angle(yaw_rad)
         self.speed_cg_mps = 0.0
         """Longitudinal state of (5.8): speed of the centre of gravity [m/s]."""
@@ -508,19 +502,7 @@ class AckermannPlant:
         """Start a substep (once per firmware tick): draw its wheel slip (held over it)."""
         self._kl = self.inv_r_left / (1.0 + self.slip_left.step())
         self._kr = self.inv_r_right / (1.0 + self.slip_right.step())
-        self._v0 = self.speed_cg_mps
-        self._sum_d = self._sum_yaw = 0.0
 
-    def end_split_substep(self) -> None:
-        """After a substep integrated in pieces: velocities = means over the whole substep."""
-        s = self.s
-        inv_h = 1.0 / self.h_s
-        s.v_mps = v_b = self._sum_d * inv_h
-        s.omega_radps = w = self._sum_yaw * inv_h
-        s.accel_x_mps2 = (self.speed_cg_mps - self._v0) * inv_h
-        half = 0.5 * self.track_true_m * w
-        s.left_mps = v_b - half
-        s.right_mps = v_b + half
 
     def step(self, force_n: float, steer_cmd_rad: float, brake_decel_mps2: float = 0.0) -> None:
         """Advance one substep: drive force u [N], steering command [rad]; brake if decel > 0."""
@@ -547,6 +529,7 @@ class AckermannPlant:
             delta = target
         # longitudinal (5.8): exact speed and distance over h
         v0 = self.speed_cg_mps
+        v_inf = 0.0
         if brake_decel_mps2 > 0.0:
             if v0 == 0.0:
                 v1 = dist = 0.0
@@ -565,7 +548,7 @@ class AckermannPlant:
             dist = v_inf * h + (v0 - v_inf) * (self.m / self.k) * (1.0 - e_l)
         self.speed_cg_mps = v1
         vm = dist / h
-        # kinematic bicycle (5.14, 5.15) with the mean steering angle of the step
+        # kinematic bicycle (5.14, 5.15) with the mean steering angle of the piece
         d_m = 0.5 * (delta0 + delta)
         tan_d = math.tan(d_m)
         beta = math.atan(self.l_r * tan_d / self.L)
@@ -582,21 +565,31 @@ class AckermannPlant:
         sin_y = math.sin(yaw)
         s.x_m = self.xc_m - self.l_r * cos_y
         s.y_m = self.yc_m - self.l_r * sin_y
-        v_b = vm * cos_b
-        self._sum_d += v_b * h
-        self._sum_yaw += dyaw
-        s.v_mps = v_b
-        s.omega_radps = w
-        s.accel_x_mps2 = (v1 - v0) / h
-        half = 0.5 * self.track_true_m * w
-        s.left_mps = v_b - half
-        s.right_mps = v_b + half
-        s.left_angle_rad += s.left_mps * self._kl * h
-        s.right_angle_rad += s.right_mps * self._kr * h
+        half_track = 0.5 * self.track_true_m
+        v_bm = vm * cos_b  # means over the piece: the wheels' rotation (encoders)
+        s.left_angle_rad += (v_bm - half_track * w) * self._kl * h
+        s.right_angle_rad += (v_bm + half_track * w) * self._kr * h
         if _apply_stop(self.dock, s):
             self.xc_m = s.x_m + self.l_r * cos_y
             if self.speed_cg_mps * cos_y > 0.0:
-                self.speed_cg_mps = 0.0
+                self.speed_cg_mps = v1 = 0.0
+        # velocities and acceleration now (end of the piece): what the IMU samples
+        if delta != d_m:
+            tan_d = math.tan(delta)
+            beta = math.atan(self.l_r * tan_d / self.L)
+            cos_b = math.cos(beta)
+        v_b = v1 * cos_b
+        w1 = v_b * tan_d / self.L
+        s.v_mps = v_b
+        s.omega_radps = w1
+        s.left_mps = v_b - half_track * w1
+        s.right_mps = v_b + half_track * w1
+        if v1 == 0.0:
+            s.accel_x_mps2 = 0.0
+        elif brake_decel_mps2 > 0.0:
+            s.accel_x_mps2 = -math.copysign(brake_decel_mps2, v1)
+        else:
+            s.accel_x_mps2 = (v_inf - v1) * self.k / self.m
 
     def _steer_e(self, h_s: float) -> float:
         """exp(-h_s / steer time constant) (0 without a lag)."""

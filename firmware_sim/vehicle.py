@@ -27,8 +27,8 @@ and used from the tick at that time. Nothing reads wall time: the same seed give
 bit-identical ground truth and frames (python-can's virtual bus delivers synchronously),
 and any caller dt that is a multiple of h gives the same run as any other (step(0.05)
 == five step(0.01)). A dt that is not a multiple of h splits the plant integration of
-a substep in two; frames, their times and the firmware are unchanged, the pose then
-agrees to rounding only (the pieces' loads are re-evaluated at the split).
+a substep in two: the firmware and the frame times are unchanged, the pose agrees to
+rounding (loads are re-evaluated at the split), so a frame value may differ in an LSB.
 
 Sensor schedules: frame k of a stream with period P is due at sim time k * P
 (k = 1, 2, ...), computed from k in integer microseconds so 15 Hz does not drift, and
@@ -67,9 +67,8 @@ class Truth(NamedTuple):
     An immutable named tuple (cheap to take every control tick), compared field by field.
 
     x_m, y_m [m], yaw_rad [rad, [-pi, pi)]: pose_dock of the reference point (axle centre /
-    rear axle); v_mps [m/s] and omega_radps [rad/s]: body velocity of that point (mean over
-    the latest integration piece, normally the latest substep);
-    left_mps / right_mps [m/s]: ground speeds of the (rear) wheels; steer_rad [rad];
+    rear axle); v_mps [m/s] and omega_radps [rad/s]: body velocity of that point at t_s;
+    left_mps / right_mps [m/s]: ground speeds of the (rear) wheels at t_s; steer_rad [rad];
     contact: the plate is touched; press_m [m]: press-in depth (<= 0: no contact);
     docked: the docked condition holds; state: firmware state; charging; battery_v [V].
     """
@@ -189,7 +188,6 @@ class VehicleSim:
         self._prev_left_rad = self._prev_right_rad = 0.0
         self._rim_left = self._rim_right = 0.0
         self._next_tick_us = 0
-        self._split = False
         self._docked_press_m = scenario.dock.docked_press_m
         self.frames_sent = 0
         self.frames_received = 0
@@ -268,17 +266,12 @@ class VehicleSim:
                 fw.receive(t_us, arb_id, data)
         fw.tick(t_us, self._rim_left, self._rim_right)
         self.plant.begin_substep()
-        self._split = False
         self._next_tick_us = t_us + self.h_us
 
     def _advance(self, h_us: int, t_end_us: int) -> None:
         """Plant, dock contact, charging and battery over h_us [us] (a substep or part of one)."""
         fw = self.firmware
-        if h_us == self.h_us:
-            h_s = self.h_s
-        else:
-            h_s = h_us * 1e-6
-            self._split = True
+        h_s = self.h_s if h_us == self.h_us else h_us * 1e-6
         if self.is_car:
             self.plant.advance(fw.force_n, fw.target_steer_rad, fw.brake_decel_mps2,  # type: ignore[call-arg]
                                h_s)
@@ -301,8 +294,6 @@ class VehicleSim:
 
     def _at_grid(self, t_us: int) -> None:
         """End of a substep at t_us [us]: encoder rim speeds, due sensor frames, tx release."""
-        if self._split:
-            self.plant.end_split_substep()
         s = self.plant.s
         k = self._rim_per_rad
         la, ra = s.left_angle_rad, s.right_angle_rad
