@@ -365,3 +365,26 @@ def test_braking_car_stops_after_v0_squared_over_two_decel() -> None:
         steps += 1
     assert steps == 100
     assert car.s.x_m - x0 == pytest.approx(0.5, abs=1e-12)
+
+
+def test_reported_velocities_and_acceleration_are_the_values_at_the_step_end() -> None:
+    """What the IMU samples: v, omega, accel at the instant, not means over the 10 ms step."""
+    dd = _dd(_vp(), h=0.01)
+    tau, acc = dd.vp.motor_time_constant_s, dd.vp.motor_accel_limit_mps2
+    for k in range(1, 41):
+        dd.step(0.6, 0.6)
+        t = 0.01 * k
+        t1 = (0.6 - tau * acc) / acc  # end of the accel-limited ramp
+        v_ref = acc * t if t <= t1 else 0.6 - tau * acc * math.exp(-(t - t1) / tau)
+        a_ref = acc if t < t1 else (0.6 - v_ref) / tau
+        assert dd.s.v_mps == pytest.approx(v_ref, abs=1e-12)
+        assert dd.s.accel_x_mps2 == pytest.approx(a_ref, abs=1e-9)
+    car = _car(_vp(type="ackermann", steer_time_constant_s=0.0, steer_rate_limit_dps=2000.0),
+               h=0.01)
+    for _ in range(50):
+        car.step(30.0, 0.2)
+    beta = math.atan(car.l_r * math.tan(0.2) / car.L)
+    assert car.s.v_mps == pytest.approx(car.speed_cg_mps * math.cos(beta), rel=1e-12)
+    assert car.s.omega_radps == pytest.approx(car.s.v_mps * math.tan(0.2) / car.L, rel=1e-12)
+    assert car.s.accel_x_mps2 == pytest.approx((30.0 - car.k * car.speed_cg_mps) / car.m,
+                                               rel=1e-9)
