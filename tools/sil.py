@@ -8,8 +8,10 @@ One tick at t (period T = 1/rate):
     link.write(cmd)          frames reach the vehicle, consumed at its next step
 
 Everything runs in one thread on python-can's in-process virtual bus (a fresh channel per run),
-so the same seed gives the same run, and a run is much faster than real time. Ground truth is
-read through the emulator's side API, never over the wire.
+so the same seed gives the same run, and a run is much faster than real time. The bus is
+bridge.bus.LockstepBus by default (python-can's virtual-bus semantics, without its locks and
+deep copies), or python-can's own virtual bus (bus="virtual"): the two give identical runs.
+Ground truth is read through the emulator's side API, never over the wire.
 """
 
 from __future__ import annotations
@@ -34,6 +36,9 @@ from controller.types import Phase, Pose2D
 from firmware_sim.scenario import Scenario
 from firmware_sim.vehicle import VehicleSim
 from tools.controller_config import controller_config_from_scenario, nav_prior_from_scenario
+
+SIL_BUSES = ("lockstep", "virtual")
+"""In-process buses a lockstep run can use (see run_sil)."""
 
 
 @dataclass
@@ -90,17 +95,23 @@ def run_sil(
     can_log_path: str | Path | None = None,
     on_tick: Callable[[float], None] | None = None,
     realtime: bool = False,
+    bus: str = "lockstep",
 ) -> SilResult:
     """Run one lockstep docking run of `scenario` [seeded]; stop hold_after_dock_s after docking.
 
     realtime=True paces the same run on the MonotonicClock (SCHED_FIFO requested if permitted).
+    bus: "lockstep" (bridge.bus.LockstepBus: python-can's virtual-bus delivery without the
+    thread locks and deep copies a single-threaded lockstep run does not need) or "virtual"
+    (python-can's own virtual bus); both give the identical run.
     """
+    if bus not in SIL_BUSES:
+        raise ValueError(f"bus={bus!r}: expected one of {SIL_BUSES}")
     cfg = controller_config_from_scenario(scenario, rate_hz=rate_hz)
     channel = f"dockpilot-sil-{uuid.uuid4().hex[:12]}"
     wall = MonotonicClock()
     clock = wall if realtime else SimClock()
-    vbus = open_bus(f"can:virtual:{channel}")
-    link = open_link(f"can:virtual:{channel}", clock_now=clock.now, mode="poll",
+    vbus = open_bus(f"can:{bus}:{channel}")
+    link = open_link(f"can:{bus}:{channel}", clock_now=clock.now, mode="poll",
                      log_path=str(can_log_path) if can_log_path else None)
     vehicle = VehicleSim(scenario, vbus, seed)
     ctrl = DockingController(cfg)

@@ -30,6 +30,9 @@ def configure(p: argparse.ArgumentParser) -> None:
     p.add_argument("--plot", default=DEFAULT_PLOT, metavar="PATH",
                    help=f"PNG plot (default {DEFAULT_PLOT}; 'none' to skip)")
     p.add_argument("--can-log", metavar="PATH", help="also record the raw bus (candump .log)")
+    p.add_argument("--bus", choices=("lockstep", "virtual"), default="lockstep",
+                   help="in-process bus: lockstep (default, fastest) or python-can's virtual "
+                        "bus; both give the identical run")
     p.add_argument("--json", action="store_true", help="print one JSON object")
 
 
@@ -87,7 +90,7 @@ def run(args: argparse.Namespace) -> int:
     try:
         scenario = load_run_scenario(args)
         result = run_sil(scenario, seed=args.seed, rate_hz=args.rate, max_time_s=args.max_time,
-                         realtime=args.realtime, log_path=_opt_path(args.log),
+                         realtime=args.realtime, bus=args.bus, log_path=_opt_path(args.log),
                          can_log_path=_opt_path(args.can_log))
     except (ScenarioError, ConfigError, ValueError) as exc:
         print(f"dockpilot sim: error: {exc}")
