@@ -46,7 +46,8 @@ motor deadband, towards the dock; for the last 20 cm it switches to `dock_axis_t
 law along the dock axis, because the polar law is singular at its goal and steers after
 estimate noise there.
 A car follows pure pursuit (controller.pure_pursuit) along `ackermann_approach_path`: a Dubins
-curve (forward only, turn radius >= the car's minimum) to a lead-in point on the dock axis, then
+curve (controller.dubins: forward only, turn radius >= the car's minimum) to a lead-in point on
+the dock axis, then
 straight to the staging pose, re-planned when the car gets off it (estimate jumps at the first
 dock sighting); its final approach steers the same axis law as a curvature (car_final_law
 "axis", stiffer gains until the last 20 cm; "pursuit" = pure pursuit on the axis line, whose
@@ -61,6 +62,7 @@ import math
 from dataclasses import dataclass, field, replace
 
 from controller.angles import wrap_angle
+from controller.dubins import DubinsPath, dubins_shortest
 from controller.path import Path
 from controller.pose_regulator import (
     PoseRegulator,
@@ -87,111 +89,10 @@ below any motor deadband, so estimate noise near a goal does not count as a reve
 
 _ZERO = Twist(0.0, 0.0)
 _TickResult = tuple[Twist, PoseRegulatorStatus | None, PursuitStatus | None]
-_TWO_PI = 2.0 * math.pi
 _HALF_PI = 0.5 * math.pi
 
 
-# --------------------------------------------------------------------------- Dubins paths
-def _mod2pi(a: float) -> float:
-    """Angle [rad] mapped to [0, 2 pi)."""
-    return a % _TWO_PI
-
-
-def _dubins_words(alpha: float, beta: float, d: float) -> list[tuple[str, float, float, float]]:
-    """All feasible Dubins words (name, t, p, q) in units of the turn radius (Shkel-Lumelsky)."""
-    sa, sb, ca, cb = math.sin(alpha), math.sin(beta), math.cos(alpha), math.cos(beta)
-    cab = math.cos(alpha - beta)
-    out = []
-    p2 = 2.0 + d * d - 2.0 * cab + 2.0 * d * (sa - sb)
-    if p2 >= 0.0:
-        tmp = math.atan2(cb - ca, d + sa - sb)
-        out.append(("LSL", _mod2pi(-alpha + tmp), math.sqrt(p2), _mod2pi(beta - tmp)))
-    p2 = 2.0 + d * d - 2.0 * cab + 2.0 * d * (sb - sa)
-    if p2 >= 0.0:
-        tmp = math.atan2(ca - cb, d - sa + sb)
-        out.append(("RSR", _mod2pi(alpha - tmp), math.sqrt(p2), _mod2pi(-beta + tmp)))
-    p2 = -2.0 + d * d + 2.0 * cab + 2.0 * d * (sa + sb)
-    if p2 >= 0.0:
-        p = math.sqrt(p2)
-        tmp = math.atan2(-ca - cb, d + sa + sb) - math.atan2(-2.0, p)
-        out.append(("LSR", _mod2pi(-alpha + tmp), p, _mod2pi(-beta + tmp)))
-    p2 = -2.0 + d * d + 2.0 * cab - 2.0 * d * (sa + sb)
-    if p2 >= 0.0:
-        p = math.sqrt(p2)
-        tmp = math.atan2(ca + cb, d - sa - sb) - math.atan2(2.0, p)
-        out.append(("RSL", _mod2pi(alpha - tmp), p, _mod2pi(beta - tmp)))
-    c = (6.0 - d * d + 2.0 * cab + 2.0 * d * (sa - sb)) / 8.0
-    if abs(c) <= 1.0:
-        p = _mod2pi(_TWO_PI - math.acos(c))
-        t = _mod2pi(alpha - math.atan2(ca - cb, d - sa + sb) + 0.5 * p)
-        out.append(("RLR", t, p, _mod2pi(alpha - beta - t + p)))
-    c = (6.0 - d * d + 2.0 * cab + 2.0 * d * (sb - sa)) / 8.0
-    if abs(c) <= 1.0:
-        p = _mod2pi(_TWO_PI - math.acos(c))
-        t = _mod2pi(-alpha - math.atan2(ca - cb, d + sa - sb) + 0.5 * p)
-        out.append(("LRL", t, p, _mod2pi(beta - alpha - t + p)))
-    return out
-
-
-def dubins_words(start: Pose2D, goal: Pose2D, radius_m: float) -> list[tuple[str, float]]:
-    """Every feasible Dubins word from start to goal as (name, length [m]), shortest first."""
-    if not (math.isfinite(radius_m) and radius_m > 0.0):
-        raise ValueError(f"radius_m={radius_m!r}: expected a finite number > 0")
-    dx = goal.x_m - start.x_m
-    dy = goal.y_m - start.y_m
-    d = math.hypot(dx, dy) / radius_m
-    th = _mod2pi(math.atan2(dy, dx)) if d > 0.0 else 0.0
-    alpha = _mod2pi(start.yaw_rad - th)
-    beta = _mod2pi(goal.yaw_rad - th)
-    words = [(w, (t + p + q) * radius_m) for w, t, p, q in _dubins_words(alpha, beta, d)]
-    return sorted(words, key=lambda wl: wl[1])
-
-
-def dubins_path_points(
-    start: Pose2D, goal: Pose2D, radius_m: float, step_m: float = 0.05, word: str | None = None
-) -> list[Pose2D]:
-    """Poses [m, rad] every <= step_m [m] along the shortest (or the named) forward Dubins path.
-
-    Curves have radius radius_m [m]; first pose = start, last = goal (to rounding).
-    """
-    if not (math.isfinite(step_m) and step_m > 0.0):
-        raise ValueError(f"step_m={step_m!r}: expected a finite number > 0")
-    if not (math.isfinite(radius_m) and radius_m > 0.0):
-        raise ValueError(f"radius_m={radius_m!r}: expected a finite number > 0")
-    dx = goal.x_m - start.x_m
-    dy = goal.y_m - start.y_m
-    d = math.hypot(dx, dy) / radius_m
-    th = _mod2pi(math.atan2(dy, dx)) if d > 0.0 else 0.0
-    alpha = _mod2pi(start.yaw_rad - th)
-    beta = _mod2pi(goal.yaw_rad - th)
-    words = _dubins_words(alpha, beta, d)
-    if word is not None:
-        words = [w for w in words if w[0] == word]
-        if not words:
-            raise ValueError(f"word={word!r}: not feasible between {start} and {goal}")
-    name, t, p, q = min(words, key=lambda w: w[1] + w[2] + w[3])
-    x, y, yaw = start.x_m, start.y_m, start.yaw_rad
-    poses = [Pose2D(x, y, wrap_angle(yaw))]
-    for kind, length_r in zip(name, (t, p, q), strict=True):
-        length = length_r * radius_m
-        if length <= 0.0:
-            continue
-        n = max(1, math.ceil(length / step_m))
-        ds = length / n
-        k = 0.0 if kind == "S" else (1.0 if kind == "L" else -1.0) / radius_m
-        for _ in range(n):
-            if k == 0.0:
-                x += ds * math.cos(yaw)
-                y += ds * math.sin(yaw)
-            else:
-                new_yaw = yaw + k * ds
-                x += (math.sin(new_yaw) - math.sin(yaw)) / k
-                y += (math.cos(yaw) - math.cos(new_yaw)) / k
-                yaw = new_yaw
-            poses.append(Pose2D(x, y, wrap_angle(yaw)))
-    return poses
-
-
+# --------------------------------------------------------------------------- car paths
 LEAD_IN_FACTORS = (1.0, 0.5, 0.25, 0.0, 1.5, 2.0, 3.0)
 """Lead-in lengths tried by ackermann_approach_path, as multiples of lead_in_m."""
 SHORT_LEAD_IN_PENALTY = 4.0
@@ -215,22 +116,22 @@ def ackermann_approach_path(
     """
     if not (math.isfinite(lead_in_m) and lead_in_m >= 0.0):
         raise ValueError(f"lead_in_m={lead_in_m!r}: expected a finite number >= 0")
+    if not (math.isfinite(step_m) and step_m > 0.0):
+        raise ValueError(f"step_m={step_m!r}: expected a finite number > 0")
     c, s = math.cos(staging.yaw_rad), math.sin(staging.yaw_rad)
-    best: tuple[float, float, Pose2D] | None = None
+    best: tuple[float, float, Pose2D, DubinsPath] | None = None
     for f in LEAD_IN_FACTORS:
         length = f * lead_in_m
         lead = Pose2D(staging.x_m - length * c, staging.y_m - length * s, staging.yaw_rad)
-        words = dubins_words(start, lead, turn_radius_m)
-        if not words:
-            continue
-        cost = words[0][1] + length + SHORT_LEAD_IN_PENALTY * max(0.0, lead_in_m - length)
+        curve = dubins_shortest(start, lead, turn_radius_m)
+        cost = curve.length_m + length + SHORT_LEAD_IN_PENALTY * max(0.0, lead_in_m - length)
         if best is None or cost < best[0] - 1e-9:
-            best = (cost, length, lead)
-    assert best is not None  # LSL or RSR is always feasible
-    _, length, lead = best
-    poses = dubins_path_points(start, lead, turn_radius_m, step_m)
-    xs = [p.x_m for p in poses]
-    ys = [p.y_m for p in poses]
+            best = (cost, length, lead, curve)
+    assert best is not None  # LEAD_IN_FACTORS is not empty
+    _, length, lead, curve = best
+    curve_x, curve_y = curve.sample_xy(step_m)
+    xs = curve_x.tolist()
+    ys = curve_y.tolist()
     n = max(1, math.ceil(length / step_m)) if length > 0.0 else 0
     for i in range(1, n + 1):
         f = i / n

@@ -1,4 +1,4 @@
-"""Dubins paths: exact endpoints, analytic lengths, curvature bound, shortest word, bounds."""
+"""Dubins paths: exact endpoints, sampling, analytic lengths, curvature bound, shortest word."""
 
 from __future__ import annotations
 
@@ -10,15 +10,8 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from controller.angles import angle_diff
-from controller.dubins import (
-    WORDS,
-    arc_bounds,
-    dubins_path,
-    dubins_paths,
-    dubins_shortest,
-    dubins_word,
-)
-from controller.path import MIN_SEGMENT_M
+from controller.dubins import WORDS, DubinsPath, dubins_paths, dubins_shortest
+from controller.path import Path
 from controller.types import Pose2D
 
 coord = st.floats(-8.0, 8.0, allow_nan=False)
@@ -34,6 +27,11 @@ def _pose_error(a: Pose2D, b: Pose2D) -> float:
 
 def _mod2pi(a: float) -> float:
     return a % (2.0 * math.pi)
+
+
+def _word(start: Pose2D, goal: Pose2D, r: float, word: str) -> DubinsPath | None:
+    """The feasible path of one word, or None."""
+    return next((p for p in dubins_paths(start, goal, r) if p.word == word), None)
 
 
 def _csc_length_geometric(start: Pose2D, goal: Pose2D, r: float, word: str) -> float | None:
@@ -64,18 +62,24 @@ def test_every_feasible_word_ends_exactly_on_the_goal(start: Pose2D, goal: Pose2
     paths = dubins_paths(start, goal, r)
     assert {"LSL", "RSR"} & {p.word for p in paths}  # one of the two always exists
     for p in paths:
-        assert _pose_error(p.end_pose(), goal) <= 1e-9
+        assert _pose_error(p.segment_starts()[3], goal) <= 1e-9
         assert all(length >= 0.0 for length in p.lengths_m)
-        if p.length_m < 1e-9:  # start == goal: nothing to sample
-            with pytest.raises(ValueError, match="start equals goal"):
-                p.to_path(0.05)
-            continue
-        sampled = p.to_path(0.2)
-        assert sampled.vertex(0) == pytest.approx((start.x_m, start.y_m), abs=1e-12)
-        end = sampled.vertex(sampled.n_vertices - 1)
-        # (Path drops a vertex within MIN_SEGMENT_M of the previous one, even the last.)
-        assert math.hypot(end[0] - goal.x_m, end[1] - goal.y_m) <= 1e-9 + MIN_SEGMENT_M
-        assert sampled.length_m <= p.length_m + 1e-9  # chords never exceed the arcs
+        xs, ys = p.sample_xy(0.2)
+        assert (xs[0], ys[0]) == (start.x_m, start.y_m)
+        assert math.hypot(xs[-1] - goal.x_m, ys[-1] - goal.y_m) <= 1e-9
+        chords = np.hypot(np.diff(xs), np.diff(ys))
+        assert np.all(chords <= 0.2 + 1e-9)
+        assert float(np.sum(chords)) <= p.length_m + 1e-9  # chords never exceed the arcs
+
+
+def test_ccc_words_stay_exact_for_a_goal_next_to_the_start() -> None:
+    # d = 1e-7 R: c = 1 - d^2 / 8 rounds to 1, where acos(c) would lose half the digits and
+    # the RLR/LRL loops missed the goal by 1.4e-9 m; the asin form of the middle arc does not.
+    goal = Pose2D(0.0, 1.192092896e-07, 0.0)
+    paths = dubins_paths(Pose2D(0.0, 0.0, 0.0), goal, 1.25)
+    assert {"RLR", "LRL"} <= {p.word for p in paths}
+    for p in paths:
+        assert _pose_error(p.segment_starts()[3], goal) <= 1e-14
 
 
 @settings(max_examples=150, deadline=None)
@@ -83,7 +87,7 @@ def test_every_feasible_word_ends_exactly_on_the_goal(start: Pose2D, goal: Pose2
 def test_csc_lengths_match_the_tangent_line_construction(start: Pose2D, goal: Pose2D,
                                                          r: float) -> None:
     for word in ("LSL", "RSR", "LSR", "RSL"):
-        path = dubins_word(start, goal, r, word)
+        path = _word(start, goal, r, word)
         expected = _csc_length_geometric(start, goal, r, word)
         if expected is None:
             assert path is None or path.lengths_m[1] <= 1e-5 * r  # None, or tangent circles
@@ -127,10 +131,10 @@ def test_a_ccc_word_wins_for_a_close_reversed_goal() -> None:
 def test_the_chosen_word_is_the_shortest_feasible_one(start: Pose2D, goal: Pose2D,
                                                       r: float) -> None:
     best = dubins_shortest(start, goal, r)
-    feasible = [w for w in (dubins_word(start, goal, r, word) for word in WORDS) if w is not None]
-    assert best.length_m == min(w.length_m for w in feasible)
-    assert [p.length_m for p in dubins_paths(start, goal, r)] == sorted(
-        w.length_m for w in feasible)
+    paths = dubins_paths(start, goal, r)
+    assert len({p.word for p in paths}) == len(paths) and {p.word for p in paths} <= set(WORDS)
+    assert best.length_m == min(p.length_m for p in paths)
+    assert [p.length_m for p in paths] == sorted(p.length_m for p in paths)
     assert best.length_m >= math.hypot(goal.x_m - start.x_m, goal.y_m - start.y_m) - 1e-9
 
 
@@ -138,46 +142,14 @@ def test_the_chosen_word_is_the_shortest_feasible_one(start: Pose2D, goal: Pose2
 @given(poses, poses, radii)
 def test_sampled_curvature_never_exceeds_one_over_r(start: Pose2D, goal: Pose2D,
                                                     r: float) -> None:
-    if dubins_shortest(start, goal, r).length_m < 1e-9:
-        goal = Pose2D(goal.x_m + 1.0, goal.y_m, goal.yaw_rad)  # start == goal has no polyline
-    path = dubins_path(start, goal, r, spacing_m=0.05)
-    assert float(np.max(np.abs(path.curvature_1pm))) <= (1.0 + 1e-9) / r
     best = dubins_shortest(start, goal, r)
-    for s in np.linspace(0.0, best.length_m, 7):
-        assert abs(best.curvature_at(float(s))) in (0.0, pytest.approx(1.0 / r))
-
-
-@settings(max_examples=40, deadline=None)
-@given(poses, poses, radii)
-def test_bounds_are_exact(start: Pose2D, goal: Pose2D, r: float) -> None:
-    for p in dubins_paths(start, goal, r):
-        xs, ys = p.sample_xy(0.005)
-        box = p.bounds()
-        sagitta = 0.005**2 / (8.0 * r) + 1e-9
-        assert box[0] <= xs.min() + 1e-9 and box[1] >= xs.max() - 1e-9
-        assert box[2] <= ys.min() + 1e-9 and box[3] >= ys.max() - 1e-9
-        assert box[0] >= xs.min() - sagitta and box[1] <= xs.max() + sagitta
-        assert box[2] >= ys.min() - sagitta and box[3] <= ys.max() + sagitta
-        assert p.max_x_m() == pytest.approx(box[1], abs=1e-12)
-
-
-def test_pose_at_walks_the_segments_continuously() -> None:
-    p = dubins_shortest(Pose2D(-3.5, 1.0, 0.26), Pose2D(-1.8, 0.0, 0.0), 1.35)
-    assert min(p.lengths_m) > 0.0  # three real segments, two junctions
-    poses_along = [p.pose_at(s) for s in np.linspace(0.0, p.length_m, 400)]
-    steps = [math.hypot(b.x_m - a.x_m, b.y_m - a.y_m) for a, b in zip(poses_along,
-                                                                       poses_along[1:],
-                                                                       strict=False)]
-    assert max(steps) <= p.length_m / 399 + 1e-12  # chords never longer than the arc step
-    assert _pose_error(p.pose_at(-1.0), p.start) == 0.0
-    assert _pose_error(p.pose_at(1e9), Pose2D(-1.8, 0.0, 0.0)) <= 1e-9
-
-
-def test_arc_bounds_of_a_full_circle_and_a_straight() -> None:
-    box = arc_bounds(Pose2D(0.0, 0.0, 0.0), 0.5, 2.0 * math.pi * 2.0)  # R = 2, CCW, centre (0,2)
-    assert box == pytest.approx((-2.0, 2.0, 0.0, 4.0), abs=1e-12)
-    box = arc_bounds(Pose2D(1.0, 1.0, 0.5 * math.pi), 0.0, 3.0)
-    assert box == pytest.approx((1.0, 1.0, 1.0, 4.0), abs=1e-12)
+    if best.length_m < 1e-9:  # start == goal has no polyline
+        goal = Pose2D(goal.x_m + 1.0, goal.y_m, goal.yaw_rad)
+        best = dubins_shortest(start, goal, r)
+    xs, ys = best.sample_xy(0.05)
+    path = Path(xs, ys, initial_yaw_rad=start.yaw_rad)
+    assert float(np.max(np.abs(path.curvature_1pm))) <= (1.0 + 1e-9) / r
+    assert all(abs(k) in (0.0, pytest.approx(1.0 / r)) for k in best.segment_curvatures())
 
 
 @pytest.mark.parametrize(
@@ -187,10 +159,8 @@ def test_arc_bounds_of_a_full_circle_and_a_straight() -> None:
         (lambda: dubins_shortest(Pose2D(0, 0, 0), Pose2D(1, 0, 0), math.inf), "radius_m=inf"),
         (lambda: dubins_shortest(Pose2D(math.nan, 0, 0), Pose2D(1, 0, 0), 1.0), "start.x_m"),
         (lambda: dubins_shortest(Pose2D(0, 0, 0), Pose2D(1, 0, math.inf), 1.0), "goal.yaw_rad"),
-        (lambda: dubins_word(Pose2D(0, 0, 0), Pose2D(1, 0, 0), 1.0, "LLL"), "word='LLL'"),
-        (lambda: dubins_path(Pose2D(0, 0, 0), Pose2D(1, 0, 0), 1.0, spacing_m=0.0),
+        (lambda: dubins_shortest(Pose2D(0, 0, 0), Pose2D(1, 0, 0), 1.0).sample_xy(0.0),
          "spacing_m=0.0"),
-        (lambda: arc_bounds(Pose2D(0, 0, 0), 1.0, -1.0), "length_m=-1.0"),
     ],
 )
 def test_bad_input_names_the_field(call, match: str) -> None:

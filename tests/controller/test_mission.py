@@ -10,6 +10,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
+from controller.dubins import dubins_shortest
 from controller.kinematics import rear_axle_step, unicycle_step
 from controller.mission import (
     ACKERMANN,
@@ -18,8 +19,6 @@ from controller.mission import (
     MissionParams,
     ackermann_approach_path,
     dock_axis_twist,
-    dubins_path_points,
-    dubins_words,
 )
 from controller.types import Phase, Pose2D, VehicleState
 
@@ -480,28 +479,6 @@ def test_direction_changes_are_counted():
 
 
 # --------------------------------------------------------------------------- car
-def test_dubins_words_end_at_the_goal():
-    """Every feasible Dubins word reaches the goal pose; the shortest is used by default."""
-    rng = random.Random(5)
-    for _ in range(30):
-        start = Pose2D(rng.uniform(-5, 5), rng.uniform(-5, 5), rng.uniform(-math.pi, math.pi))
-        goal = Pose2D(rng.uniform(-5, 5), rng.uniform(-5, 5), rng.uniform(-math.pi, math.pi))
-        words = dubins_words(start, goal, 1.0)
-        assert words
-        for name, length in words:
-            pts = dubins_path_points(start, goal, 1.0, 0.05, word=name)
-            end = pts[-1]
-            assert math.hypot(end.x_m - goal.x_m, end.y_m - goal.y_m) < 1e-6, name
-            assert abs(math.remainder(end.yaw_rad - goal.yaw_rad, 2 * math.pi)) < 1e-6
-            steps = [
-                math.hypot(b.x_m - a.x_m, b.y_m - a.y_m)
-                for a, b in zip(pts[:-1], pts[1:], strict=True)
-            ]
-            assert sum(steps) <= length + 1e-6 and max(steps) <= 0.05 + 1e-9
-        default = dubins_path_points(start, goal, 1.0, 0.05)
-        assert len(default) == len(dubins_path_points(start, goal, 1.0, 0.05, words[0][0]))
-
-
 @settings(max_examples=30, deadline=None)
 @given(st.floats(1.0, 6.0), st.floats(-math.pi / 3, math.pi / 3), st.floats(-math.pi, math.pi))
 def test_ackermann_approach_path_ends_aligned_at_staging(d, b, h):
@@ -518,7 +495,7 @@ def test_ackermann_approach_path_prefers_an_s_curve_to_a_loop():
     needs an 11 m loop (RSL infeasible at R = 1.3 m); a shorter lead-in gives an S-curve."""
     start = Pose2D(-4.232, 2.214, math.radians(8.3))
     lead = Pose2D(-1.7, 0.0, 0.0)
-    assert dubins_words(start, lead, 1.3)[0][1] > 10.0
+    assert dubins_shortest(start, lead, 1.3).length_m > 10.0
     path = ackermann_approach_path(start, STAGING, 1.3, lead_in_m=1.0)
     assert path.length_m < 6.0
     steps = [abs(path.curvature_at(s_)) for s_ in np.linspace(0, path.length_m, 200)]
