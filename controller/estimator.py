@@ -3,24 +3,50 @@
 Why the EKF and not the UKF: the process model (kinematic unicycle, THEORY 5.16) is only mildly
 non-linear over one tick and is propagated here with the *exact* arc and its analytic Jacobian;
 every measurement (odometry v/omega, gyro omega + bias, dock pose, steering pseudo-measurement)
-is linear or nearly linear in the state. A UKF would cost 13 sigma-point propagations per
-predict for no accuracy gain, and the whole tick has to fit a 1 kHz loop.
+is linear or bilinear in the state. A UKF would cost 17 sigma-point propagations per predict for
+no accuracy gain, and the whole tick has to fit a 1 kHz loop.
 
 State (dock frame, see controller/types.py; x into the dock, a docked vehicle is at (0, 0, 0)):
 
-    X = [x_m, y_m, psi_rad, v_mps, omega_radps, gyro_bias_radps]
+    X = [x_m, y_m, psi_rad, v_mps, omega_radps, gyro_bias_radps, c, d_1pm]
 
-Predict (exact arc of constant v, omega over dt; h = omega*dt/2, chord s = v*dt*sin(h)/h):
+c and d are the encoders' systematic scale errors (below). Predict (exact arc of constant v,
+omega over dt; h = omega*dt/2, chord s = v*dt*sin(h)/h):
 
-    x += s*cos(psi + h)    y += s*sin(psi + h)    psi += omega*dt    (v, omega, bias: random walk)
+    x += s*cos(psi + h)    y += s*sin(psi + h)    psi += omega*dt    (v, omega, bias, c, d:
+                                                                      random walks)
 
 Updates, each gated by its Mahalanobis distance (NIS = y' S^-1 y) against a chi-square bound
 (dock pose 3 dof at gate_probability, rates at rate_gate_probability); the gate is evaluated
 before the update, so a rejected sample leaves the state untouched:
 
 - wheel odometry: raw uint16 tick deltas (signed, modulo 65536) over vehicle-timestamp deltas
-  give v = (d_r + d_l) / (2 dt) and omega = (d_r - d_l) / (track * dt) with the nominal wheel
-  radius, track width and ticks/rev; R includes the tick quantisation (q^2/6 per delta).
+  with the nominal wheel radius and ticks/rev give the encoder wheel speeds u_l, u_r. They are
+  rim speeds at the NOMINAL radius; the ground moves at the true radius (and slips), so
+  u_w = (1 + g_w) v_w with g_w = r_nominal / r_true - 1 (plus slip). The slow part of g is in
+  the state, c = (g_l + g_r) / 2 and d = (g_r - g_l) / b (track width b), which makes the
+  encoder measurement (exact for this definition of c, d; bilinear)
+
+      v_enc = (u_r + u_l) / 2 = (1 + c) v + (b^2 / 4) d omega
+      omega_enc = (u_r - u_l) / b = (1 + c) omega + d v
+
+  R per wheel: tick quantisation (q^2/6 per delta, over dt^2), a white wheel_speed_std and the
+  fast slip (wheel_slip_rths^2 u^2 / dt, the white-noise equivalent of a correlated slip);
+  the mean of the two wheels' variances is used for both, which keeps the diagonal of the
+  (v, omega) covariance exact and drops only its correlation.
+  Why the scale states: with no absolute heading, gyro - encoder yaw rate = bias - c omega - d v
+  (first order), so a differential radius error of 1 % at 0.5 m/s (0.014 rad/s) is
+  indistinguishable from gyro bias while driving straight. Without c, d the bias absorbed it
+  and the heading followed the encoders (sweep run 114: bias 0.017 instead of 0.003 rad/s,
+  18 deg yaw error after a 6 m drive with std_yaw 2 deg). With them the three are separable:
+  at standstill (bias), turning on the spot (c), at any change of speed (d), and through the
+  dock pose (c from the distance, d from the heading); while moving the gyro dominates the yaw
+  rate and the encoders the distance, and the pose covariance grows with the scale
+  uncertainty (an honest std_xy, std_yaw before the first dock pose).
+- zero-velocity update: when both tick deltas have been zero for zupt_after_samples
+  consecutive samples the vehicle stands still: (v, omega) = (0, 0) with zupt_std_mps per
+  wheel replaces the odometry update (if it fails its gate, the odometry update is tried). It
+  is what makes the gyro bias observable within a fraction of a second: robots start at rest.
 - gyro: z = omega + bias (this is what makes the bias observable). An odometry and a gyro
   sample of the same receive time (the usual tick) are applied as one 3-row update when both
   pass their gates (the gyro's conditioned on the odometry, exactly as a sequential update
@@ -41,25 +67,28 @@ What is filterpy and what is not: the filter *state* is a filterpy `ExtendedKalm
 `update()` are not called: per call they allocate about ten arrays, deep-copy z, invert S
 through scipy.linalg with finiteness checks, keep prior/posterior copies and rebind x and P
 (~50 us per update, most of the controller tick). The same EKF equations are written here for
-this 6-state filter, in place on those arrays with preallocated work arrays:
+this 8-state filter, in place on those arrays with preallocated work arrays:
 
     predict   x += arc,  P = F P F' + Q dt
     update    S = H P H' + R (R diagonal),  S^-1 in closed form (m = 1..3 rows),
               K = P H' S^-1,  x += K y,  P -= K S K'
 
 The covariance update is the standard form: with the optimal gain K it equals filterpy's
-Joseph form (I - KH) P (I - KH)' + K R K' up to rounding (replaying recorded SIL runs, the state
-agrees with the filterpy implementation to 1e-12 and the covariance to 1e-11, relative).
+Joseph form (I - KH) P (I - KH)' + K R K' up to rounding (tests/controller/test_estimator.py
+checks it against filterpy's update).
 
 Rate sensors: when odometry AND gyro both disagree with the prior (a manoeuvre faster than the
 process noise), the prior is wrong, not the sensors: the v/omega covariance is reset
-(`rate_resyncs`). When only one disagrees for `fault_after_rejections` samples, or the encoder
-yaw rate and the bias-corrected gyro differ by more than 5 sigma + a floor, it is a fault
-(frozen encoder, stuck gyro) reported in `faults`.
+(`rate_resyncs`). When only one disagrees for `fault_after_rejections` samples, or the
+scale-corrected encoder yaw rate and the bias-corrected gyro differ by more than 5 sigma + a
+floor, it is a fault (frozen encoder, stuck gyro) reported in `faults`.
 
 The first valid, good-quality dock pose initialises x, y, psi (before that `initialised` is
-False and the pose is unknown), unless `initialise_pose` gave a prior. A long run of rejected
-dock poses (the filter has diverged from what the camera sees) re-initialises from the camera.
+False and the pose is unknown), unless `initialise_pose` gave a prior. A run of
+reinit_after_rejections rejected dock poses (the filter disagrees with what the camera sees,
+e.g. the first fix after a drifted prior, or a first fix that was an outlier) re-initialises
+from the camera: a recovery, not a fault; it is counted (`reinitialisations`) and timed
+(`last_reinit_t_s`) in the estimate.
 Staleness: each stream has a maximum age; `stale` lists the streams older than that.
 A non-finite state or covariance is reported as a fault and stays so until `reset()`.
 """
@@ -92,7 +121,8 @@ CHI2_QUANTILES: dict[float, tuple[float, float, float]] = {
 
 TICK_MODULO = 65536
 STREAM_NAMES = ("odometry", "imu", "dock_pose", "steering")
-IX, IY, IPSI, IV, IW, IB = range(6)
+IX, IY, IPSI, IV, IW, IB, IC, ID = range(8)
+NX = 8  # state dimension
 
 
 @dataclass(frozen=True, slots=True)
@@ -101,8 +131,9 @@ class EstimatorParams:
 
     Process noise are densities of white noise driving a random walk:
     accel_noise_mps2_rthz [m/s^2/sqrt(Hz)], yaw_accel_noise_radps2_rthz [rad/s^2/sqrt(Hz)],
-    gyro_bias_walk_radps_rths [rad/s/sqrt(s)], pos_noise_m_rths / yaw_noise_rad_rths (slip).
-    Measurement noise are per-sample standard deviations.
+    gyro_bias_walk_radps_rths [rad/s/sqrt(s)], pos_noise_m_rths / yaw_noise_rad_rths (slip),
+    wheel_scale_walk_rths [1/sqrt(s)]. Measurement noise are per-sample standard deviations
+    except wheel_slip_rths (a density, see the module docstring).
     """
 
     # vehicle nominal geometry
@@ -117,8 +148,23 @@ class EstimatorParams:
     gyro_bias_walk_radps_rths: float = 2e-4
     pos_noise_m_rths: float = 0.002
     yaw_noise_rad_rths: float = 0.002
+    wheel_scale_walk_rths: float = 1e-4
+    """Random walk of each wheel's scale error g [1/sqrt(s)] (tyre load, wear)."""
     # measurement noise (per sample)
     wheel_speed_std_mps: float = 0.005
+    wheel_slip_rths: float = 0.002
+    """Density of the fast relative wheel-speed error (slip) [sqrt(s)]: R += (slip u)^2 / dt.
+
+    A slip of stationary std sigma and correlation time tau has the density sigma sqrt(2 tau).
+    """
+    zupt_std_mps: float = 0.001
+    """Per-wheel speed std of the zero-velocity update at standstill [m/s]."""
+    zupt_after_samples: int = 3
+    """Consecutive odometry samples with both tick deltas zero that mean standstill.
+
+    3 samples of 10 ms: each wheel below one tick per 30 ms (5 mm/s with 4096 ticks on a 0.1 m
+    wheel); a crawl slower than that loses well under 1 mm of distance to the update.
+    """
     gyro_std_radps: float = 0.003
     dock_xy_std_m: float = 0.003
     dock_yaw_std_rad: float = math.radians(0.3)
@@ -131,6 +177,8 @@ class EstimatorParams:
     init_v_std_mps: float = 0.5
     init_omega_std_radps: float = 0.5
     init_bias_std_radps: float = 0.02
+    wheel_scale_std: float = 0.01
+    """Prior 1-sigma of each wheel's scale error g = r_nominal / r_true - 1 [-]."""
     # gating
     gate_probability: float = 0.999
     """Gate of the dock pose (3 dof) innovations."""
@@ -139,14 +187,11 @@ class EstimatorParams:
     reinit_after_rejections: int = 5
     """Consecutive rejected dock poses that make the filter re-initialise from the camera.
 
-    Those samples are then not counted as outliers. It is a fault (for fault_hold_s) only if
-    the pose had already been confirmed by the camera; after a prior pose (initialise_pose)
-    it is the expected first fix.
+    Those samples are then not counted as outliers. A recovery, not a fault: reported as
+    PoseEstimate.reinitialisations and last_reinit_t_s.
     """
     fault_after_rejections: int = 10
     """Consecutive rejected odometry / gyro samples that raise an estimator fault."""
-    fault_hold_s: float = 2.0
-    """How long a dock-pose re-initialisation is reported as a fault [s]."""
     rate_mismatch_floor_radps: float = 0.1
     """Encoder-vs-gyro yaw rate difference tolerated on top of 5 sigma [rad/s]."""
     max_position_std_m: float = 1.0
@@ -202,7 +247,11 @@ _RANGES: dict[str, tuple[float, float, bool]] = {
     "gyro_bias_walk_radps_rths": (0.0, 1.0, False),
     "pos_noise_m_rths": (0.0, 1.0, False),
     "yaw_noise_rad_rths": (0.0, 1.0, False),
+    "wheel_scale_walk_rths": (0.0, 1.0, False),
     "wheel_speed_std_mps": (1e-6, 10.0, False),
+    "wheel_slip_rths": (0.0, 1.0, False),
+    "zupt_std_mps": (1e-6, 1.0, False),
+    "zupt_after_samples": (1, 1_000_000, True),
     "gyro_std_radps": (1e-6, 10.0, False),
     "dock_xy_std_m": (1e-6, 10.0, False),
     "dock_yaw_std_rad": (1e-6, 3.0, False),
@@ -213,9 +262,9 @@ _RANGES: dict[str, tuple[float, float, bool]] = {
     "init_v_std_mps": (1e-6, 100.0, False),
     "init_omega_std_radps": (1e-6, 100.0, False),
     "init_bias_std_radps": (1e-6, 10.0, False),
+    "wheel_scale_std": (1e-6, 0.5, False),
     "reinit_after_rejections": (1, 1_000_000, True),
     "fault_after_rejections": (1, 1_000_000, True),
-    "fault_hold_s": (0.0, 3600.0, False),
     "rate_mismatch_floor_radps": (0.0, 10.0, False),
     "max_position_std_m": (1e-6, 1e6, False),
     "max_age_odometry_s": (1e-4, 3600.0, False),
@@ -234,7 +283,8 @@ class PoseEstimate:
 
     stale: names of streams older than their max age; outliers_rejected: gated dock poses;
     nis_last: NIS of the newest dock pose evaluated; nis_mean: mean NIS of accepted dock poses
-    (about 3 when the filter is consistent); faults: human-readable estimator faults.
+    (about 3 when the filter is consistent); faults: human-readable estimator faults (a
+    re-initialisation from the dock sensor is a recovery, not a fault).
     """
 
     t_s: float
@@ -262,6 +312,14 @@ class PoseEstimate:
     rate_resyncs: int = 0
     """Times both rate sensors disagreed with the prior and the v/omega covariance was reset."""
     faults: tuple[str, ...] = ()
+    wheel_scale_left: float = 1.0
+    """Estimated true / nominal radius of the left wheel (encoder scale state) [-]."""
+    wheel_scale_right: float = 1.0
+    """Estimated true / nominal radius of the right wheel [-]."""
+    zero_velocity_updates: int = 0
+    """Odometry samples applied as a standstill (zero-velocity) update."""
+    last_reinit_t_s: float = -math.inf
+    """Time of the newest re-initialisation from the dock sensor [s] (-inf if none)."""
 
 
 def tick_delta(new_ticks: int, old_ticks: int) -> int:
@@ -308,7 +366,7 @@ def _event_key(e: tuple[float, int, object]) -> tuple[float, int]:
 
 
 class DockEstimator:
-    """EKF over [x, y, psi, v, omega, gyro_bias] in the dock frame; feed it Measurements.
+    """EKF over [x, y, psi, v, omega, gyro_bias, c, d] in the dock frame; feed it Measurements.
 
     Use `step(measurements, t_s)` once per control tick, or the add_* methods and `predict_to`.
     The filter state lives in a filterpy ExtendedKalmanFilter (`x`, `P`, `F`, `Q`); predict and
@@ -330,33 +388,43 @@ class DockEstimator:
             "steering": p.max_age_steering_s,
         }
         self._expected_ages = tuple((n, self._max_age[n]) for n in self._expected)
-        # measurement Jacobians, stored transposed (6 x m); the constant ones are set once
-        self._Ht_odo = np.zeros((6, 2))
-        self._Ht_odo[IV, 0] = 1.0
-        self._Ht_odo[IW, 1] = 1.0
-        self._Ht_gyro = np.zeros((6, 1))
+        b = p.track_width_m
+        self._q4 = 0.25 * b * b
+        # measurement Jacobians, stored transposed (NX x m); the constant ones are set once,
+        # the encoder rows (v_enc, omega_enc: bilinear in v, omega, c, d) per sample
+        self._Ht_odo = np.zeros((NX, 2))
+        self._Ht_zupt = np.zeros((NX, 2))  # standstill: v = 0, omega = 0
+        self._Ht_zupt[IV, 0] = self._Ht_zupt[IW, 1] = 1.0
+        zv = p.zupt_std_mps**2
+        self._r_zupt = (0.5 * zv, 2.0 * zv / (b * b))
+        self._Ht_gyro = np.zeros((NX, 1))
         self._Ht_gyro[IW, 0] = self._Ht_gyro[IB, 0] = 1.0
         self._r_gyro = (p.gyro_std_radps**2,)
-        self._Ht_odo_gyro = np.zeros((6, 3))  # rows v, omega (odometry), omega + bias (gyro)
-        self._Ht_odo_gyro[IV, 0] = self._Ht_odo_gyro[IW, 1] = 1.0
+        self._Ht_odo_gyro = np.zeros((NX, 3))  # rows v, omega (odometry), omega + bias (gyro)
         self._Ht_odo_gyro[IW, 2] = self._Ht_odo_gyro[IB, 2] = 1.0
-        self._Ht_steer = np.zeros((6, 1))
+        self._Ht_zupt_gyro = np.zeros((NX, 3))
+        self._Ht_zupt_gyro[IV, 0] = self._Ht_zupt_gyro[IW, 1] = 1.0
+        self._Ht_zupt_gyro[IW, 2] = self._Ht_zupt_gyro[IB, 2] = 1.0
+        self._odo_rows = (1.0, 0.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0)
+        self._Ht_steer = np.zeros((NX, 1))
         self._Ht_steer[IW, 0] = 1.0
-        self._Ht_dock = np.zeros((6, 3))
+        self._Ht_dock = np.zeros((NX, 3))
         self._Ht_dock[IX, 0] = self._Ht_dock[IY, 1] = self._Ht_dock[IPSI, 2] = 1.0
         # preallocated work arrays of the update (by measurement dimension m = 1..3)
-        self._B = {m: np.zeros((6, m)) for m in (1, 2, 3)}  # P H'
+        self._B = {m: np.zeros((NX, m)) for m in (1, 2, 3)}  # P H'
         self._S = {m: np.zeros((m, m)) for m in (1, 2, 3)}  # H P H'
         self._Si = {m: np.zeros((m, m)) for m in (1, 2, 3)}  # S^-1
-        self._K = {m: np.zeros((6, m)) for m in (1, 2, 3)}  # gain
+        self._K = {m: np.zeros((NX, m)) for m in (1, 2, 3)}  # gain
         self._y = {m: np.zeros((m, 1)) for m in (1, 2, 3)}  # innovation
-        self._dx = np.zeros((6, 1))
-        self._T = np.zeros((6, 6))
+        self._dx = np.zeros((NX, 1))
+        self._T = np.zeros((NX, NX))
+        walk = p.wheel_scale_walk_rths**2
         self._q_unit = np.diag([p.pos_noise_m_rths**2, p.pos_noise_m_rths**2,
                                 p.yaw_noise_rad_rths**2, p.accel_noise_mps2_rthz**2,
                                 p.yaw_accel_noise_radps2_rthz**2,
-                                p.gyro_bias_walk_radps_rths**2])
-        self._ones36 = np.ones(36)
+                                p.gyro_bias_walk_radps_rths**2,
+                                0.5 * walk, 2.0 * walk / (b * b)])
+        self._ones_p = np.ones(NX * NX)
         cap = p.history_capacity
         self._hist_t = [0.0] * cap
         self._hist_x = [0.0] * cap
@@ -368,10 +436,13 @@ class DockEstimator:
     def reset(self) -> None:
         """Forget everything: pose unknown, counters zero, history empty."""
         p = self.params
-        kf = ExtendedKalmanFilter(dim_x=6, dim_z=3)
+        kf = ExtendedKalmanFilter(dim_x=NX, dim_z=3)
+        g_var = p.wheel_scale_std**2
+        b = p.track_width_m
         kf.P = np.diag([100.0, 100.0, math.pi**2, p.init_v_std_mps**2,
-                        p.init_omega_std_radps**2, p.init_bias_std_radps**2])
-        kf.Q = np.zeros((6, 6))
+                        p.init_omega_std_radps**2, p.init_bias_std_radps**2,
+                        0.5 * g_var, 2.0 * g_var / (b * b)])
+        kf.Q = np.zeros((NX, NX))
         self._kf = kf
         self._t: float | None = None
         self._initialised = False
@@ -390,7 +461,6 @@ class DockEstimator:
         self.dock_too_old = 0
         self.reinitialisations = 0
         self._last_reinit_t = -math.inf
-        self._dock_confirmed = False
         self._dock_reject_run = 0
         self._odo_reject_run = 0
         self._imu_reject_run = 0
@@ -400,6 +470,8 @@ class DockEstimator:
         self._odo_omega_t = -math.inf
         self._rate_mismatch = 0.0
         self._rate_mismatch_run = 0
+        self._still_run = 0
+        self.zero_velocity_updates = 0
         self._dock_streak = 0
         self._last_dock_accept_t = -math.inf
         self._nis_last = math.nan
@@ -418,7 +490,6 @@ class DockEstimator:
                 raise ValueError(f"{name}={val!r}: expected a finite number")
         self._set_pose(pose_dock.x_m, pose_dock.y_m, pose_dock.yaw_rad,
                        (std_xy_m**2, std_xy_m**2, std_yaw_rad**2))
-        self._dock_confirmed = False
 
     def _set_pose(self, x: float, y: float, yaw: float, var: tuple[float, float, float]) -> None:
         """Set x, y, psi with independent variances var; forget their correlations."""
@@ -442,12 +513,12 @@ class DockEstimator:
 
     @property
     def state(self) -> np.ndarray:
-        """Copy of the state vector [x, y, psi, v, omega, bias] (6,)."""
+        """Copy of the state vector [x, y, psi, v, omega, bias, c, d] (8,)."""
         return self._kf.x[:, 0].copy()
 
     @property
     def covariance(self) -> np.ndarray:
-        """Copy of the 6x6 state covariance."""
+        """Copy of the 8x8 state covariance."""
         return self._kf.P.copy()
 
     # ------------------------------------------------------------------ predict
@@ -583,7 +654,7 @@ class DockEstimator:
 
     def _gated_update(self, Ht: np.ndarray, y: tuple[float, ...], r: tuple[float, ...],
                       chi2: float) -> tuple[bool, float]:
-        """EKF update with innovation y, Jacobian H (given as Ht = H', 6 x m), R = diag(r).
+        """EKF update with innovation y, Jacobian H (given as Ht = H', NX x m), R = diag(r).
 
         The gate comes first: NIS = y' S^-1 y with S = H P H' + R; only if NIS <= chi2 the
         update x += K y, P -= K S K' (K = P H' S^-1) is applied, in place on the filterpy
@@ -605,8 +676,13 @@ class DockEstimator:
 
     # ------------------------------------------------------------------ measurements
     def _odometry_innovation(self, sample: WheelOdometry
-                             ) -> tuple[tuple[float, float], tuple[float, float]] | None:
-        """Predict to the sample, book it; (y, diag R) of its (v, omega), or None (no update)."""
+                             ) -> tuple[bool, tuple[float, float], tuple[float, float]] | None:
+        """Predict to the sample, book it; (standstill, y, diag R) or None (no update).
+
+        y, R: innovation and noise of the encoder (v, omega); their Jacobian rows are left in
+        self._odo_rows (see _fill_odo). standstill: both tick deltas have been zero for
+        zupt_after_samples samples (a zero-velocity update is tried first).
+        """
         self.predict_to(sample.t_s)
         self._seen("odometry", sample.t_s)
         prev = self._prev_odo
@@ -619,19 +695,49 @@ class DockEstimator:
         self._prev_odo = sample
         p = self.params
         if dt > p.max_odom_gap_s:
+            self._still_run = 0
             return None  # restart the delta reference after a gap
+        n_l = tick_delta(sample.left_ticks, prev.left_ticks)
+        n_r = tick_delta(sample.right_ticks, prev.right_ticks)
+        if n_l == 0 and n_r == 0:
+            self._still_run += 1
+        else:
+            self._still_run = 0
         mpt = self._m_per_tick
-        dl = tick_delta(sample.left_ticks, prev.left_ticks) * mpt
-        dr = tick_delta(sample.right_ticks, prev.right_ticks) * mpt
+        inv_dt = 1.0 / dt
+        u_l = n_l * mpt * inv_dt  # encoder wheel speeds at the nominal radius [m/s]
+        u_r = n_r * mpt * inv_dt
         b = p.track_width_m
-        v_z = (dl + dr) / (2.0 * dt)
-        w_z = (dr - dl) / (b * dt)
-        var_wheel = mpt * mpt / 6.0 / (dt * dt) + p.wheel_speed_std_mps**2
+        v_z = 0.5 * (u_l + u_r)
+        w_z = (u_r - u_l) / b
+        slip = p.wheel_slip_rths
+        var_wheel = (mpt * mpt / 6.0 * inv_dt * inv_dt + p.wheel_speed_std_mps**2
+                     + slip * slip * 0.5 * (u_l * u_l + u_r * u_r) * inv_dt)
         x = self._kf.x
+        v = x.item(IV)
+        w = x.item(IW)
+        c1 = 1.0 + x.item(IC)
+        d = x.item(ID)
+        q4 = self._q4
+        # rows of H: d v_enc / d(v, omega, c, d) and d omega_enc / d(v, omega, c, d)
+        self._odo_rows = (c1, q4 * d, v, q4 * w, d, c1, w, v)
         self._odo_omega = w_z
         self._odo_omega_var = r1 = 2.0 * var_wheel / (b * b)
         self._odo_omega_t = sample.t_s
-        return (v_z - x.item(IV), w_z - x.item(IW)), (0.5 * var_wheel, r1)
+        return (self._still_run >= p.zupt_after_samples,
+                (v_z - (c1 * v + q4 * d * w), w_z - (c1 * w + d * v)), (0.5 * var_wheel, r1))
+
+    def _fill_odo(self, Ht: np.ndarray) -> None:
+        """Write the encoder Jacobian rows of the newest odometry sample into columns 0, 1 of Ht."""
+        a = self._odo_rows
+        Ht[IV, 0] = a[0]
+        Ht[IW, 0] = a[1]
+        Ht[IC, 0] = a[2]
+        Ht[ID, 0] = a[3]
+        Ht[IV, 1] = a[4]
+        Ht[IW, 1] = a[5]
+        Ht[IC, 1] = a[6]
+        Ht[ID, 1] = a[7]
 
     def _odometry_result(self, ok: bool) -> None:
         if ok:
@@ -640,18 +746,69 @@ class DockEstimator:
             self.odometry_rejected += 1
             self._odo_reject_run += 1
 
+    def _odometry_update(self, still: bool, y: tuple[float, float], r: tuple[float, float],
+                         t_s: float) -> bool:
+        """Zero-velocity update if still and it passes its gate, else the encoder update."""
+        if still:
+            x = self._kf.x
+            ok, _ = self._gated_update(self._Ht_zupt, (-x.item(IV), -x.item(IW)), self._r_zupt,
+                                       self._chi2_2)
+            if ok:
+                self.zero_velocity_updates += 1
+                self._odometry_result(True)
+                return True
+        Ht = self._Ht_odo
+        self._fill_odo(Ht)
+        ok, _ = self._gated_update(Ht, y, r, self._chi2_2)
+        if not ok and self._should_resync(self._imu_reject_run, "imu", t_s,
+                                          self._odo_reject_run + 1):
+            ok, _ = self._gated_update(Ht, y, r, self._chi2_2)
+        self._odometry_result(ok)
+        return ok
+
     def add_odometry(self, sample: WheelOdometry) -> bool:
         """Wheel tick deltas since the previous sample -> (v, omega) update; True if applied."""
         inn = self._odometry_innovation(sample)
         if inn is None:
             return False
-        y, r = inn
-        ok, _ = self._gated_update(self._Ht_odo, y, r, self._chi2_2)
-        if not ok and self._should_resync(self._imu_reject_run, "imu", sample.t_s,
-                                          self._odo_reject_run + 1):
-            ok, _ = self._gated_update(self._Ht_odo, y, r, self._chi2_2)
-        self._odometry_result(ok)
-        return ok
+        return self._odometry_update(*inn, sample.t_s)
+
+    def _fused_rates(self, Ht: np.ndarray, y: tuple[float, float], r: tuple[float, float],
+                     y2: float) -> int:
+        """Odometry rows (0, 1) and gyro row (2) of Ht as one update if both pass their gates.
+
+        Returns 2 if applied, 1 if the odometry passes but the gyro (conditioned on it, as the
+        sequential update gates it) does not, 0 if the odometry does not pass.
+        """
+        y0, y1 = y
+        s = self._hph(Ht)
+        a = s[0][0] + r[0]
+        b = 0.5 * (s[0][1] + s[1][0])
+        d = s[1][1] + r[1]
+        det = a * d - b * b
+        if not (a > 0.0 and det > 0.0):
+            return 0
+        i00, i01, i11 = d / det, -b / det, a / det
+        nis_odo = y0 * (i00 * y0 + i01 * y1) + y1 * (i01 * y0 + i11 * y1)
+        if not nis_odo <= self._chi2_2:
+            return 0
+        # gyro innovation and variance given the odometry (the sequential update's)
+        g0, g1 = s[2][0], s[2][1]
+        t0 = i00 * g0 + i01 * g1
+        t1 = i01 * g0 + i11 * g1
+        s_g = s[2][2] + self._r_gyro[0] - (g0 * t0 + g1 * t1)
+        y_g = y2 - (t0 * y0 + t1 * y1)
+        if not (s_g > 0.0 and y_g * y_g / s_g <= self._chi2_1):
+            return 1
+        # joint S^-1 by blocks: the odometry block's inverse and the Schur complement s_g of
+        # the gyro row
+        g = 1.0 / s_g
+        i02, i12 = -t0 * g, -t1 * g
+        si = [[i00 + t0 * t0 * g, i01 + t0 * t1 * g, i02],
+              [i01 + t0 * t1 * g, i11 + t1 * t1 * g, i12],
+              [i02, i12, g]]
+        self._apply(si, (y0, y1, y2))
+        return 2
 
     def _add_odometry_and_imu(self, odo: WheelOdometry, imu: ImuSample) -> None:
         """add_odometry(odo) then add_imu(imu) for samples of the same receive time, fused.
@@ -664,42 +821,22 @@ class DockEstimator:
         if inn is None:
             self.add_imu(imu)
             return
-        (y0, y1), (r0, r1) = inn
+        still, y, r = inn
         x = self._kf.x
-        y2 = imu.yaw_rate_radps - (x.item(IW) + x.item(IB))
-        r2 = self._r_gyro[0]
-        s = self._hph(self._Ht_odo_gyro)
-        a = s[0][0] + r0
-        b = 0.5 * (s[0][1] + s[1][0])
-        d = s[1][1] + r1
-        det = a * d - b * b
-        fused = False
-        if a > 0.0 and det > 0.0:
-            i00, i01, i11 = d / det, -b / det, a / det
-            nis_odo = y0 * (i00 * y0 + i01 * y1) + y1 * (i01 * y0 + i11 * y1)
-            if nis_odo <= self._chi2_2:
-                # gyro innovation and variance given the odometry (the sequential update's)
-                g0, g1 = s[2][0], s[2][1]
-                t0 = i00 * g0 + i01 * g1
-                t1 = i01 * g0 + i11 * g1
-                s_g = s[2][2] + r2 - (g0 * t0 + g1 * t1)
-                y_g = y2 - (t0 * y0 + t1 * y1)
-                if s_g > 0.0 and y_g * y_g / s_g <= self._chi2_1:
-                    # joint S^-1 by blocks: the odometry block's inverse and the Schur
-                    # complement s_g of the gyro row
-                    g = 1.0 / s_g
-                    i02, i12 = -t0 * g, -t1 * g
-                    si = [[i00 + t0 * t0 * g, i01 + t0 * t1 * g, i02],
-                          [i01 + t0 * t1 * g, i11 + t1 * t1 * g, i12],
-                          [i02, i12, g]]
-                    self._apply(si, (y0, y1, y2))
-                    fused = True
-        if not fused:
-            ok, _ = self._gated_update(self._Ht_odo, (y0, y1), (r0, r1), self._chi2_2)
-            if not ok and self._should_resync(self._imu_reject_run, "imu", odo.t_s,
-                                              self._odo_reject_run + 1):
-                ok, _ = self._gated_update(self._Ht_odo, (y0, y1), (r0, r1), self._chi2_2)
-            self._odometry_result(ok)
+        v = x.item(IV)
+        w = x.item(IW)
+        y2 = imu.yaw_rate_radps - (w + x.item(IB))
+        res = 0
+        if still:
+            res = self._fused_rates(self._Ht_zupt_gyro, (-v, -w), self._r_zupt, y2)
+            if res == 2:
+                self.zero_velocity_updates += 1
+        if res == 0:
+            Ht = self._Ht_odo_gyro
+            self._fill_odo(Ht)
+            res = self._fused_rates(Ht, y, r, y2)
+        if res != 2:
+            self._odometry_update(still, y, r, odo.t_s)
             self.add_imu(imu)
             return
         self._odometry_result(True)
@@ -749,14 +886,23 @@ class DockEstimator:
         return ok
 
     def _check_rate_consistency(self, sample: ImuSample) -> None:
-        """Count consecutive gyro samples whose yaw rate disagrees with the encoders' yaw rate."""
+        """Count consecutive gyro samples whose yaw rate disagrees with the encoders' yaw rate.
+
+        Both corrected by the filter: the encoders' for the scale states (omega_enc - d v) /
+        (1 + c), the gyro's for the bias.
+        """
         p = self.params
         if sample.t_s - self._odo_omega_t > 2.5 * p.max_age_odometry_s:
             self._rate_mismatch_run = 0
             return
         kf = self._kf
-        r = self._odo_omega - (sample.yaw_rate_radps - kf.x.item(IB))
-        sigma = math.sqrt(self._odo_omega_var + p.gyro_std_radps**2 + kf.P.item(IB, IB))
+        x = kf.x
+        v = x.item(IV)
+        w_enc = (self._odo_omega - x.item(ID) * v) / (1.0 + x.item(IC))
+        r = w_enc - (sample.yaw_rate_radps - x.item(IB))
+        P = kf.P
+        sigma = math.sqrt(self._odo_omega_var + p.gyro_std_radps**2 + P.item(IB, IB)
+                          + v * v * P.item(ID, ID))
         self._rate_mismatch = r
         if abs(r) > 5.0 * sigma + p.rate_mismatch_floor_radps:
             self._rate_mismatch_run += 1
@@ -850,9 +996,7 @@ class DockEstimator:
             # the run was the filter disagreeing with the camera, not outliers
             self.outliers_rejected -= self._dock_reject_run
             self.reinitialisations += 1
-            if self._dock_confirmed:  # a dock-confirmed pose went wrong: odometry fault?
-                self._last_reinit_t = sample.t_s
-            # else: first fix after a prior (initialise_pose) that drifted: no fault
+            self._last_reinit_t = sample.t_s  # a recovery (reported), not a fault
             self._init_from_dock(pose, ddx, ddy, dpsi, r)
         return False
 
@@ -866,7 +1010,6 @@ class DockEstimator:
         self._accept_dock(self._t if self._t is not None else 0.0, math.nan)
 
     def _accept_dock(self, t_s: float, nis: float) -> None:
-        self._dock_confirmed = True
         self.dock_updates += 1
         self._dock_streak += 1
         self._dock_reject_run = 0
@@ -936,7 +1079,7 @@ class DockEstimator:
             kf = self._kf
             if x_sum is None:
                 x_sum = sum(kf.x.ravel().tolist())
-            total = float(np.dot(self._ones36, kf.P.reshape(36))) + x_sum
+            total = float(np.dot(self._ones_p, kf.P.reshape(NX * NX))) + x_sum
             if not math.isfinite(total):  # a NaN or an infinity somewhere (or an overflow)
                 self._diverged = not (np.isfinite(kf.x).all() and np.isfinite(kf.P).all())
         return not self._diverged
@@ -955,8 +1098,7 @@ class DockEstimator:
             P = self._kf.P
             pos_var = max(P.item(0, 0), 0.0) + max(P.item(1, 1), 0.0)
         if (finite and self._odo_reject_run < n_max and self._rate_mismatch_run < n_max
-                and self._imu_reject_run < n_max and t_s - self._last_reinit_t > p.fault_hold_s
-                and not pos_var > p.max_position_std_m**2):
+                and self._imu_reject_run < n_max and not pos_var > p.max_position_std_m**2):
             return ()  # healthy: no strings built
         out: list[str] = []
         if not finite:
@@ -970,9 +1112,6 @@ class DockEstimator:
         if self._imu_reject_run >= n_max:
             out.append(f"gyro rejected {self._imu_reject_run} consecutive samples "
                        "(inconsistent with odometry: IMU fault?)")
-        if t_s - self._last_reinit_t <= p.fault_hold_s:
-            out.append(f"dock pose rejected {p.reinit_after_rejections} consecutive samples: "
-                       "re-initialised from the dock sensor (odometry inconsistent?)")
         if self._initialised:
             std_pos = math.sqrt(pos_var)
             if std_pos > p.max_position_std_m:
@@ -984,9 +1123,12 @@ class DockEstimator:
         """Current estimate as a frozen PoseEstimate (stale/faults evaluated at t_s)."""
         t = (self._t if self._t is not None else 0.0) if t_s is None else t_s
         kf = self._kf
-        x, y, psi, v, w, b = kf.x.ravel().tolist()
+        x, y, psi, v, w, b, c, d = kf.x.ravel().tolist()
         P = kf.P
         n = self._nis_count
+        half = 0.5 * self.params.track_width_m * d
+        g_l = 1.0 + c - half  # r_nominal / r_true
+        g_r = 1.0 + c + half
         return PoseEstimate(
             t,
             Pose2D(x, y, psi),
@@ -1009,5 +1151,9 @@ class DockEstimator:
             self.steering_rejected,
             self.reinitialisations,
             self.rate_resyncs,
-            self._faults(t, x + y + psi + v + w + b),
+            self._faults(t, x + y + psi + v + w + b + c + d),
+            1.0 / g_l if g_l > 0.0 else math.nan,
+            1.0 / g_r if g_r > 0.0 else math.nan,
+            self.zero_velocity_updates,
+            self._last_reinit_t,
         )

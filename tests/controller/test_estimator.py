@@ -19,6 +19,7 @@ from hypothesis import strategies as st
 
 from controller.angles import wrap_angle
 from controller.estimator import (
+    IB,
     DockEstimator,
     EstimatorParams,
     PoseEstimate,
@@ -158,6 +159,85 @@ def simulate(
     return run
 
 
+def _profile(t: float) -> tuple[float, float]:
+    """(v [m/s], omega [rad/s]) set points: stand, turn on the spot, a 6 m drive, slow, drive."""
+    if t < 0.3:
+        return 0.0, 0.0
+    if t < 2.0:
+        return 0.0, 1.0
+    if t < 2.3:
+        return 0.0, 0.0
+    if t < 8.0:
+        return 0.5, 0.15 * math.sin(0.8 * t)
+    if t < 10.0:
+        return 0.2, -0.1
+    return 0.5, 0.1 * math.sin(0.5 * t)
+
+
+def dead_reckon(
+    params: EstimatorParams | None = None,
+    *,
+    seed: int = 1,
+    scales: tuple[float, float] = (1.0043, 0.9903),
+    gyro_bias: float = 0.003,
+    prior_std: tuple[float, float] = (0.005, math.radians(0.2)),
+    slip_std: float = 0.003,
+    duration_s: float = 15.0,
+) -> list[tuple[float, float, float, float, PoseEstimate]]:
+    """A drive without dock poses: wheels of true/nominal radius `scales`, slip, gyro bias.
+
+    1 ms exact plant (wheel accelerations limited to 2 m/s^2, ground speed = rim speed * scale
+    * (1 + slip), slip an Ornstein-Uhlenbeck noise of std slip_std and 0.2 s correlation time);
+    encoders and gyro (0.002 rad/s noise) read every 10 ms and given to the estimator at once.
+    The estimator starts from the true pose with the prior std prior_std. Rows (t, truth x,
+    y, yaw, estimate) every 0.1 s (sweep run 114 of the SIL is the default scales and bias).
+    """
+    rng = np.random.default_rng(seed)
+    est = DockEstimator(params or make_params())
+    x, y, psi = -6.0, 0.3, 0.5
+    est.initialise_pose(Pose2D(x, y, psi), *prior_std)
+    mpt = 2 * math.pi * R_NOM / TPR
+    vl = vr = rim_l = rim_r = slip_l = slip_r = w_true = 0.0
+    phi = math.exp(-0.001 / 0.2)
+    q = slip_std * math.sqrt(1.0 - phi * phi)
+    rows = []
+    for k in range(int(duration_s * 1000) + 1):
+        t = k * 0.001
+        if k % 10 == 0:
+            odo = WheelOdometry(t, t, (65000 + math.floor(rim_l / mpt)) % 65536,
+                                (65000 + math.floor(rim_r / mpt)) % 65536)
+            imu = ImuSample(t, w_true + gyro_bias + float(rng.normal(0.0, 0.002)), 0.0, 0.0)
+            e = est.step(Measurements(t_s=t, odometry=(odo,), imu=(imu,)), t)
+            if k % 100 == 0:
+                rows.append((t, x, y, psi, e))
+        v_set, w_set = _profile(t)
+        vl += max(-0.002, min(0.002, v_set - 0.5 * w_set * TRACK - vl))
+        vr += max(-0.002, min(0.002, v_set + 0.5 * w_set * TRACK - vr))
+        slip_l = slip_l * phi + q * float(rng.normal())
+        slip_r = slip_r * phi + q * float(rng.normal())
+        gl, gr = vl * 0.001, vr * 0.001  # ground distances [m]
+        rim_l += gl / (scales[0] * (1.0 + slip_l))
+        rim_r += gr / (scales[1] * (1.0 + slip_r))
+        d = 0.5 * (gl + gr)
+        dyaw = (gr - gl) / TRACK
+        x += d * math.cos(psi + 0.5 * dyaw)
+        y += d * math.sin(psi + 0.5 * dyaw)
+        psi += dyaw
+        w_true = dyaw / 0.001
+    return rows
+
+
+def _normalised_errors(rows: list[tuple[float, float, float, float, PoseEstimate]]
+                       ) -> tuple[float, float]:
+    """Worst |yaw error| / std_yaw and position error / std_xy over the rows."""
+    z_yaw = z_pos = 0.0
+    for _, x, y, yaw, e in rows:
+        z_yaw = max(z_yaw, abs(wrap_angle(e.pose_dock.yaw_rad - yaw)) / e.std_yaw_rad)
+        z_pos = max(z_pos, math.hypot(e.pose_dock.x_m - x, e.pose_dock.y_m - y)
+                    / math.hypot(e.std_x_m, e.std_y_m))
+    return z_yaw, z_pos
+
+
 # ----------------------------------------------------------------------------- params
 @pytest.mark.parametrize(
     ("field_name", "value"),
@@ -266,7 +346,7 @@ def test_predict_jacobian_matches_finite_differences(psi: float, v: float, w: fl
         est.predict_to(dt)
         return est.state, est._kf.F.copy()
 
-    x0 = np.array([0.3, -0.2, psi, v, w, 0.01])
+    x0 = np.array([0.3, -0.2, psi, v, w, 0.01, 0.004, -0.02])
     _, F = propagate(x0)
     eps = 1e-6
     for j in (2, 3, 4):
@@ -284,17 +364,18 @@ def test_predict_jacobian_matches_finite_differences(psi: float, v: float, w: fl
 def test_update_equals_filterpy_joseph_update(seed: int, m: int) -> None:
     """The hand-written in-place update = filterpy's ExtendedKalmanFilter.update (Joseph form)."""
     rng = np.random.default_rng(seed)
-    a = rng.normal(size=(6, 6))
-    P0 = a @ a.T * 0.1 + np.eye(6) * 1e-3
-    x0 = rng.normal(size=(6, 1)) * 0.3
-    H = rng.normal(size=(m, 6))
+    n = est_dim = DockEstimator().state.size
+    a = rng.normal(size=(n, n))
+    P0 = a @ a.T * 0.1 + np.eye(n) * 1e-3
+    x0 = rng.normal(size=(n, 1)) * 0.3
+    H = rng.normal(size=(m, est_dim))
     r = tuple(float(v) for v in rng.uniform(0.01, 1.0, m))
     z = rng.normal(size=(m, 1))
     est = DockEstimator()
     est._kf.P[...] = P0
     est._kf.x[...] = x0
     ok, nis = est._gated_update(np.ascontiguousarray(H.T), tuple((z - H @ x0)[:, 0]), r, 1e300)
-    kf = ExtendedKalmanFilter(dim_x=6, dim_z=m)
+    kf = ExtendedKalmanFilter(dim_x=n, dim_z=m)
     kf.x = x0.copy()
     kf.P = P0.copy()
     kf.update(z, lambda _x: H, lambda x: H @ x, R=np.diag(r))
@@ -316,15 +397,19 @@ def test_rejected_update_changes_nothing() -> None:
     np.testing.assert_array_equal(est.covariance, P0)
 
 
-def _rate_samples(n: int, spike_at: int) -> list[tuple[WheelOdometry, ImuSample]]:
-    """Odometry + gyro pairs of one receive time each; one gyro spike (an outlier) at spike_at."""
+def _rate_samples(n: int, spikes: tuple[int, ...], still: int = 0
+                  ) -> list[tuple[WheelOdometry, ImuSample]]:
+    """Odometry + gyro pairs of one receive time each, standing for the first `still` samples,
+    then turning; gyro spikes (outliers) at the sample numbers `spikes`."""
     mpt = 2 * math.pi * R_NOM / TPR
     out = []
     for i in range(n):
         t = 0.01 * i
-        left = int((0.3 - 0.25 * 0.4) * t / mpt) % 65536
-        right = int((0.3 + 0.25 * 0.4) * t / mpt) % 65536
-        gyro = 0.4 + 0.01 + 0.003 * math.sin(7.0 * i) + (3.0 if i == spike_at else 0.0)
+        tm = 0.01 * max(i - still, 0)
+        left = int((0.3 - 0.25 * 0.4) * tm / mpt) % 65536
+        right = int((0.3 + 0.25 * 0.4) * tm / mpt) % 65536
+        w = 0.4 if i > still else 0.0
+        gyro = w + 0.01 + 0.003 * math.sin(7.0 * i) + (3.0 if i in spikes else 0.0)
         out.append((WheelOdometry(t, t, left, right), ImuSample(t, gyro, 0.0, 0.0)))
     return out
 
@@ -333,7 +418,8 @@ def test_fused_odometry_gyro_update_equals_the_sequential_updates() -> None:
     fused, seq = DockEstimator(make_params()), DockEstimator(make_params())
     for est in (fused, seq):
         est.initialise_pose(Pose2D(-2.0, 0.3, 0.1), 0.01, 0.01)
-    for odo, imu in _rate_samples(300, spike_at=150):
+    # standstill first (zero-velocity updates, a spike among them), then turning (a spike)
+    for odo, imu in _rate_samples(300, spikes=(50, 150), still=80):
         fused.process(Measurements(t_s=odo.t_s, odometry=(odo,), imu=(imu,)))
         seq.add_odometry(odo)
         seq.add_imu(imu)
@@ -341,7 +427,8 @@ def test_fused_odometry_gyro_update_equals_the_sequential_updates() -> None:
         np.testing.assert_allclose(fused.state, seq.state, rtol=1e-9, atol=1e-12)
         np.testing.assert_allclose(fused.covariance, seq.covariance, rtol=1e-7, atol=1e-15)
     a, b = fused.estimate(3.0), seq.estimate(3.0)
-    assert a.imu_rejected == b.imu_rejected == 1  # the spike: gated, sequential fallback
+    assert a.imu_rejected == b.imu_rejected == 2  # the spikes: gated, sequential fallback
+    assert a.zero_velocity_updates == b.zero_velocity_updates >= 70
     assert (a.odometry_rejected, a.rate_resyncs, a.faults) == (b.odometry_rejected,
                                                                 b.rate_resyncs, b.faults)
 
@@ -446,8 +533,8 @@ def test_drifted_prior_is_corrected_by_the_first_fix_without_fault() -> None:
     assert e.faults == ()
 
 
-def test_confirmed_pose_contradicted_by_the_camera_reinitialises_with_fault() -> None:
-    est = DockEstimator(make_params(reinit_after_rejections=3, fault_hold_s=1.0))
+def test_confirmed_pose_contradicted_by_the_camera_reinitialises_as_a_recovery() -> None:
+    est = DockEstimator(make_params(reinit_after_rejections=3))
     for i in range(10):  # standing still, camera agrees
         t = 0.05 * i
         est.add_odometry(WheelOdometry(t, t, 0, 0))
@@ -459,8 +546,9 @@ def test_confirmed_pose_contradicted_by_the_camera_reinitialises_with_fault() ->
     e = est.estimate(0.6)
     assert e.reinitialisations == 1 and e.outliers_rejected == 0
     assert e.pose_dock.x_m == pytest.approx(-0.8, abs=1e-3)
-    assert any("re-initialised" in f for f in e.faults)
-    assert est.estimate(1.7).faults == ()
+    # reported, but not a fault (step.py turns any fault into a safe stop)
+    assert e.last_reinit_t_s == pytest.approx(0.6)
+    assert e.faults == ()
 
 
 def test_staleness_reports_each_stream() -> None:
@@ -503,6 +591,88 @@ def test_gyro_bias_converges_at_standstill() -> None:
     e = est.estimate(5.0)
     assert e.gyro_bias_radps == pytest.approx(0.02, abs=0.002)
     assert e.omega_radps == pytest.approx(0.0, abs=0.005)
+
+
+def _standstill(n: int, **kw: object) -> DockEstimator:
+    """n samples at rest (encoders unchanged), gyro bias 0.02 rad/s with 0.003 rad/s noise."""
+    rng = np.random.default_rng(3)
+    est = DockEstimator(make_params(**kw))
+    for i in range(n):
+        t = 0.01 * i
+        est.step(Measurements(t, odometry=(WheelOdometry(t, t, 100, 100),),
+                              imu=(ImuSample(t, 0.02 + float(rng.normal(0, 0.003)), 0.0, 0.0),)), t)
+    return est
+
+
+def test_zero_velocity_update_gives_the_gyro_bias_within_0_2_s() -> None:
+    # a robot starts at rest: 20 samples without a tick pin omega = 0, the gyro reads the bias
+    zupt = _standstill(20)
+    plain = _standstill(20, zupt_after_samples=1_000_000)  # the encoder update only
+    e, e_plain = zupt.estimate(0.2), plain.estimate(0.2)
+    std, std_plain = (math.sqrt(x.covariance[IB, IB]) for x in (zupt, plain))
+    print(f"bias after 0.2 s at rest: {e.gyro_bias_radps:.4f} +- {std:.4f} rad/s with the "
+          f"zero-velocity update, {e_plain.gyro_bias_radps:.4f} +- {std_plain:.4f} without")
+    assert e.zero_velocity_updates == 17 and e_plain.zero_velocity_updates == 0
+    assert e.gyro_bias_radps == pytest.approx(0.02, abs=0.002) and std < 0.0015
+    assert std_plain > 3.0 * std
+    assert e.omega_radps == pytest.approx(0.0, abs=1e-3) and e.v_mps == pytest.approx(0.0, abs=1e-3)
+
+
+def test_zero_velocity_update_costs_a_slow_crawl_no_distance() -> None:
+    mpt = 2 * math.pi * R_NOM / TPR
+    for v in (0.002, 0.005, 0.01):  # 0.13 .. 0.65 ticks per 10 ms sample
+        est = DockEstimator(make_params())
+        est.initialise_pose(Pose2D(0.0, 0.0, 0.0), 0.01, 0.01)
+        for i in range(1001):
+            t = 0.01 * i
+            ticks = math.floor(v * t / mpt)
+            est.step(Measurements(t, odometry=(WheelOdometry(t, t, ticks, ticks),),
+                                  imu=(ImuSample(t, 0.0, 0.0, 0.0),)), t)
+        e = est.estimate(10.0)
+        counted = ticks * mpt
+        print(f"crawl {v * 1000:.0f} mm/s: {e.zero_velocity_updates} zero-velocity updates, "
+              f"distance {e.pose_dock.x_m * 1000:.2f} mm (ticks counted {counted * 1000:.2f} mm)")
+        assert e.pose_dock.x_m == pytest.approx(counted, abs=2.0 * mpt)  # two ticks: 0.3 mm
+        assert e.odometry_rejected == 0 and e.faults == ()
+
+
+def test_wheel_radius_mismatch_is_not_taken_for_gyro_bias() -> None:
+    """Sweep run 114: wheels 1.0043 / 0.9903, the encoders' yaw rate 0.014 rad/s off at 0.5 m/s.
+
+    The filter without encoder scale states converged to a gyro bias of -0.007 instead of
+    +0.003 rad/s on this drive and ended 8.8 deg / 0.49 m off with std_yaw 0.7 deg (12 sigma).
+    """
+    rows = dead_reckon()
+    _, x, y, yaw, e = rows[-1]
+    yaw_err = math.degrees(wrap_angle(e.pose_dock.yaw_rad - yaw))
+    pos_err = math.hypot(e.pose_dock.x_m - x, e.pose_dock.y_m - y)
+    z_yaw, z_pos = _normalised_errors(rows)
+    path_m = sum(math.hypot(b[1] - a[1], b[2] - a[2])
+                 for a, b in zip(rows[:-1], rows[1:], strict=True))
+    print(f"after 15 s ({path_m:.1f} m driven): yaw error {yaw_err:+.2f} deg "
+          f"(std {math.degrees(e.std_yaw_rad):.2f}), position error {pos_err * 1000:.1f} mm "
+          f"(std {math.hypot(e.std_x_m, e.std_y_m) * 1000:.1f}), bias {e.gyro_bias_radps:+.4f}, "
+          f"wheel scales {e.wheel_scale_left:.4f} / {e.wheel_scale_right:.4f}; worst "
+          f"|error| / std: yaw {z_yaw:.2f}, position {z_pos:.2f}")
+    assert e.gyro_bias_radps == pytest.approx(0.003, abs=0.001)
+    assert e.wheel_scale_left == pytest.approx(1.0043, abs=0.002)
+    assert e.wheel_scale_right == pytest.approx(0.9903, abs=0.002)
+    assert abs(yaw_err) < 0.5 and pos_err < 0.05
+    assert z_yaw < 3.0 and z_pos < 3.0
+    assert e.odometry_rejected == 0 and e.imu_rejected == 0 and e.faults == ()
+
+
+@settings(max_examples=6, deadline=None)
+@given(seed=st.integers(0, 2**16), left=st.floats(0.99, 1.01), right=st.floats(0.99, 1.01),
+       bias=st.floats(-0.01, 0.01))
+def test_dead_reckoned_covariance_covers_the_error(seed: int, left: float, right: float,
+                                                   bias: float) -> None:
+    # a tight prior (5 mm, 0.2 deg): the error is the drift, and std_xy / std_yaw must cover it
+    rows = dead_reckon(seed=seed, scales=(left, right), gyro_bias=bias, duration_s=12.0)
+    z_yaw, z_pos = _normalised_errors(rows)
+    e = rows[-1][4]
+    assert z_yaw < 3.5 and z_pos < 3.5
+    assert e.gyro_bias_radps == pytest.approx(bias, abs=0.0015)
 
 
 def _wheel_manoeuvre(tau_s: float, accel_limit_mps2: float) -> DockEstimator:
