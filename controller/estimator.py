@@ -322,6 +322,24 @@ class PoseEstimate:
     """Time of the newest re-initialisation from the dock sensor [s] (-inf if none)."""
 
 
+# slot descriptors of PoseEstimate in field order (for _pose_estimate)
+_POSE_ESTIMATE_SETTERS = tuple(PoseEstimate.__dict__[f.name].__set__
+                               for f in fields(PoseEstimate))
+
+
+def _pose_estimate(values: tuple[object, ...]) -> PoseEstimate:
+    """PoseEstimate(*values) (all fields, in order) without the frozen dataclass __init__.
+
+    The generated __init__ of a frozen dataclass sets each of the 26 fields through
+    object.__setattr__ (~2.5 us, a tenth of a tick); writing the slots directly is the same
+    object (tests compare the two) at a third of the cost.
+    """
+    obj = object.__new__(PoseEstimate)
+    for setter, value in zip(_POSE_ESTIMATE_SETTERS, values, strict=False):  # 26 == 26: tested
+        setter(obj, value)
+    return obj
+
+
 def tick_delta(new_ticks: int, old_ticks: int) -> int:
     """Signed difference of two wrapping uint16 counters (modulo 65536, in [-32768, 32767])."""
     return ((int(new_ticks) - int(old_ticks) + TICK_MODULO // 2) % TICK_MODULO) - TICK_MODULO // 2
@@ -405,7 +423,13 @@ class DockEstimator:
         self._Ht_zupt_gyro = np.zeros((NX, 3))
         self._Ht_zupt_gyro[IV, 0] = self._Ht_zupt_gyro[IW, 1] = 1.0
         self._Ht_zupt_gyro[IW, 2] = self._Ht_zupt_gyro[IB, 2] = 1.0
-        self._odo_rows = (1.0, 0.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0)
+        self._odo_rows = (1.0, 0.0, 0.0, 0.0, 0.0, 0.0)  # (1 + c, q4 d, v, q4 omega, d, omega)
+        # flat views of the two matrices with encoder rows and the flat indices of those entries
+        # (d v_enc / d(v, omega, c, d), then d omega_enc / d(v, omega, c, d))
+        self._Ht_odo_f = self._Ht_odo.reshape(-1)
+        self._Ht_odo_gyro_f = self._Ht_odo_gyro.reshape(-1)
+        self._odo_idx = {m: tuple(i * m + col for col in (0, 1) for i in (IV, IW, IC, ID))
+                         for m in (2, 3)}
         self._Ht_steer = np.zeros((NX, 1))
         self._Ht_steer[IW, 0] = 1.0
         self._Ht_dock = np.zeros((NX, 3))
@@ -713,31 +737,32 @@ class DockEstimator:
         slip = p.wheel_slip_rths
         var_wheel = (mpt * mpt / 6.0 * inv_dt * inv_dt + p.wheel_speed_std_mps**2
                      + slip * slip * 0.5 * (u_l * u_l + u_r * u_r) * inv_dt)
-        x = self._kf.x
-        v = x.item(IV)
-        w = x.item(IW)
-        c1 = 1.0 + x.item(IC)
-        d = x.item(ID)
+        _, _, _, v, w, _, c, d = self._kf.x.ravel().tolist()
+        c1 = 1.0 + c
         q4 = self._q4
-        # rows of H: d v_enc / d(v, omega, c, d) and d omega_enc / d(v, omega, c, d)
-        self._odo_rows = (c1, q4 * d, v, q4 * w, d, c1, w, v)
+        self._odo_rows = (c1, q4 * d, v, q4 * w, d, w)  # for the rows of H (_fill_odo)
         self._odo_omega = w_z
         self._odo_omega_var = r1 = 2.0 * var_wheel / (b * b)
         self._odo_omega_t = sample.t_s
         return (self._still_run >= p.zupt_after_samples,
                 (v_z - (c1 * v + q4 * d * w), w_z - (c1 * w + d * v)), (0.5 * var_wheel, r1))
 
-    def _fill_odo(self, Ht: np.ndarray) -> None:
-        """Write the encoder Jacobian rows of the newest odometry sample into columns 0, 1 of Ht."""
-        a = self._odo_rows
-        Ht[IV, 0] = a[0]
-        Ht[IW, 0] = a[1]
-        Ht[IC, 0] = a[2]
-        Ht[ID, 0] = a[3]
-        Ht[IV, 1] = a[4]
-        Ht[IW, 1] = a[5]
-        Ht[IC, 1] = a[6]
-        Ht[ID, 1] = a[7]
+    def _fill_odo(self, h: np.ndarray, m: int) -> None:
+        """Write the newest sample's encoder Jacobian into columns 0, 1 of Ht (flat view h, m).
+
+        Column 0 (v_enc): (1 + c, b^2/4 d, v, b^2/4 omega) at (v, omega, c, d); column 1
+        (omega_enc): (d, 1 + c, omega, v).
+        """
+        c1, q4d, v, q4w, d, w = self._odo_rows
+        i0, i1, i2, i3, i4, i5, i6, i7 = self._odo_idx[m]
+        h[i0] = c1
+        h[i1] = q4d
+        h[i2] = v
+        h[i3] = q4w
+        h[i4] = d
+        h[i5] = c1
+        h[i6] = w
+        h[i7] = v
 
     def _odometry_result(self, ok: bool) -> None:
         if ok:
@@ -758,7 +783,7 @@ class DockEstimator:
                 self._odometry_result(True)
                 return True
         Ht = self._Ht_odo
-        self._fill_odo(Ht)
+        self._fill_odo(self._Ht_odo_f, 2)
         ok, _ = self._gated_update(Ht, y, r, self._chi2_2)
         if not ok and self._should_resync(self._imu_reject_run, "imu", t_s,
                                           self._odo_reject_run + 1):
@@ -822,19 +847,18 @@ class DockEstimator:
             self.add_imu(imu)
             return
         still, y, r = inn
-        x = self._kf.x
-        v = x.item(IV)
-        w = x.item(IW)
-        y2 = imu.yaw_rate_radps - (w + x.item(IB))
+        rows = self._odo_rows
+        v = rows[2]
+        w = rows[5]
+        y2 = imu.yaw_rate_radps - (w + self._kf.x.item(IB))
         res = 0
         if still:
             res = self._fused_rates(self._Ht_zupt_gyro, (-v, -w), self._r_zupt, y2)
             if res == 2:
                 self.zero_velocity_updates += 1
         if res == 0:
-            Ht = self._Ht_odo_gyro
-            self._fill_odo(Ht)
-            res = self._fused_rates(Ht, y, r, y2)
+            self._fill_odo(self._Ht_odo_gyro_f, 3)
+            res = self._fused_rates(self._Ht_odo_gyro, y, r, y2)
         if res != 2:
             self._odometry_update(still, y, r, odo.t_s)
             self.add_imu(imu)
@@ -1129,7 +1153,7 @@ class DockEstimator:
         half = 0.5 * self.params.track_width_m * d
         g_l = 1.0 + c - half  # r_nominal / r_true
         g_r = 1.0 + c + half
-        return PoseEstimate(
+        return _pose_estimate((
             t,
             Pose2D(x, y, psi),
             v,
@@ -1156,4 +1180,4 @@ class DockEstimator:
             1.0 / g_r if g_r > 0.0 else math.nan,
             self.zero_velocity_updates,
             self._last_reinit_t,
-        )
+        ))

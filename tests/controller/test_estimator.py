@@ -9,7 +9,7 @@ at the next 100 Hz controller tick, as a lockstep link does.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, field, fields, replace
 
 import numpy as np
 import pytest
@@ -750,7 +750,14 @@ def test_steering_pseudo_measurement_gives_yaw_rate_without_gyro() -> None:
 
 
 def test_estimate_is_frozen_and_copyable() -> None:
-    e = DockEstimator().estimate(0.0)
+    est = DockEstimator()
+    est.initialise_pose(Pose2D(-1.0, 0.2, 0.1), 0.01, 0.01)
+    e = est.estimate(0.0)
     with pytest.raises(AttributeError):
         e.t_s = 1.0  # type: ignore[misc]
     assert replace(e, t_s=1.0).t_s == 1.0
+    # estimate() writes the slots directly: the same as the dataclass constructor, every field
+    values = [getattr(e, f.name) for f in fields(PoseEstimate)]
+    assert PoseEstimate(*values) == e and len(values) == 26
+    assert (e.wheel_scale_left, e.wheel_scale_right, e.zero_velocity_updates) == (1.0, 1.0, 0)
+    assert e.last_reinit_t_s == -math.inf
