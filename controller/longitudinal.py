@@ -132,9 +132,11 @@ class PIController:
         Returns the limited output and its status. Non-finite inputs raise ValueError and leave
         the state untouched (never a silent wrong command).
         """
-        for name, value in (("r", r), ("y", y), ("dt_s", dt_s), ("u_ff", u_ff)):
-            if not math.isfinite(value):
-                raise ValueError(f"{name}={value!r}: expected a finite number")
+        isfinite = math.isfinite
+        if not (isfinite(r) and isfinite(y) and isfinite(dt_s) and isfinite(u_ff)):
+            for name, value in (("r", r), ("y", y), ("dt_s", dt_s), ("u_ff", u_ff)):
+                if not isfinite(value):
+                    raise ValueError(f"{name}={value!r}: expected a finite number")
         if dt_s <= 0.0:
             raise ValueError(f"dt_s={dt_s!r}: expected > 0")
         p = self.params
