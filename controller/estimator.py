@@ -37,20 +37,22 @@ before the update, so a rejected sample leaves the state untouched:
   Why the scale states: with no absolute heading, gyro - encoder yaw rate = bias - c omega - d v
   (first order), so a differential radius error of 1 % at 0.5 m/s (0.014 rad/s) is
   indistinguishable from gyro bias while driving straight. Without c, d the bias absorbed it
-  and the heading followed the encoders (sweep run 114: bias 0.017 instead of 0.003 rad/s,
-  18 deg yaw error after a 6 m drive with std_yaw 2 deg). With them the three are separable:
-  at standstill (bias), turning on the spot (c), at any change of speed (d), and through the
-  dock pose (c from the distance, d from the heading); while moving the gyro dominates the yaw
-  rate and the encoders the distance, and the pose covariance grows with the scale
-  uncertainty (an honest std_xy, std_yaw before the first dock pose).
+  and the heading followed the encoders (sweep run 114, wheels 1.0043 / 0.9903: bias -0.010
+  instead of +0.003 rad/s, 6 deg of heading drift in 8 s while std_yaw stayed at 2 deg, the
+  first five dock poses gated out at NIS 19-23 and a re-initialisation). With them the three
+  are separable: at standstill (bias), turning on the spot (bias - c omega), whenever the
+  speed changes (d), and through the dock pose (c from the distance, d from the heading);
+  while moving the gyro dominates the yaw rate and the encoders the distance, and the pose
+  covariance grows with the scale uncertainty (an honest std_xy, std_yaw before the first
+  dock pose).
 - zero-velocity update: when both tick deltas have been zero for zupt_after_samples
   consecutive samples the vehicle stands still: (v, omega) = (0, 0) with zupt_std_mps per
   wheel replaces the odometry update (if it fails its gate, the odometry update is tried). It
   is what makes the gyro bias observable within a fraction of a second: robots start at rest.
-- gyro: z = omega + bias (this is what makes the bias observable). An odometry and a gyro
-  sample of the same receive time (the usual tick) are applied as one 3-row update when both
-  pass their gates (the gyro's conditioned on the odometry, exactly as a sequential update
-  would gate it); that is the same linear update as the two sequential ones.
+- gyro: z = omega + bias. An odometry and a gyro sample of the same receive time (the usual
+  tick) are applied as one 3-row update when both pass their gates (the gyro's conditioned on
+  the odometry, exactly as a sequential update would gate it); that is the same linear update
+  as the two sequential ones.
 - dock pose (latency compensated): a sample describes the pose at t_s - latency_s. The filter
   keeps a short ring buffer of a *dead-reckoning track* (the same arcs as predict, without any
   correction). The motion D from the track at t_s - latency_s to the track now, expressed in the
@@ -436,6 +438,7 @@ class DockEstimator:
         self._Ht_dock[IX, 0] = self._Ht_dock[IY, 1] = self._Ht_dock[IPSI, 2] = 1.0
         # preallocated work arrays of the update (by measurement dimension m = 1..3)
         self._B = {m: np.zeros((NX, m)) for m in (1, 2, 3)}  # P H'
+        self._Bt = {m: b_m.T for m, b_m in self._B.items()}  # views
         self._S = {m: np.zeros((m, m)) for m in (1, 2, 3)}  # H P H'
         self._Si = {m: np.zeros((m, m)) for m in (1, 2, 3)}  # S^-1
         self._K = {m: np.zeros((NX, m)) for m in (1, 2, 3)}  # gain
@@ -468,6 +471,8 @@ class DockEstimator:
                         0.5 * g_var, 2.0 * g_var / (b * b)])
         kf.Q = np.zeros((NX, NX))
         self._kf = kf
+        self._P_flat = kf.P.reshape(NX * NX)  # views, valid while kf.P / kf.F are not rebound
+        self._Ft = kf.F.T
         self._t: float | None = None
         self._initialised = False
         self._odo_x = self._odo_y = self._odo_psi = 0.0
@@ -593,7 +598,7 @@ class DockEstimator:
         P = kf.P
         T = self._T
         np.dot(F, P, out=T)
-        np.dot(T, F.T, out=P)
+        np.dot(T, self._Ft, out=P)
         np.multiply(self._q_unit, dt, out=kf.Q)
         np.add(P, kf.Q, out=P)
         # dead-reckoning track for the latency compensation (same arc, no corrections)
@@ -672,7 +677,7 @@ class DockEstimator:
         np.add(x, dx, out=x)
         x[IPSI, 0] = wrap_angle(x.item(IPSI))
         T = self._T
-        np.dot(K, B.T, out=T)  # K S K' = K (P H')'
+        np.dot(K, self._Bt[m], out=T)  # K S K' = K (P H')'
         P = kf.P
         np.subtract(P, T, out=P)
 
@@ -920,10 +925,9 @@ class DockEstimator:
             self._rate_mismatch_run = 0
             return
         kf = self._kf
-        x = kf.x
-        v = x.item(IV)
-        w_enc = (self._odo_omega - x.item(ID) * v) / (1.0 + x.item(IC))
-        r = w_enc - (sample.yaw_rate_radps - x.item(IB))
+        _, _, _, v, _, bias, c, d = kf.x.ravel().tolist()
+        w_enc = (self._odo_omega - d * v) / (1.0 + c)
+        r = w_enc - (sample.yaw_rate_radps - bias)
         P = kf.P
         sigma = math.sqrt(self._odo_omega_var + p.gyro_std_radps**2 + P.item(IB, IB)
                           + v * v * P.item(ID, ID))
@@ -1103,7 +1107,7 @@ class DockEstimator:
             kf = self._kf
             if x_sum is None:
                 x_sum = sum(kf.x.ravel().tolist())
-            total = float(np.dot(self._ones_p, kf.P.reshape(NX * NX))) + x_sum
+            total = float(np.dot(self._ones_p, self._P_flat)) + x_sum
             if not math.isfinite(total):  # a NaN or an infinity somewhere (or an overflow)
                 self._diverged = not (np.isfinite(kf.x).all() and np.isfinite(kf.P).all())
         return not self._diverged
