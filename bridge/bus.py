@@ -26,6 +26,14 @@ is_rx set, an independent payload copy per receiver -- built for single-threaded
 recv(timeout=0) is a deque pop and send builds one plain can.Message per receiver, no locks,
 no deepcopy. A recv with a timeout polls every POLL_S, so a Notifier thread works too (with up
 to 1 ms extra latency); use the virtual bus or SocketCAN for real-time work.
+
+LockstepBus frame API (the lockstep hot path, used by bridge.can_link and firmware_sim when
+the bus has it): `send_frame(arb_id, data)` = send(can.Message(arbitration_id=arb_id,
+data=data, is_extended_id=False)) without building any can.Message, and `drain_frames()`
+hands over every queued frame at once as (key, data, timestamp, message | None) tuples:
+key = arbitration ID | FRAME_EXTENDED | FRAME_REMOTE | FRAME_ERROR flags, data = immutable
+bytes (b"" for remote frames). A frame sent with send_frame is queued as a tuple and becomes a
+can.Message only if a receiver asks for one (recv()), so both APIs can be mixed on a channel.
 """
 
 from __future__ import annotations
@@ -39,6 +47,15 @@ from typing import Any
 from urllib.parse import parse_qsl
 
 import can
+
+FRAME_EXTENDED = 1 << 29
+"""drain_frames key flag: 29-bit identifier."""
+FRAME_REMOTE = 1 << 30
+"""drain_frames key flag: remote frame (data b"")."""
+FRAME_ERROR = 1 << 31
+"""drain_frames key flag: error frame."""
+LockstepEntry = tuple[int, bytes, float, "can.Message | None"]
+"""A queued LockstepBus frame: (key, data, timestamp [s], message or None for a plain frame)."""
 
 DEFAULT_VIRTUAL_CHANNEL = "dock0"
 """Channel used by `can:virtual` (and `can:lockstep`) without a channel."""
@@ -99,7 +116,7 @@ class LockstepBus(can.BusABC):
         self.channel_info = f"Lockstep bus channel {channel}"
         self.receive_own_messages = bool(receive_own_messages)
         self._rx_queue_size = rx_queue_size
-        self._queue: deque[can.Message] = deque()
+        self._queue: deque[LockstepEntry] = deque()
         self._open = True
         super().__init__(channel=channel, **kwargs)
         with _lockstep_lock:
@@ -115,6 +132,14 @@ class LockstepBus(can.BusABC):
             raise self._closed_error()
         ts = time.time()
         full = False
+        key = msg.arbitration_id
+        if msg.is_extended_id:
+            key |= FRAME_EXTENDED
+        if msg.is_remote_frame:
+            key |= FRAME_REMOTE
+        if msg.is_error_frame:
+            key |= FRAME_ERROR
+        data = b"" if msg.is_remote_frame else bytes(msg.data)
         for bus in self._peers:
             if bus is self and not self.receive_own_messages:
                 continue
@@ -122,15 +147,66 @@ class LockstepBus(can.BusABC):
             if bus._rx_queue_size and len(q) >= bus._rx_queue_size:
                 full = True
                 continue
-            q.append(can.Message(
+            q.append((key, data, ts, can.Message(
                 timestamp=ts, arbitration_id=msg.arbitration_id,
                 is_extended_id=msg.is_extended_id, is_remote_frame=msg.is_remote_frame,
                 is_error_frame=msg.is_error_frame, channel=self.channel_id, dlc=msg.dlc,
                 data=bytearray(msg.data), is_fd=msg.is_fd, is_rx=bus is not self,
                 bitrate_switch=msg.bitrate_switch,
-                error_state_indicator=msg.error_state_indicator))
+                error_state_indicator=msg.error_state_indicator)))
         if full:
             raise can.CanOperationError("Could not send message to one or more recipients")
+
+    def send_frame(self, arb_id: int, data: bytes) -> None:
+        """send() of a classic data frame (11-bit `arb_id`, payload `data`) without a Message."""
+        if not self._open:
+            raise self._closed_error()
+        if data.__class__ is not bytes:
+            data = bytes(data)
+        entry = (arb_id, data, time.time(), None)
+        full = False
+        for bus in self._peers:
+            if bus is self:
+                if not self.receive_own_messages:
+                    continue
+                entry_own = (arb_id, data, entry[2], self._message(entry, is_rx=False))
+                q = bus._queue
+                if bus._rx_queue_size and len(q) >= bus._rx_queue_size:
+                    full = True
+                else:
+                    q.append(entry_own)
+                continue
+            q = bus._queue
+            if bus._rx_queue_size and len(q) >= bus._rx_queue_size:
+                full = True
+                continue
+            q.append(entry)
+        if full:
+            raise can.CanOperationError("Could not send message to one or more recipients")
+
+    def _message(self, entry: LockstepEntry, is_rx: bool = True) -> can.Message:
+        """The can.Message of a queued entry (built now for a plain send_frame entry)."""
+        msg = entry[3]
+        if msg is not None:
+            return msg
+        arb_id, data, ts, _ = entry
+        return can.Message(timestamp=ts, arbitration_id=arb_id, is_extended_id=False,
+                           channel=self.channel_id, dlc=len(data), data=bytearray(data),
+                           is_rx=is_rx)
+
+    def drain_frames(self) -> deque[LockstepEntry]:
+        """Every queued frame, oldest first, as (key, data, timestamp, message | None); empties
+        the queue (see the module docstring; bus filters apply as in recv)."""
+        if not self._open:
+            raise self._closed_error()
+        q = self._queue
+        if not q:
+            return q
+        self._queue = deque()
+        if self._filters:
+            match = self._matches_filters
+            return deque(e for e in q if match(self._message(e)))
+        return q
 
     def recv(self, timeout: float | None = None) -> can.Message | None:
         """Next frame, or None after `timeout` [s] (0: never waits; None: waits forever)."""
@@ -140,7 +216,7 @@ class LockstepBus(can.BusABC):
             raise self._closed_error()
         q = self._queue
         if q:
-            return q.popleft()
+            return self._message(q.popleft())
         if timeout == 0:
             return None
         return self._recv_internal(timeout)[0]
@@ -148,15 +224,14 @@ class LockstepBus(can.BusABC):
     def _recv_internal(self, timeout: float | None) -> tuple[can.Message | None, bool]:
         if not self._open:
             raise self._closed_error()
-        q = self._queue
         deadline = None if timeout is None else time.monotonic() + timeout
-        while not q:
+        while not self._queue:
             if deadline is not None and time.monotonic() >= deadline:
                 return None, False
             time.sleep(self.POLL_S)
             if not self._open:
                 raise self._closed_error()
-        return q.popleft(), False
+        return self._message(self._queue.popleft()), False
 
     def shutdown(self) -> None:
         """Leave the channel; idempotent."""

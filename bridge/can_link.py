@@ -42,7 +42,7 @@ import can
 from can.util import channel2int
 
 from bridge import e2e
-from bridge.bus import FastCopyMessage
+from bridge.bus import FRAME_ERROR, FRAME_REMOTE, FastCopyMessage
 from bridge.codec import MESSAGE_OF_TYPE, STREAM_OF_MESSAGE, Codec, VehicleTimeUnwrapper
 from bridge.e2e import COUNTER_MODULO, E2EStatus
 from bridge.wire import VEHICLE_NODE, Wire
@@ -121,6 +121,10 @@ class CanLink:
         e2e.crc_table(poly)  # validates poly
         self.bus = bus
         self.mode = mode
+        # bridge.bus.LockstepBus frame API (poll mode only; None on any other bus)
+        self._send_frame: Callable[[int, bytes], None] | None = getattr(bus, "send_frame", None)
+        self._drain: Callable[[], Any] | None = (getattr(bus, "drain_frames", None)
+                                                 if mode == "poll" else None)
         self.poly = poly
         self.codec = Codec(wire, poly)
         self.wire = self.codec.wire
@@ -197,9 +201,47 @@ class CanLink:
         """
         buckets: tuple[list[Any], ...] = ([], [], [], [], [])
         if not self._closed:
-            self._process(self._poll_frames() if self.mode == "poll"
-                          else self._queued_frames(until_s), buckets)
+            if self._drain is not None and self._log is None:
+                self._process_drained(buckets)
+            else:
+                self._process(self._poll_frames() if self.mode == "poll"
+                              else self._queued_frames(until_s), buckets)
         return self._measurements(self._now(), buckets)
+
+    def _process_drained(self, buckets: tuple[list[Any], ...]) -> None:
+        """Poll mode on a LockstepBus: _process over bus.drain_frames(), no can.Message."""
+        try:
+            frames = self._drain()
+        except (can.CanError, OSError) as exc:
+            self._rx_errors += 1
+            self._last_rx_error = f"{type(exc).__name__}: {exc}"
+            self._rx_error_pending = True
+            return
+        if not frames:
+            return
+        self._rx_error_pending = False
+        t_s = self._now()
+        check = self._check
+        routes = self._routes
+        last_t = self._last_t
+        for key, data, _, _ in frames:
+            if key >= FRAME_REMOTE:  # flagged: error frame, or remote frame (data b"")
+                if key & FRAME_ERROR:
+                    self._error_frames += 1
+                    continue
+                key &= ~FRAME_REMOTE
+            status = check(key, data)
+            if status is not _OK and status is not _OK_SOME_LOST:
+                continue
+            route = routes.get(key)
+            if route is None:
+                continue
+            k, unpack, get, build, vt_index = route
+            values = unpack(data)
+            buckets[k].append(build(get(values), t_s, None if vt_index is None
+                                    else self._unwrap.update(values[vt_index])))
+            if t_s > last_t[k]:
+                last_t[k] = t_s
 
     def _poll_frames(self) -> Iterator[tuple[float, can.Message]]:
         """Drain bus.recv(timeout=0), stamping every frame with one clock_now() [s]."""
@@ -294,9 +336,13 @@ class CanLink:
             self._tx_errors += 1
             self._last_tx_error = "link closed"
             return False
-        msg = FastCopyMessage(arbitration_id=arb_id, data=data, is_extended_id=False)
         try:
-            self.bus.send(msg, timeout=self._send_timeout_s)
+            if self._send_frame is not None:  # LockstepBus: no can.Message built
+                self._send_frame(arb_id, data)
+            else:
+                self.bus.send(FastCopyMessage(arbitration_id=arb_id, data=data,
+                                              is_extended_id=False),
+                              timeout=self._send_timeout_s)
         except (can.CanError, OSError) as exc:
             self._tx_errors += 1
             self._tx_consecutive_errors += 1
@@ -305,7 +351,8 @@ class CanLink:
         self._tx_ok += 1
         self._tx_consecutive_errors = 0
         if self._log is not None:
-            self._log_frame(self._now(), msg, is_rx=False)
+            self._log_frame(self._now(), can.Message(arbitration_id=arb_id, data=data,
+                                                     is_extended_id=False), is_rx=False)
         return True
 
     # ------------------------------------------------------------------ logging

@@ -42,7 +42,7 @@ from __future__ import annotations
 import math
 from collections import deque
 from collections.abc import Callable
-from typing import NamedTuple
+from typing import Any, NamedTuple
 
 import can
 
@@ -132,6 +132,9 @@ class VehicleSim:
     ) -> None:
         self.scenario = scenario
         self.bus = bus
+        # bridge.bus.LockstepBus frame API (None on any other python-can bus)
+        self._send_frame: Callable[[int, bytes], None] | None = getattr(bus, "send_frame", None)
+        self._drain_frames: Callable[[], Any] | None = getattr(bus, "drain_frames", None)
         self.seed = seed
         self.tap = tap
         self.wire = wire if wire is not None else Wire()
@@ -241,10 +244,23 @@ class VehicleSim:
 
     def _drain_bus(self) -> None:
         """Read every frame waiting on the bus into the rx fault injector (now)."""
-        recv = self.bus.recv
         t_us = self._t_us
         ctrl = self._ctrl_ids
         rx = self.rx_faults
+        drain = self._drain_frames
+        if drain is not None:  # bridge.bus.LockstepBus: (key, data, ...) tuples, no Message
+            try:
+                frames = drain()
+            except can.CanError:
+                return
+            if frames:
+                push = rx.push
+                for key, data, _, _ in frames:  # flagged keys (extended/remote/error): not ours
+                    if key in ctrl:
+                        self.frames_received += 1
+                        push(t_us, key, data)
+            return
+        recv = self.bus.recv
         while True:
             try:
                 msg = recv(timeout=0)
@@ -252,7 +268,8 @@ class VehicleSim:
                 break
             if msg is None:
                 break
-            if msg.is_error_frame or msg.is_remote_frame or msg.arbitration_id not in ctrl:
+            if (msg.is_error_frame or msg.is_remote_frame or msg.is_extended_id
+                    or msg.arbitration_id not in ctrl):
                 continue
             self.frames_received += 1
             rx.push(t_us, msg.arbitration_id, bytes(msg.data))
@@ -397,8 +414,21 @@ class VehicleSim:
         if not frames:
             return
         t_s = t_us * 1e-6
-        send = self.bus.send
         tap = self.tap
+        send_frame = self._send_frame
+        if send_frame is not None:  # bridge.bus.LockstepBus: no can.Message built
+            for arb_id, data in frames:
+                try:
+                    send_frame(arb_id, data)
+                except can.CanError as exc:
+                    self.tx_errors += 1
+                    self.last_tx_error = str(exc)
+                    continue
+                self.frames_sent += 1
+                if tap is not None:
+                    tap(t_s, arb_id, data)
+            return
+        send = self.bus.send
         for arb_id, data in frames:
             try:
                 # FastCopyMessage: python-can's virtual bus deep-copies it cheaply (bridge.bus)
