@@ -34,6 +34,8 @@ from __future__ import annotations
 
 import math
 from enum import IntEnum
+from operator import itemgetter
+from typing import Any
 
 from bridge.e2e import E2EStatus
 from bridge.wire import ErrorFlag, Wire
@@ -52,6 +54,13 @@ class FirmwareState(IntEnum):
 MODE_IDLE, MODE_DRIVE, MODE_ESTOP = 0, 1, 2
 """DD_CMD / ACK_CMD Mode values (the DBC's VAL_ table)."""
 
+_USED: dict[str, tuple[str, ...]] = {
+    "CTRL_HB": ("Phase", "FaultCode", "ClearWatchdog"),
+    "DD_CMD": ("Mode", "LeftSpeed", "RightSpeed"),
+    "ACK_CMD": ("Mode", "LongType", "Longitudinal", "SteerAngle"),
+}
+"""Signals the ECU uses per controller message, in the order Firmware unpacks them."""
+
 _OK = FirmwareState.OK
 _ESTOP = FirmwareState.ESTOP
 _UNKNOWN_ID = E2EStatus.UNKNOWN_ID
@@ -69,12 +78,14 @@ class Firmware:
         self.h_s = h_us * 1e-6
         self.receiver = wire.receiver("CTRL")
         self._check = self.receiver.e2e.check
-        self._routes = {
-            i: (wire.message_by_id(i).name,
-                tuple(x.name for x in wire.message_by_id(i).signals),
-                wire.unpacker(wire.message_by_id(i).name))
-            for i in self.receiver.e2e.known_ids
-        }
+        # CAN ID -> (message name, unpacker, getter of the signals used, in _USED order)
+        self._routes: dict[int, tuple[str, Any, Any]] = {}
+        for i in self.receiver.e2e.known_ids:
+            spec = wire.message_by_id(i)
+            index = [x.name for x in spec.signals]
+            used = _USED.get(spec.name, ())
+            get = itemgetter(*(index.index(n) for n in used)) if len(used) > 1 else None
+            self._routes[i] = (spec.name, wire.unpacker(spec.name), get)
         self.cmd_name = "ACK_CMD" if self.is_car else "DD_CMD"
         self.timeout_us = round(vp.watchdog_timeout_s * 1e6)
         self.state = FirmwareState.OK
@@ -116,18 +127,18 @@ class Firmware:
         status = self._check(arb_id, data)
         if status is _UNKNOWN_ID:
             return  # not a controller frame (other bus traffic)
-        name, names, unpack = self._routes[arb_id]
+        name, unpack, get = self._routes[arb_id]
         if status is not _E2E_OK and status is not _E2E_OK_SOME_LOST:
             self._flags |= ErrorFlag.E2E_ERROR
             if name == self.cmd_name:
                 self.commands_rejected += 1
                 self.fresh_count = 0
             return
-        sig = dict(zip(names, unpack(data), strict=True))
         if name == "CTRL_HB":
-            self.phase = int(sig["Phase"])
-            self.fault_code = int(sig["FaultCode"])
-            if sig["ClearWatchdog"] and self.state in (
+            phase, fault_code, clear = get(unpack(data))
+            self.phase = int(phase)
+            self.fault_code = int(fault_code)
+            if clear and self.state in (
                 FirmwareState.WATCHDOG, FirmwareState.ESTOP
             ):
                 self.clear_pending = True
@@ -137,7 +148,8 @@ class Firmware:
             self.other_type_ignored += 1
             return
         self.commands_accepted += 1
-        mode = int(sig["Mode"])
+        sig = get(unpack(data))  # the _USED signals of the command, Mode first
+        mode = int(sig[0])
         if self.state is _OK:
             self._apply(t_us, mode, sig)
             return
@@ -159,8 +171,12 @@ class Firmware:
             self.fresh_count = 0
             self._apply(t_us, mode, sig)
 
-    def _apply(self, t_us: int, mode: int, sig: dict[str, float]) -> None:
-        """Use one valid command in state OK: refresh the watchdog, clamp, set targets."""
+    def _apply(self, t_us: int, mode: int, sig: tuple[float, ...]) -> None:
+        """Use one valid command in state OK: refresh the watchdog, clamp, set targets.
+
+        sig: the command's signal values in _USED order (ACK_CMD: Mode, LongType,
+        Longitudinal, SteerAngle; DD_CMD: Mode, LeftSpeed, RightSpeed).
+        """
         self.armed = True
         self.last_cmd_us = t_us
         self.mode = mode
@@ -171,11 +187,11 @@ class Firmware:
             self._zero_targets()
             return
         if self.is_car:
-            steer = sig["SteerAngle"]
+            _, long_type, longitudinal, steer = sig
             self.target_steer_rad = self._clamp(steer, self._steer_limit)
-            self.speed_mode = int(sig["LongType"]) == 0
+            self.speed_mode = int(long_type) == 0
             lim = self.vp.max_speed_mps if self.speed_mode else self.vp.max_throttle_n
-            value = self._clamp(sig["Longitudinal"], lim)
+            value = self._clamp(longitudinal, lim)
             if self.speed_mode:
                 self.target_speed_mps, self.target_force_n = value, 0.0
             else:
@@ -184,8 +200,8 @@ class Firmware:
                 self.target_speed_mps = self.target_force_n = 0.0
         else:
             lim = self.vp.max_wheel_speed_mps
-            left = self._clamp(sig["LeftSpeed"], lim)
-            right = self._clamp(sig["RightSpeed"], lim)
+            left = self._clamp(sig[1], lim)
+            right = self._clamp(sig[2], lim)
             if mode == MODE_DRIVE:
                 self.target_left_mps, self.target_right_mps = left, right
             else:

@@ -174,6 +174,11 @@ class VehicleSim:
         self.battery = Battery(scenario.battery, sens.battery, f, streams.get("battery"))
         self.tx_faults = FrameFaults(f, streams.get("faults_tx"), "tx")
         self.rx_faults = FrameFaults(f, streams.get("faults_rx"), "rx")
+        # no tx fault on a LockstepBus: frames go on the bus as they are encoded (same order
+        # and counts as through the injector's passthrough queue, flushed at the same grid time)
+        self._direct_tx = self.tx_faults.passthrough and self._send_frame is not None
+        self._offer: Callable[[int, int, bytes], None] = (
+            self._send_direct if self._direct_tx else self.tx_faults.push)
         self._sched_odom = _Schedule(sens.encoder.rate_hz)
         self._sched_imu = _Schedule(sens.imu.rate_hz)
         self._sched_dock = _Schedule(sens.dock.rate_hz)
@@ -320,9 +325,10 @@ class VehicleSim:
         self._prev_right_rad = ra
         if t_us >= self._next_sensor_us:
             self._sample_sensors(t_us)
-        tx = self.tx_faults
-        if not tx.passthrough or tx.pending:
-            self._flush_tx(t_us)
+        if not self._direct_tx:
+            tx = self.tx_faults
+            if not tx.passthrough or tx.pending:
+                self._flush_tx(t_us)
 
     def _sample_sensors(self, t_us: int) -> None:
         t_s = t_us * 1e-6
@@ -392,7 +398,7 @@ class VehicleSim:
         if data is None:
             data = self.wire.encode_checked(name, dict(zip(self._packers[name][1], values,
                                                            strict=True)), counter)[1]
-        self.tx_faults.push(t_us, arb_id, data)
+        self._offer(t_us, arb_id, data)
 
     def _emit(self, t_us: int, name: str, signals: dict[str, float]) -> None:
         """Encode one frame (next alive counter) and offer it to the tx fault injector."""
@@ -402,7 +408,22 @@ class VehicleSim:
         data = pack(counter, *[signals[n] for n in order]) if pack is not None else None
         if data is None:  # not compiled, or a value the checked path must judge (it raises)
             data = self.wire.encode_checked(name, signals, counter)[1]
-        self.tx_faults.push(t_us, arb_id, data)
+        self._offer(t_us, arb_id, data)
+
+    def _send_direct(self, t_us: int, arb_id: int, data: bytes) -> None:
+        """Passthrough tx on a LockstepBus: send the frame now (counted as offered+delivered)."""
+        st = self.tx_faults.stats
+        st.offered += 1
+        st.delivered += 1
+        try:
+            self._send_frame(arb_id, data)  # type: ignore[misc]
+        except can.CanError as exc:
+            self.tx_errors += 1
+            self.last_tx_error = str(exc)
+            return
+        self.frames_sent += 1
+        if self.tap is not None:
+            self.tap(t_us * 1e-6, arb_id, data)
 
     def _flush_tx(self, t_us: int) -> None:
         tx = self.tx_faults
