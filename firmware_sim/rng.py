@@ -48,6 +48,11 @@ class RandomSource:
 
     def normals(self, n: int) -> list[float]:
         """The next n standard normal draws (the same numbers as n calls of normal())."""
+        i = self._ni
+        j = i + n
+        if j <= len(self._normal):  # the usual case: a slice of the buffered block
+            self._ni = j
+            return self._normal[i:j]
         out: list[float] = []
         while len(out) < n:
             if self._ni >= len(self._normal):

@@ -98,12 +98,14 @@ class Truth(NamedTuple):
 class _Schedule:
     """Due times k * period (k >= 1) in integer microseconds, without drift."""
 
-    __slots__ = ("period_us", "k", "next_us")
+    __slots__ = ("period_us", "k", "next_us", "_step_us")
 
     def __init__(self, rate_hz: float) -> None:
         self.period_us = 1e6 / rate_hz
         self.k = 1
         self.next_us = round(self.period_us)
+        # whole-microsecond period (100 Hz: 10000): k * period is exact, so next += period
+        self._step_us = self.next_us if self.period_us == self.next_us else 0
 
     def due(self, t_us: int) -> bool:
         """True (and advance) if the next due time is <= t_us."""
@@ -115,7 +117,10 @@ class _Schedule:
     def advance(self) -> None:
         """Move on to the next due time."""
         self.k += 1
-        self.next_us = round(self.k * self.period_us)
+        if self._step_us:
+            self.next_us += self._step_us
+        else:
+            self.next_us = round(self.k * self.period_us)
 
 
 class VehicleSim:
@@ -146,7 +151,6 @@ class VehicleSim:
                 sig.name for sig in self.wire.message(name).user_signals)
             self._packers[name] = (self.wire.message(name).arb_id, order,
                                    self.wire.packer(name, order))
-        self._counters = dict.fromkeys(self._packers, 0)  # E2E alive counters, 0..15
         vp = scenario.vehicle
         self.is_car = vp.type == "ackermann"
         self.h_us = round(scenario.sim.substep_s * 1e6)
@@ -179,6 +183,11 @@ class VehicleSim:
         self._direct_tx = self.tx_faults.passthrough and self._send_frame is not None
         self._offer: Callable[[int, int, bytes], None] = (
             self._send_direct if self._direct_tx else self.tx_faults.push)
+        # per-message encoders (own E2E alive counter 0..15): emit(t_us, values in order)
+        self._emitters = {name: self._emitter(name) for name in self._packers}
+        self._emit_odom = self._emitters["ODOM"]
+        self._emit_imu = self._emitters["IMU"]
+        self._emit_steer = self._emitters["STEER_FB"]
         self._sched_odom = _Schedule(sens.encoder.rate_hz)
         self._sched_imu = _Schedule(sens.imu.rate_hz)
         self._sched_dock = _Schedule(sens.dock.rate_hz)
@@ -337,21 +346,20 @@ class VehicleSim:
         fw = self.firmware
         so, si, sd, st, ss = (self._sched_odom, self._sched_imu, self._sched_dock,
                               self._sched_steer, self._sched_status)
-        push_values = self._emit_values
         if t_us >= so.next_us:
             so.advance()
             enc = self.encoders
-            push_values(t_us, "ODOM", enc.values(t_s, s))
+            self._emit_odom(t_us, enc.values(t_s, s))
             if enc.implausible or enc.frozen:
                 fw.note_sensor_fault()
         if t_us >= si.next_us:
             si.advance()
-            push_values(t_us, "IMU", self.imu.values(t_s, s))
+            self._emit_imu(t_us, self.imu.values(t_s, s))
             if self.imu.frozen:
                 fw.note_sensor_fault()
         if self.is_car and t_us >= st.next_us:
             st.advance()
-            push_values(t_us, "STEER_FB", self.steer_sensor.values(t_s, s))
+            self._emit_steer(t_us, self.steer_sensor.values(t_s, s))
             if self.steer_sensor.frozen:
                 fw.note_sensor_fault()
         pending = self._dock_pending
@@ -389,26 +397,61 @@ class VehicleSim:
             "ErrorFlags": fw.status_flags(self.battery.voltage_v < self.battery.low_v),
         })
 
-    def _emit_values(self, t_us: int, name: str, values: tuple[float, ...]) -> None:
-        """As _emit, with the values in DBC signal order (the sensors' FIELDS)."""
-        arb_id, _, pack = self._packers[name]
-        counter = self._counters[name]
-        self._counters[name] = (counter + 1) & 15
-        data = pack(counter, *values) if pack is not None else None
-        if data is None:
-            data = self.wire.encode_checked(name, dict(zip(self._packers[name][1], values,
-                                                           strict=True)), counter)[1]
-        self._offer(t_us, arb_id, data)
+    def _emitter(self, name: str) -> Callable[[int, tuple[Any, ...]], None]:
+        """Encoder of message `name`: emit(t_us, values in the packer's signal order).
+
+        Packs with the next alive counter and offers the frame to the tx fault injector, or
+        (no tx fault, LockstepBus) sends it at once; a value the compiled packer declines goes
+        through Wire.encode_checked (which raises the ValueError for a bad one).
+        """
+        arb_id, order, pack = self._packers[name]
+        encode_checked = self.wire.encode_checked
+        counter = 0
+
+        def encode(c: int, values: tuple[Any, ...]) -> bytes:
+            data = pack(c, *values) if pack is not None else None
+            if data is None:  # not compiled, or a value the checked path must judge
+                data = encode_checked(name, dict(zip(order, values, strict=True)), c)[1]
+            return data
+
+        if not self._direct_tx:
+            offer = self.tx_faults.push
+
+            def emit(t_us: int, values: tuple[Any, ...]) -> None:
+                nonlocal counter
+                c = counter
+                counter = (c + 1) & 15
+                offer(t_us, arb_id, encode(c, values))
+
+            return emit
+        stats = self.tx_faults.stats
+        send_frame = self._send_frame
+        assert send_frame is not None
+
+        def emit_direct(t_us: int, values: tuple[Any, ...]) -> None:
+            nonlocal counter
+            c = counter
+            counter = (c + 1) & 15
+            data = pack(c, *values) if pack is not None else None
+            if data is None:
+                data = encode(c, values)
+            stats.offered += 1
+            stats.delivered += 1
+            try:
+                send_frame(arb_id, data)
+            except can.CanError as exc:
+                self.tx_errors += 1
+                self.last_tx_error = str(exc)
+                return
+            self.frames_sent += 1
+            if self.tap is not None:
+                self.tap(t_us * 1e-6, arb_id, data)
+
+        return emit_direct
 
     def _emit(self, t_us: int, name: str, signals: dict[str, float]) -> None:
         """Encode one frame (next alive counter) and offer it to the tx fault injector."""
-        arb_id, order, pack = self._packers[name]
-        counter = self._counters[name]
-        self._counters[name] = (counter + 1) & 15
-        data = pack(counter, *[signals[n] for n in order]) if pack is not None else None
-        if data is None:  # not compiled, or a value the checked path must judge (it raises)
-            data = self.wire.encode_checked(name, signals, counter)[1]
-        self._offer(t_us, arb_id, data)
+        self._emitters[name](t_us, tuple(signals[n] for n in self._packers[name][1]))
 
     def _send_direct(self, t_us: int, arb_id: int, data: bytes) -> None:
         """Passthrough tx on a LockstepBus: send the frame now (counted as offered+delivered)."""
