@@ -470,6 +470,7 @@ class DockEstimator:
                         p.init_omega_std_radps**2, p.init_bias_std_radps**2,
                         0.5 * g_var, 2.0 * g_var / (b * b)])
         kf.Q = np.zeros((NX, NX))
+        self._q_dt = 0.0  # the dt of the Q dt held in kf.Q (0: none yet)
         self._kf = kf
         self._P_flat = kf.P.reshape(NX * NX)  # views, valid while kf.P / kf.F are not rebound
         self._Ft = kf.F.T
@@ -599,7 +600,9 @@ class DockEstimator:
         T = self._T
         np.dot(F, P, out=T)
         np.dot(T, self._Ft, out=P)
-        np.multiply(self._q_unit, dt, out=kf.Q)
+        if dt != self._q_dt:  # Q dt is kept in kf.Q: recomputed only when the period changes
+            np.multiply(self._q_unit, dt, out=kf.Q)
+            self._q_dt = dt
         np.add(P, kf.Q, out=P)
         # dead-reckoning track for the latency compensation (same arc, no corrections)
         phi_o = self._odo_psi + h

@@ -132,6 +132,30 @@ class PIController:
         Returns the limited output and its status. Non-finite inputs raise ValueError and leave
         the state untouched (never a silent wrong command).
         """
+        u_prev = self._u_prev
+        u, e, integral, u_unsat, integrating = self._advance(r, y, dt_s, u_ff)
+        p = self.params
+        rate_lo = u_prev - p.rate_max * dt_s
+        rate_hi = u_prev + p.rate_max * dt_s
+        clipped = min(max(u_unsat, p.u_min), p.u_max)
+        status = LongitudinalStatus(
+            error=e,
+            integral=integral,
+            u_unsat=u_unsat,
+            saturated_high=u_unsat > p.u_max and u >= p.u_max,
+            saturated_low=u_unsat < p.u_min and u <= p.u_min,
+            rate_limited=(clipped > rate_hi or clipped < rate_lo),
+            integrating=integrating,
+        )
+        return u, status
+
+    def step_output(self, r: float, y: float, dt_s: float, u_ff: float = 0.0) -> float:
+        """step(r, y, dt_s, u_ff) without building the status: the limited output [u] only."""
+        return self._advance(r, y, dt_s, u_ff)[0]
+
+    def _advance(self, r: float, y: float, dt_s: float,
+                 u_ff: float) -> tuple[float, float, float, float, bool]:
+        """The PI update (state written); -> (u, e, integral, u_unsat, integrating)."""
         isfinite = math.isfinite
         if not (isfinite(r) and isfinite(y) and isfinite(dt_s) and isfinite(u_ff)):
             for name, value in (("r", r), ("y", y), ("dt_s", dt_s), ("u_ff", u_ff)):
@@ -162,27 +186,16 @@ class PIController:
             else:
                 u_unsat = u_static + p.k_i * integral
                 u = self._limit(u_unsat, dt_s)
-        rate_lo = self._u_prev - p.rate_max * dt_s
-        rate_hi = self._u_prev + p.rate_max * dt_s
-        clipped = min(max(u_unsat, p.u_min), p.u_max)
-        status = LongitudinalStatus(
-            error=e,
-            integral=integral,
-            u_unsat=u_unsat,
-            saturated_high=u_unsat > p.u_max and u >= p.u_max,
-            saturated_low=u_unsat < p.u_min and u <= p.u_min,
-            rate_limited=(clipped > rate_hi or clipped < rate_lo),
-            integrating=integrating,
-        )
         self._integral = integral
         self._u_prev = u
-        return u, status
+        return u, e, integral, u_unsat, integrating
 
     def _limit(self, u_unsat: float, dt_s: float) -> float:
         """Clip to [u_min, u_max], then to the slew window around the previous output."""
         p = self.params
         u = min(max(u_unsat, p.u_min), p.u_max)
-        if math.isfinite(p.rate_max):
+        if p.rate_max != math.inf:  # rate_max > 0 (validated): finite unless +inf
             step = p.rate_max * dt_s
-            u = min(max(u, self._u_prev - step), self._u_prev + step)
+            u_prev = self._u_prev
+            u = min(max(u, u_prev - step), u_prev + step)
         return u

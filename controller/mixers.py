@@ -104,6 +104,24 @@ class DiffDriveMixer:
         wheels, s = saturate_wheels(wheels, self.max_wheel_mps)
         return DiffDriveMix(wheels, s, s < 1.0)
 
+    def mix_lr(self, v_mps: float, omega_radps: float) -> tuple[float, float]:
+        """mix(Twist(v_mps, omega_radps)).wheels as (left, right) [m/s], no objects built."""
+        if not (math.isfinite(v_mps) and math.isfinite(omega_radps)):
+            w = self.mix(Twist(v_mps, omega_radps)).wheels  # raises, naming the field
+            return w.left_mps, w.right_mps
+        half = 0.5 * float(self.track_width_m) * float(omega_radps)
+        v = float(v_mps)
+        left = v - half
+        right = v + half
+        limit = self.max_wheel_mps
+        if limit == math.inf:
+            return left, right
+        peak = max(abs(left), abs(right))
+        if peak <= limit:
+            return left, right
+        s = limit / peak
+        return left * s, right * s
+
     def unmix(self, wheels: WheelSpeeds) -> Twist:
         """Body twist (v [m/s], omega [rad/s]) of wheel rim speeds [m/s]."""
         return wheels_to_twist(wheels, self.track_width_m)

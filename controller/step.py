@@ -393,12 +393,12 @@ class DockingController:
             pl.reset(out.left_mps)
             pr.reset(out.right_mps)
             return out
-        target = self._diff_mixer.mix(twist).wheels
+        target_l, target_r = self._diff_mixer.mix_lr(twist.v_mps, twist.omega_radps)
         half_b = 0.5 * self.config.track_width_m
-        meas_l = est.v_mps - est.omega_radps * half_b
-        meas_r = est.v_mps + est.omega_radps * half_b
-        ul, _ = pl.step(target.left_mps, meas_l, dt_s)
-        ur, _ = pr.step(target.right_mps, meas_r, dt_s)
+        v = est.v_mps
+        w_half = est.omega_radps * half_b
+        ul = pl.step_output(target_l, v - w_half, dt_s)
+        ur = pr.step_output(target_r, v + w_half, dt_s)
         return WheelSpeeds(ul, ur)
 
     # ------------------------------------------------------------------ summary

@@ -194,3 +194,26 @@ def test_non_finite_input_raises_and_keeps_state() -> None:
     with pytest.raises(ValueError, match="dt_s"):
         ctrl.step(1.0, 0.0, 0.0)
     assert (ctrl.integral, ctrl.output) == before
+
+
+@settings(max_examples=40, deadline=None)
+@given(st.lists(st.tuples(st.floats(-3.0, 3.0), st.floats(-3.0, 3.0)), min_size=1, max_size=30),
+       st.sampled_from(["conditional", "back_calculation", "none"]))
+def test_step_output_equals_step_output_value(seq: list[tuple[float, float]],
+                                              mode: str) -> None:
+    """step_output (no status) gives the same outputs and state as step, bit for bit."""
+    params = PIParams(k_p=1.5, k_i=2.0, k_ff=0.5, u_min=-1.0, u_max=1.0, rate_max=4.0,
+                      anti_windup=mode)  # type: ignore[arg-type]
+    a, b = PIController(params), PIController(params)
+    for r, y in seq:
+        u_a, _ = a.step(r, y, 0.01)
+        assert b.step_output(r, y, 0.01) == u_a
+        assert (b.integral, b.output) == (a.integral, a.output)
+
+
+def test_step_output_rejects_non_finite_input_naming_it() -> None:
+    """step_output validates like step: the bad field is named and the state kept."""
+    pi = PIController(PIParams(k_p=1.0, k_i=1.0))
+    with pytest.raises(ValueError, match="y=nan"):
+        pi.step_output(1.0, math.nan, 0.01)
+    assert (pi.integral, pi.output) == (0.0, 0.0)

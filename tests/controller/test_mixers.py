@@ -130,3 +130,19 @@ def test_ackermann_validation_names_the_field():
         curvature_from_steer(1.6, 2.9)
     with pytest.raises(ValueError, match="omega_radps=inf"):
         steer_from_twist(1.0, math.inf, 2.9, 0.5)
+
+
+@settings(max_examples=60, deadline=None)
+@given(st.floats(-5.0, 5.0), st.floats(-10.0, 10.0),
+       st.sampled_from([0.4, 1.0, math.inf]))
+def test_mix_lr_equals_mix(v: float, w: float, limit: float) -> None:
+    """mix_lr returns mix(...).wheels as a (left, right) tuple, bit for bit."""
+    mixer = DiffDriveMixer(0.5, limit)
+    wheels = mixer.mix(Twist(v, w)).wheels
+    assert mixer.mix_lr(v, w) == (wheels.left_mps, wheels.right_mps)
+
+
+def test_mix_lr_rejects_non_finite_naming_the_field() -> None:
+    """A non-finite yaw rate raises, naming omega_radps."""
+    with pytest.raises(ValueError, match="omega_radps=inf"):
+        DiffDriveMixer(0.5, 1.0).mix_lr(0.1, math.inf)
