@@ -59,7 +59,7 @@ Units: m, s, rad, m/s, rad/s.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, field, fields, replace
 
 from controller.angles import wrap_angle
 from controller.dubins import DubinsPath, dubins_shortest
@@ -438,6 +438,20 @@ class MissionOutput:
     pursuit: PursuitStatus | None = None
 
 
+_OUTPUT_SETTERS = tuple(MissionOutput.__dict__[f.name].__set__ for f in fields(MissionOutput))
+
+
+def _mission_output(*values: object) -> MissionOutput:
+    """MissionOutput(*values) with all 12 fields, without the frozen __init__ (~3x cheaper).
+
+    Writes the slots directly; tests compare it with the dataclass constructor.
+    """
+    obj = object.__new__(MissionOutput)
+    for setter, value in zip(_OUTPUT_SETTERS, values, strict=True):
+        setter(obj, value)
+    return obj
+
+
 # --------------------------------------------------------------------------- the mission
 class DockingMission:
     """The docking state machine; see the module docstring for phases, inputs and outputs."""
@@ -605,19 +619,19 @@ class DockingMission:
         )
         events = tuple(self._events)  # includes transitions made by commands since last tick
         self._events.clear()
-        return MissionOutput(
-            phase=self._phase,
-            twist=twist,
-            steer_rad=steer,
-            reason=self._reason,
-            events=events,
-            retries=self._retries,
-            direction_changes=self._dir_changes,
-            docked=self._phase == Phase.DOCKED,
-            clear_watchdog=clear_wd,
-            phase_time_s=t_s - self._phase_t0,
-            regulator=reg,
-            pursuit=pur,
+        return _mission_output(
+            self._phase,  # phase
+            twist,
+            steer,  # steer_rad
+            self._reason,  # reason
+            events,
+            self._retries,  # retries
+            self._dir_changes,  # direction_changes
+            self._phase == Phase.DOCKED,  # docked
+            clear_wd,  # clear_watchdog
+            t_s - self._phase_t0,  # phase_time_s
+            reg,  # regulator
+            pur,  # pursuit
         )
 
     # ----------------------------------------------------------------------- transitions

@@ -46,7 +46,7 @@ heading within tolerance. Units: m, s, rad, m/s, rad/s.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, fields
 
 import numpy as np
 
@@ -347,6 +347,21 @@ class PoseRegulatorStatus:
     aligning_in_place: bool = False
 
 
+_STATUS_SETTERS = tuple(PoseRegulatorStatus.__dict__[f.name].__set__
+                        for f in fields(PoseRegulatorStatus))
+
+
+def _status(*values: object) -> PoseRegulatorStatus:
+    """PoseRegulatorStatus(*values) with all 12 fields, without the frozen __init__ (~3x cheaper).
+
+    Writes the slots directly; tests compare it with the dataclass constructor.
+    """
+    obj = object.__new__(PoseRegulatorStatus)
+    for setter, value in zip(_STATUS_SETTERS, values, strict=True):
+        setter(obj, value)
+    return obj
+
+
 class PoseRegulator:
     """Drives a unicycle to a goal pose: update(pose, goal) -> (Twist, PoseRegulatorStatus).
 
@@ -457,7 +472,7 @@ class PoseRegulator:
         v, omega, scale = saturate_twist(v, omega, p.v_max_mps, p.omega_max_radps)
         if d < 0:
             v = -v
-        return Twist(v, omega), PoseRegulatorStatus(
+        return Twist(v, omega), _status(
             err.rho_m,
             err.alpha_rad,
             err.theta_rad,
@@ -468,5 +483,6 @@ class PoseRegulator:
             scale < 1.0,
             scale,
             v_min_active,
+            False,
             False,
         )

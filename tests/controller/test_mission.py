@@ -597,3 +597,15 @@ def test_dock_still_lost_backs_out_to_look_again():
     out = w.run_until(lambda o: o.phase != Phase.SAFE_STOP, 3.0, dock_seen=False)
     assert out.phase == Phase.RETRY and "still not seen" in w.events[-1]
     assert 1.0 <= w.t - t0 <= 1.1
+
+
+def test_fast_mission_output_equals_the_dataclass_constructor() -> None:
+    """The slot-writing builder used per tick makes the same MissionOutput as its __init__."""
+    from controller.mission import _mission_output
+    from controller.types import Phase, Twist
+
+    values = (Phase.NAVIGATE, Twist(0.1, -0.2), None, "why", ("a->b",), 1, 2, False, True,
+              3.5, None, None)
+    fast = _mission_output(*values)
+    assert fast == MissionOutput(*values)
+    assert repr(fast) == repr(MissionOutput(*values))

@@ -440,3 +440,12 @@ def test_align_in_place_inside_the_position_tolerance():
         Pose2D(-0.005, 0.003, math.radians(10.0))
     )
     assert not st_.aligning_in_place and twist.v_mps != 0.0
+
+
+def test_fast_status_equals_the_dataclass_constructor() -> None:
+    """The slot-writing builder used per update makes the same status as its __init__."""
+    from controller.pose_regulator import PoseRegulatorStatus, _status
+
+    values = (1.0, 0.1, -0.2, 0.2, 0.05, -1, 3, True, 0.5, False, False, False)
+    assert _status(*values) == PoseRegulatorStatus(*values)
+    assert repr(_status(*values)) == repr(PoseRegulatorStatus(*values))
