@@ -11,8 +11,9 @@ Lockstep contract (used by the SIL runner and the tests)::
 Time is integer microseconds. The firmware runs on a fixed grid of substeps
 h = sim.substep_s (default 10 ms, a 100 Hz ECU), independent of the caller:
 
-- `step(dt_s)` first drains every frame waiting on the bus (bus.recv(timeout=0)) into
-  the rx fault injector at the current time, then advances dt_s (any whole number of microseconds);
+- `step(dt_s)` first drains every frame waiting on the bus (bus.recv(timeout=0), or
+  drain_frames() on a bridge.bus.LockstepBus) into the rx fault injector at the current
+  time, then advances dt_s (any whole number of microseconds);
 - at each grid time k*h (a firmware tick): release the due rx frames to the firmware,
   firmware tick (watchdog, limits, ramps, inner speed loop), draw the wheel slip;
 - between ticks the plant is integrated exactly for the tick's constant inputs
@@ -20,7 +21,7 @@ h = sim.substep_s (default 10 ms, a 100 Hz ECU), independent of the caller:
 - at the end of each substep (time (k+1)*h): encoder rim speeds for the next tick,
   every sensor that is due (event-driven: the earliest due time is kept, nothing is
   checked in between), their frames through the tx fault injector, the released ones
-  sent with bus.send.
+  sent with bus.send (LockstepBus.send_frame; without tx faults straight as encoded).
 
 So a command written after step() returns is consumed at the start of the next step()
 and used from the tick at that time. Nothing reads wall time: the same seed gives
