@@ -12,7 +12,8 @@
    next to python-can's cost alone for the same frames.
 4. Share of the bridge in a profiled 20 s lockstep SIL run (cProfile own time by package),
    and the unprofiled CPU time per tick of that run on python-can's virtual bus (what
-   tools.sil uses) against the same run on bridge.bus.LockstepBus (`can:lockstep:`).
+   `sil --bus virtual`) against the same run on bridge.bus.LockstepBus (`can:lockstep:`, the
+   default).
 
 Timings: sections 1-2 best of 7 repeated loops, section 3 the median of 20,000 individually
 timed calls, section 4 CPU time best of 3; all meant to be robust to other load on the machine.
@@ -300,7 +301,7 @@ def bench_sil_share() -> None:
     total = sum(groups.values())
     print(f"\nSIL 20 s, seed 1 (docked: {r.docked}, {r.sim_time_s:.1f} s simulated), CPU time "
           f"per 10 ms tick, best of 3:")
-    print(f"  python-can virtual bus (tools.sil today)   {virt_us:7.0f} us "
+    print(f"  python-can virtual bus (sil --bus virtual) {virt_us:7.0f} us "
           f"({1e4 / virt_us:5.1f}x real time on one core)")
     print(f"  bridge.bus.LockstepBus (can:lockstep:)     {lock_us:7.0f} us "
           f"({1e4 / lock_us:5.1f}x), saves {virt_us - lock_us:.0f} us per tick")
