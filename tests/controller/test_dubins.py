@@ -55,6 +55,15 @@ def _csc_length_geometric(start: Pose2D, goal: Pose2D, r: float, word: str) -> f
     return r * (arc1 + arc2) + straight
 
 
+def _inner_tangent_gap(start: Pose2D, goal: Pose2D, r: float, word: str) -> float:
+    """|distance between the turning-circle centres - 2 r| [m] (0 for tangent circles)."""
+    s1, s2 = (1.0 if word[0] == "L" else -1.0), (1.0 if word[2] == "L" else -1.0)
+    c1 = (start.x_m - s1 * r * math.sin(start.yaw_rad),
+          start.y_m + s1 * r * math.cos(start.yaw_rad))
+    c2 = (goal.x_m - s2 * r * math.sin(goal.yaw_rad), goal.y_m + s2 * r * math.cos(goal.yaw_rad))
+    return abs(math.hypot(c2[0] - c1[0], c2[1] - c1[1]) - 2.0 * r)
+
+
 @settings(max_examples=150, deadline=None)
 @given(poses, poses, radii)
 def test_every_feasible_word_ends_exactly_on_the_goal(start: Pose2D, goal: Pose2D,
@@ -92,7 +101,11 @@ def test_csc_lengths_match_the_tangent_line_construction(start: Pose2D, goal: Po
         if expected is None:
             assert path is None or path.lengths_m[1] <= 1e-5 * r  # None, or tangent circles
         else:
-            assert path is not None
+            if path is None:
+                # inner circles tangent within rounding (start ~ goal): the algebraic p^2 may
+                # round below zero where the tangent-line construction still finds a point
+                assert _inner_tangent_gap(start, goal, r, word) <= 1e-9 * r
+                continue
             # An arc of ~2 pi is the arc of ~0 up to rounding (start ~ goal): compare mod 2 pi R.
             diff = abs(path.length_m - expected) % (2.0 * math.pi * r)
             assert min(diff, 2.0 * math.pi * r - diff) <= 1e-7 * (1.0 + expected)
