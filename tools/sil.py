@@ -57,6 +57,7 @@ class SilResult:
     sim_time_s: float
     wall_time_s: float
     speedup: float
+    post_time_s: float
     lateness_p99_us: float
     tick_compute_p99_us: float
     tick_compute_max_us: float
@@ -78,9 +79,26 @@ class SilResult:
                 for k, v in d.items()}
 
 
-def _truth_dict(truth: Any) -> dict[str, float]:
-    return {"x_m": truth.x_m, "y_m": truth.y_m, "yaw_rad": truth.yaw_rad,
-            "v_mps": truth.v_mps, "omega_radps": truth.omega_radps}
+def write_log(path: str | Path, config: dict[str, Any], ticks: list[dict[str, Any]],
+              events: list[dict[str, Any]]) -> dict[str, int]:
+    """Write a finished run's /tick and /event records to an MCAP log at path; return counts."""
+    from tools.mcap_log import McapLogWriter
+
+    writer = McapLogWriter(path, config, queue_size=len(ticks) + len(events) + 16)
+    for rec in ticks:
+        writer.put("/tick", rec)
+    for ev in events:
+        writer.put("/event", ev)
+    return writer.close()
+
+
+def _record(tel: Any, truth: Any) -> dict[str, Any]:
+    """The /tick record of one tick: the controller's telemetry plus the emulator's truth."""
+    rec = tel.to_record()
+    rec["truth"] = {"x_m": truth.x_m, "y_m": truth.y_m, "yaw_rad": truth.yaw_rad,
+                    "v_mps": truth.v_mps, "omega_radps": truth.omega_radps}
+    rec["truth_docked"] = truth.docked
+    return rec
 
 
 def run_sil(
@@ -126,15 +144,20 @@ def run_sil(
         max(prior.std_m, 1e-3), max(math.radians(prior.std_deg), 1e-3))
     ctrl.request_dock()
 
+    # Real time: the tick enqueues each record for the log's writer thread. Lockstep: the
+    # records are kept in memory and handed to the writer after the run, so its JSON encoding
+    # does not compete with the simulation for the interpreter.
+    log_config = {"scenario": scenario.source, "seed": seed, "controller": cfg.to_dict()}
     writer = None
     if log_path is not None:
-        from tools.mcap_log import McapLogWriter
+        record = True
+        if realtime:
+            from tools.mcap_log import McapLogWriter
 
-        writer = McapLogWriter(log_path, {"scenario": scenario.source, "seed": seed,
-                                          "controller": cfg.to_dict()})
+            writer = McapLogWriter(log_path, log_config)
 
     compute = LoopStats(cfg.rate_hz)
-    ticks: list[dict[str, Any]] = []
+    raw: list[tuple[Any, Any]] = []
     events: list[dict[str, Any]] = []
     period = 1.0 / cfg.rate_hz
     state = {"docked_at": None, "done": False}
@@ -149,19 +172,15 @@ def run_sil(
         for cmd in out.commands:
             link.write(cmd)
         tel = out.telemetry
-        truth = vehicle.truth
-        rec = tel.to_record()
-        rec["truth"] = _truth_dict(truth)
-        rec["truth_docked"] = truth.docked
-        if record:
-            ticks.append(rec)
+        if writer is not None:
+            writer.put("/tick", _record(tel, vehicle.truth))
+        elif record:
+            raw.append((tel, vehicle.truth))  # turned into records after the run
         for ev in out.events:
             e = {"t_s": t_s, **ev}
             events.append(e)
             if writer is not None:
                 writer.put("/event", e)
-        if writer is not None:
-            writer.put("/tick", rec)
         if tel.phase == Phase.DOCKED and state["docked_at"] is None:
             state["docked_at"] = t_s
         if state["docked_at"] is not None and t_s - state["docked_at"] >= hold_after_dock_s:
@@ -181,6 +200,11 @@ def run_sil(
         vbus.shutdown()
         if writer is not None:
             writer.close()
+    p0 = wall.now()
+    ticks = [_record(tel, truth) for tel, truth in raw]
+    if log_path is not None and not realtime:
+        write_log(log_path, log_config, ticks, events)
+    post_time = wall.now() - p0
 
     truth = vehicle.truth
     summary = ctrl.summary()
@@ -205,6 +229,7 @@ def run_sil(
         sim_time_s=sim_time,
         wall_time_s=wall_time,
         speedup=sim_time / wall_time if wall_time > 0 else math.inf,
+        post_time_s=post_time,
         lateness_p99_us=float(loop["lateness_p99_us"]),
         tick_compute_p99_us=float(comp["tick_compute_p99_us"]),
         tick_compute_max_us=float(comp["tick_compute_max_us"]),

@@ -68,7 +68,8 @@ def format_summary(s: dict[str, Any]) -> str:
         f"{_mm(s['est_error_final_approach_max_m'])} mm); dock-sensor outliers injected "
         f"{s['outliers_injected']}, rejected by the gate {s['outliers_rejected']}",
         f"  loop: {s['sim_time_s']:.2f} s simulated in {s['wall_time_s']:.3f} s wall "
-        f"({s['speedup']:.0f}x real time); tick compute p99 {s['tick_compute_p99_us']:.0f} us "
+        f"({s['speedup']:.0f}x real time; then {s['post_time_s']:.3f} s for the records and the "
+        f"log); tick compute p99 {s['tick_compute_p99_us']:.0f} us "
         f"(max {s['tick_compute_max_us']:.0f} us); wake-up lateness p99 "
         f"{s['lateness_p99_us']:.0f} us",
     ]
