@@ -329,6 +329,23 @@ _POSE_ESTIMATE_SETTERS = tuple(PoseEstimate.__dict__[f.name].__set__
                                for f in fields(PoseEstimate))
 
 
+def _make_pose_estimate() -> object:
+    """Build _pose_estimate: the slot setters of PoseEstimate unrolled (no loop, no zip)."""
+    names = [f"s{i}" for i in range(len(_POSE_ESTIMATE_SETTERS))]
+    body = "".join(f"    {n}(obj, values[{i}])\n" for i, n in enumerate(names))
+    src = (f"def _pose_estimate(values, *, _new=_new, _cls=_cls, "
+           f"{', '.join(f'{n}={n}' for n in names)}):\n    obj = _new(_cls)\n{body}"
+           "    return obj\n")
+    env: dict[str, object] = dict(zip(names, _POSE_ESTIMATE_SETTERS, strict=True))
+    env["_new"] = object.__new__
+    env["_cls"] = PoseEstimate
+    exec(src, env)  # noqa: S102 - generated from the dataclass fields, no outside input
+    return env["_pose_estimate"]
+
+
+_pose_estimate_unrolled = _make_pose_estimate()
+
+
 def _pose_estimate(values: tuple[object, ...]) -> PoseEstimate:
     """PoseEstimate(*values) (all fields, in order) without the frozen dataclass __init__.
 
@@ -336,10 +353,7 @@ def _pose_estimate(values: tuple[object, ...]) -> PoseEstimate:
     object.__setattr__ (~2.5 us, a tenth of a tick); writing the slots directly is the same
     object (tests compare the two) at a third of the cost.
     """
-    obj = object.__new__(PoseEstimate)
-    for setter, value in zip(_POSE_ESTIMATE_SETTERS, values, strict=False):  # 26 == 26: tested
-        setter(obj, value)
-    return obj
+    return _pose_estimate_unrolled(values)  # type: ignore[operator, no-any-return]
 
 
 def tick_delta(new_ticks: int, old_ticks: int) -> int:
@@ -441,6 +455,7 @@ class DockEstimator:
         self._Bt = {m: b_m.T for m, b_m in self._B.items()}  # views
         self._S = {m: np.zeros((m, m)) for m in (1, 2, 3)}  # H P H'
         self._Si = {m: np.zeros((m, m)) for m in (1, 2, 3)}  # S^-1
+        self._Si3_flat = self._Si[3].reshape(9)
         self._K = {m: np.zeros((NX, m)) for m in (1, 2, 3)}  # gain
         self._y = {m: np.zeros((m, 1)) for m in (1, 2, 3)}  # innovation
         self._dx = np.zeros((NX, 1))
@@ -451,6 +466,8 @@ class DockEstimator:
                                 p.yaw_accel_noise_radps2_rthz**2,
                                 p.gyro_bias_walk_radps_rths**2,
                                 0.5 * walk, 2.0 * walk / (b * b)])
+        self._q_unit_diag = self._q_unit.diagonal().copy()
+        self._q_diag_dt = np.zeros(NX)
         self._ones_p = np.ones(NX * NX)
         cap = p.history_capacity
         self._hist_t = [0.0] * cap
@@ -474,6 +491,9 @@ class DockEstimator:
         self._kf = kf
         self._P_flat = kf.P.reshape(NX * NX)  # views, valid while kf.P / kf.F are not rebound
         self._Ft = kf.F.T
+        self._F_flat = kf.F.reshape(NX * NX)
+        self._P_diag = self._P_flat[::NX + 1]
+        self._x_flat = kf.x.reshape(NX)
         self._t: float | None = None
         self._initialised = False
         self._odo_x = self._odo_y = self._odo_psi = 0.0
@@ -585,25 +605,28 @@ class DockEstimator:
         sn = math.sin(phi)
         sc = s * c
         ss = s * sn
-        F = kf.F
-        F[0, 2] = -ss
-        F[0, 3] = c * ds_dv
-        F[0, 4] = c * ds_dw - ss * 0.5 * dt
-        F[1, 2] = sc
-        F[1, 3] = sn * ds_dv
-        F[1, 4] = sn * ds_dw + sc * 0.5 * dt
-        F[2, 4] = dt
-        x[IX, 0] += sc
-        x[IY, 0] += ss
-        x[IPSI, 0] = wrap_angle(psi + w * dt)
+        F = self._F_flat  # flat view of kf.F (row-major 8 x 8)
+        F[2] = -ss
+        F[3] = c * ds_dv
+        F[4] = c * ds_dw - ss * 0.5 * dt
+        F[10] = sc
+        F[11] = sn * ds_dv
+        F[12] = sn * ds_dw + sc * 0.5 * dt
+        F[20] = dt
+        xf = self._x_flat
+        xf[IX] += sc
+        xf[IY] += ss
+        xf[IPSI] = wrap_angle(psi + w * dt)
         P = kf.P
         T = self._T
-        np.dot(F, P, out=T)
+        np.dot(kf.F, P, out=T)
         np.dot(T, self._Ft, out=P)
         if dt != self._q_dt:  # Q dt is kept in kf.Q: recomputed only when the period changes
             np.multiply(self._q_unit, dt, out=kf.Q)
+            np.multiply(self._q_unit_diag, dt, out=self._q_diag_dt)
             self._q_dt = dt
-        np.add(P, kf.Q, out=P)
+        P_diag = self._P_diag  # Q is diagonal: only the diagonal of P changes
+        np.add(P_diag, self._q_diag_dt, out=P_diag)
         # dead-reckoning track for the latency compensation (same arc, no corrections)
         phi_o = self._odo_psi + h
         self._odo_x += s * math.cos(phi_o)
@@ -671,7 +694,11 @@ class DockEstimator:
             np.multiply(K, y[0], out=dx)
         else:
             Si = self._Si[m]
-            Si[...] = si
+            if m == 3:  # a flat tuple into the flat view: ~40 % cheaper than a nested list
+                r0, r1, r2 = si
+                self._Si3_flat[:] = (*r0, *r1, *r2)
+            else:
+                Si[...] = si
             np.dot(B, Si, out=K)
             ya = self._y[m]
             ya[:, 0] = y
@@ -1160,7 +1187,7 @@ class DockEstimator:
         half = 0.5 * self.params.track_width_m * d
         g_l = 1.0 + c - half  # r_nominal / r_true
         g_r = 1.0 + c + half
-        return _pose_estimate((
+        return _pose_estimate_unrolled((  # type: ignore[operator, no-any-return]
             t,
             Pose2D(x, y, psi),
             v,
