@@ -474,6 +474,12 @@ class DockEstimator:
         self._hist_x = [0.0] * cap
         self._hist_y = [0.0] * cap
         self._hist_psi = [0.0] * cap
+        self._cap = cap
+        # per-sample constants of the odometry noise and the rate consistency check (the same
+        # sub-expressions as written out there, so the same rounding)
+        self._var_quant = self._m_per_tick * self._m_per_tick / 6.0
+        self._var_speed = p.wheel_speed_std_mps**2
+        self._var_slip = p.wheel_slip_rths * p.wheel_slip_rths * 0.5
         self.reset()
 
     # ------------------------------------------------------------------ lifecycle
@@ -619,14 +625,14 @@ class DockEstimator:
         xf[IPSI] = wrap_angle(psi + w * dt)
         P = kf.P
         T = self._T
-        np.dot(kf.F, P, out=T)
-        np.dot(T, self._Ft, out=P)
+        kf.F.dot(P, out=T)  # ndarray.dot: np.dot's product, half the call cost
+        T.dot(self._Ft, out=P)
         if dt != self._q_dt:  # Q dt is kept in kf.Q: recomputed only when the period changes
             np.multiply(self._q_unit, dt, out=kf.Q)
             np.multiply(self._q_unit_diag, dt, out=self._q_diag_dt)
             self._q_dt = dt
         P_diag = self._P_diag  # Q is diagonal: only the diagonal of P changes
-        np.add(P_diag, self._q_diag_dt, out=P_diag)
+        P_diag += self._q_diag_dt
         # dead-reckoning track for the latency compensation (same arc, no corrections)
         phi_o = self._odo_psi + h
         self._odo_x += s * math.cos(phi_o)
@@ -641,7 +647,7 @@ class DockEstimator:
         self._hist_x[i] = self._odo_x
         self._hist_y[i] = self._odo_y
         self._hist_psi[i] = self._odo_psi
-        cap = self.params.history_capacity
+        cap = self._cap
         self._hist_head = (i + 1) % cap
         if self._hist_n < cap:
             self._hist_n += 1
@@ -651,7 +657,7 @@ class DockEstimator:
 
         Before the filter's first time stamp the track is taken as standing still.
         """
-        cap = self.params.history_capacity
+        cap = self._cap
         n = self._hist_n
         i = (self._hist_head - 1) % cap
         if n == 0:
@@ -677,9 +683,9 @@ class DockEstimator:
         """B = P H' into the work array of that size; returns H P H' (m x m, without R)."""
         m = Ht.shape[1]
         B = self._B[m]
-        np.dot(self._kf.P, Ht, out=B)
+        self._kf.P.dot(Ht, out=B)
         S = self._S[m]
-        np.dot(Ht.T, B, out=S)
+        Ht.T.dot(B, out=S)
         return S.tolist()  # type: ignore[no-any-return]
 
     def _apply(self, si: list[list[float]], y: tuple[float, ...]) -> None:
@@ -699,17 +705,17 @@ class DockEstimator:
                 self._Si3_flat[:] = (*r0, *r1, *r2)
             else:
                 Si[...] = si
-            np.dot(B, Si, out=K)
+            B.dot(Si, out=K)
             ya = self._y[m]
             ya[:, 0] = y
-            np.dot(K, ya, out=dx)
+            K.dot(ya, out=dx)
         x = kf.x
-        np.add(x, dx, out=x)
+        x += dx
         x[IPSI, 0] = wrap_angle(x.item(IPSI))
         T = self._T
-        np.dot(K, self._Bt[m], out=T)  # K S K' = K (P H')'
+        K.dot(self._Bt[m], out=T)  # K S K' = K (P H')'
         P = kf.P
-        np.subtract(P, T, out=P)
+        P -= T
 
     def _gated_update(self, Ht: np.ndarray, y: tuple[float, ...], r: tuple[float, ...],
                       chi2: float) -> tuple[bool, float]:
@@ -769,10 +775,9 @@ class DockEstimator:
         b = p.track_width_m
         v_z = 0.5 * (u_l + u_r)
         w_z = (u_r - u_l) / b
-        slip = p.wheel_slip_rths
-        var_wheel = (mpt * mpt / 6.0 * inv_dt * inv_dt + p.wheel_speed_std_mps**2
-                     + slip * slip * 0.5 * (u_l * u_l + u_r * u_r) * inv_dt)
-        _, _, _, v, w, _, c, d = self._kf.x.ravel().tolist()
+        var_wheel = (self._var_quant * inv_dt * inv_dt + self._var_speed
+                     + self._var_slip * (u_l * u_l + u_r * u_r) * inv_dt)
+        _, _, _, v, w, _, c, d = self._x_flat.tolist()
         c1 = 1.0 + c
         q4 = self._q4
         self._odo_rows = (c1, q4 * d, v, q4 * w, d, w)  # for the rows of H (_fill_odo)
@@ -955,11 +960,11 @@ class DockEstimator:
             self._rate_mismatch_run = 0
             return
         kf = self._kf
-        _, _, _, v, _, bias, c, d = kf.x.ravel().tolist()
+        _, _, _, v, _, bias, c, d = self._x_flat.tolist()
         w_enc = (self._odo_omega - d * v) / (1.0 + c)
         r = w_enc - (sample.yaw_rate_radps - bias)
         P = kf.P
-        sigma = math.sqrt(self._odo_omega_var + p.gyro_std_radps**2 + P.item(IB, IB)
+        sigma = math.sqrt(self._odo_omega_var + self._r_gyro[0] + P.item(IB, IB)
                           + v * v * P.item(ID, ID))
         self._rate_mismatch = r
         if abs(r) > 5.0 * sigma + p.rate_mismatch_floor_radps:
@@ -1082,7 +1087,14 @@ class DockEstimator:
 
         Ties in receive time go odometry, IMU, steering, dock pose (then arrival order).
         """
-        groups = (meas.odometry, meas.imu, meas.steering, meas.dock_pose)
+        odo = meas.odometry
+        imu = meas.imu
+        if (len(odo) == 1 and len(imu) == 1 and not meas.steering and not meas.dock_pose
+                and odo[0].t_s == imu[0].t_s):  # the usual tick: one of each, same time
+            self._add_odometry_and_imu(odo[0], imu[0])
+            self.predict_to(meas.t_s)
+            return
+        groups = (odo, imu, meas.steering, meas.dock_pose)
         # the usual tick: already in order (receive times non-decreasing in this order)
         ordered = True
         prev = -math.inf
@@ -1136,8 +1148,8 @@ class DockEstimator:
         if not self._diverged:
             kf = self._kf
             if x_sum is None:
-                x_sum = sum(kf.x.ravel().tolist())
-            total = float(np.dot(self._ones_p, self._P_flat)) + x_sum
+                x_sum = sum(self._x_flat.tolist())
+            total = float(self._ones_p.dot(self._P_flat)) + x_sum
             if not math.isfinite(total):  # a NaN or an infinity somewhere (or an overflow)
                 self._diverged = not (np.isfinite(kf.x).all() and np.isfinite(kf.P).all())
         return not self._diverged
@@ -1181,7 +1193,7 @@ class DockEstimator:
         """Current estimate as a frozen PoseEstimate (stale/faults evaluated at t_s)."""
         t = (self._t if self._t is not None else 0.0) if t_s is None else t_s
         kf = self._kf
-        x, y, psi, v, w, b, c, d = kf.x.ravel().tolist()
+        x, y, psi, v, w, b, c, d = self._x_flat.tolist()
         P = kf.P
         n = self._nis_count
         half = 0.5 * self.params.track_width_m * d
