@@ -356,6 +356,20 @@ def _pose_estimate(values: tuple[object, ...]) -> PoseEstimate:
     return _pose_estimate_unrolled(values)  # type: ignore[operator, no-any-return]
 
 
+_POSE2D_SET_X = Pose2D.__dict__["x_m"].__set__
+_POSE2D_SET_Y = Pose2D.__dict__["y_m"].__set__
+_POSE2D_SET_YAW = Pose2D.__dict__["yaw_rad"].__set__
+
+
+def _pose2d(x_m: float, y_m: float, yaw_rad: float) -> Pose2D:
+    """Pose2D(x_m, y_m, yaw_rad) [m, m, rad] by its slots (the frozen __init__ costs ~2x)."""
+    obj = object.__new__(Pose2D)
+    _POSE2D_SET_X(obj, x_m)
+    _POSE2D_SET_Y(obj, y_m)
+    _POSE2D_SET_YAW(obj, yaw_rad)
+    return obj
+
+
 def tick_delta(new_ticks: int, old_ticks: int) -> int:
     """Signed difference of two wrapping uint16 counters (modulo 65536, in [-32768, 32767])."""
     return ((int(new_ticks) - int(old_ticks) + TICK_MODULO // 2) % TICK_MODULO) - TICK_MODULO // 2
@@ -455,10 +469,13 @@ class DockEstimator:
         self._Bt = {m: b_m.T for m, b_m in self._B.items()}  # views
         self._S = {m: np.zeros((m, m)) for m in (1, 2, 3)}  # H P H'
         self._Si = {m: np.zeros((m, m)) for m in (1, 2, 3)}  # S^-1
-        self._Si3_flat = self._Si[3].reshape(9)
         self._K = {m: np.zeros((NX, m)) for m in (1, 2, 3)}  # gain
         self._y = {m: np.zeros((m, 1)) for m in (1, 2, 3)}  # innovation
         self._dx = np.zeros((NX, 1))
+        # per m: (B, B', K, S^-1, its flat view, y, its flat view) for _apply
+        self._work = {m: (self._B[m], self._Bt[m], self._K[m], self._Si[m],
+                          self._Si[m].reshape(m * m), self._y[m], self._y[m].reshape(m))
+                      for m in (1, 2, 3)}
         self._T = np.zeros((NX, NX))
         walk = p.wheel_scale_walk_rths**2
         self._q_unit = np.diag([p.pos_noise_m_rths**2, p.pos_noise_m_rths**2,
@@ -475,6 +492,7 @@ class DockEstimator:
         self._hist_y = [0.0] * cap
         self._hist_psi = [0.0] * cap
         self._cap = cap
+        self._max_pos_var = p.max_position_std_m**2
         # per-sample constants of the odometry noise and the rate consistency check (the same
         # sub-expressions as written out there, so the same rounding)
         self._var_quant = self._m_per_tick * self._m_per_tick / 6.0
@@ -692,28 +710,26 @@ class DockEstimator:
         """x += K y, P -= K B' with K = B S^-1 (B = P H' from the preceding _hph of that m)."""
         kf = self._kf
         m = len(y)
-        B = self._B[m]
-        K = self._K[m]
+        B, Bt, K, Si, Si_flat, ya, ya_flat = self._work[m]
         dx = self._dx
         if m == 1:
             np.multiply(B, si[0][0], out=K)
             np.multiply(K, y[0], out=dx)
         else:
-            Si = self._Si[m]
             if m == 3:  # a flat tuple into the flat view: ~40 % cheaper than a nested list
                 r0, r1, r2 = si
-                self._Si3_flat[:] = (*r0, *r1, *r2)
+                Si_flat[:] = (*r0, *r1, *r2)
             else:
                 Si[...] = si
             B.dot(Si, out=K)
-            ya = self._y[m]
-            ya[:, 0] = y
+            ya_flat[:] = y
             K.dot(ya, out=dx)
         x = kf.x
         x += dx
-        x[IPSI, 0] = wrap_angle(x.item(IPSI))
+        xf = self._x_flat
+        xf[IPSI] = wrap_angle(xf.item(IPSI))
         T = self._T
-        K.dot(self._Bt[m], out=T)  # K S K' = K (P H')'
+        K.dot(Bt, out=T)  # K S K' = K (P H')'
         P = kf.P
         P -= T
 
@@ -1092,7 +1108,9 @@ class DockEstimator:
         if (len(odo) == 1 and len(imu) == 1 and not meas.steering and not meas.dock_pose
                 and odo[0].t_s == imu[0].t_s):  # the usual tick: one of each, same time
             self._add_odometry_and_imu(odo[0], imu[0])
-            self.predict_to(meas.t_s)
+            t_last = self._t
+            if t_last is None or meas.t_s > t_last:  # else predict_to would do nothing
+                self.predict_to(meas.t_s)
             return
         groups = (odo, imu, meas.steering, meas.dock_pose)
         # the usual tick: already in order (receive times non-decreasing in this order)
@@ -1156,19 +1174,22 @@ class DockEstimator:
 
     def faults(self, t_s: float) -> tuple[str, ...]:
         """Human-readable estimator faults at t_s [s] (empty when healthy)."""
-        return self._faults(t_s, None)
-
-    def _faults(self, t_s: float, x_sum: float | None) -> tuple[str, ...]:
-        """faults(t_s); the strings are only built when a fault condition holds."""
-        p = self.params
-        n_max = p.fault_after_rejections
-        finite = self._finite(x_sum)
         pos_var = 0.0
         if self._initialised:
             P = self._kf.P
             pos_var = max(P.item(0, 0), 0.0) + max(P.item(1, 1), 0.0)
+        return self._faults(t_s, None, pos_var)
+
+    def _faults(self, t_s: float, x_sum: float | None, pos_var: float) -> tuple[str, ...]:
+        """faults(t_s); the strings are only built when a fault condition holds.
+
+        pos_var: var x + var y [m^2] (each clipped at 0) if initialised, else 0.
+        """
+        p = self.params
+        n_max = p.fault_after_rejections
+        finite = self._finite(x_sum)
         if (finite and self._odo_reject_run < n_max and self._rate_mismatch_run < n_max
-                and self._imu_reject_run < n_max and not pos_var > p.max_position_std_m**2):
+                and self._imu_reject_run < n_max and not pos_var > self._max_pos_var):
             return ()  # healthy: no strings built
         out: list[str] = []
         if not finite:
@@ -1192,22 +1213,25 @@ class DockEstimator:
     def estimate(self, t_s: float | None = None) -> PoseEstimate:
         """Current estimate as a frozen PoseEstimate (stale/faults evaluated at t_s)."""
         t = (self._t if self._t is not None else 0.0) if t_s is None else t_s
-        kf = self._kf
         x, y, psi, v, w, b, c, d = self._x_flat.tolist()
-        P = kf.P
+        var_x, var_y, var_yaw = self._P_diag.tolist()[:3]
+        # max(var, 0.0) without the call (same result for -0.0 and NaN)
+        var_x = 0.0 if var_x < 0.0 else var_x
+        var_y = 0.0 if var_y < 0.0 else var_y
+        var_yaw = 0.0 if var_yaw < 0.0 else var_yaw
         n = self._nis_count
         half = 0.5 * self.params.track_width_m * d
         g_l = 1.0 + c - half  # r_nominal / r_true
         g_r = 1.0 + c + half
         return _pose_estimate_unrolled((  # type: ignore[operator, no-any-return]
             t,
-            Pose2D(x, y, psi),
+            _pose2d(x, y, psi),
             v,
             w,
             b,
-            math.sqrt(max(P.item(0, 0), 0.0)),
-            math.sqrt(max(P.item(1, 1), 0.0)),
-            math.sqrt(max(P.item(2, 2), 0.0)),
+            math.sqrt(var_x),
+            math.sqrt(var_y),
+            math.sqrt(var_yaw),
             self._initialised,
             self.stale_streams(t),
             self.outliers_rejected,
@@ -1221,7 +1245,8 @@ class DockEstimator:
             self.steering_rejected,
             self.reinitialisations,
             self.rate_resyncs,
-            self._faults(t, x + y + psi + v + w + b + c + d),
+            self._faults(t, x + y + psi + v + w + b + c + d,
+                         var_x + var_y if self._initialised else 0.0),
             1.0 / g_l if g_l > 0.0 else math.nan,
             1.0 / g_r if g_r > 0.0 else math.nan,
             self.zero_velocity_updates,

@@ -761,3 +761,7 @@ def test_estimate_is_frozen_and_copyable() -> None:
     assert PoseEstimate(*values) == e and len(values) == 26
     assert (e.wheel_scale_left, e.wheel_scale_right, e.zero_velocity_updates) == (1.0, 1.0, 0)
     assert e.last_reinit_t_s == -math.inf
+    # the pose is built by its slots too: equal to (and as frozen as) the constructor's
+    assert e.pose_dock == Pose2D(-1.0, 0.2, 0.1) and type(e.pose_dock) is Pose2D
+    with pytest.raises(AttributeError):
+        e.pose_dock.x_m = 0.0  # type: ignore[misc]
