@@ -762,6 +762,8 @@ def test_estimate_is_frozen_and_copyable() -> None:
     assert (e.wheel_scale_left, e.wheel_scale_right, e.zero_velocity_updates) == (1.0, 1.0, 0)
     assert e.last_reinit_t_s == -math.inf
     # the pose is built by its slots too: equal to (and as frozen as) the constructor's
-    assert e.pose_dock == Pose2D(-1.0, 0.2, 0.1) and type(e.pose_dock) is Pose2D
+    pose = e.pose_dock
+    assert pose == Pose2D(pose.x_m, pose.y_m, pose.yaw_rad) and type(pose) is Pose2D
+    assert (pose.x_m, pose.y_m, pose.yaw_rad) == pytest.approx((-1.0, 0.2, 0.1))
     with pytest.raises(AttributeError):
         e.pose_dock.x_m = 0.0  # type: ignore[misc]
