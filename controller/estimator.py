@@ -122,6 +122,7 @@ CHI2_QUANTILES: dict[float, tuple[float, float, float]] = {
 }
 
 TICK_MODULO = 65536
+_HALF_MOD = TICK_MODULO // 2
 STREAM_NAMES = ("odometry", "imu", "dock_pose", "steering")
 IX, IY, IPSI, IV, IW, IB, IC, ID = range(8)
 NX = 8  # state dimension
@@ -657,7 +658,15 @@ class DockEstimator:
         self._odo_y += s * math.sin(phi_o)
         self._odo_psi += w * dt
         self._t = t_s
-        self._record(t_s)
+        i = self._hist_head  # _record(t_s), inlined
+        self._hist_t[i] = t_s
+        self._hist_x[i] = self._odo_x
+        self._hist_y[i] = self._odo_y
+        self._hist_psi[i] = self._odo_psi
+        cap = self._cap
+        self._hist_head = (i + 1) % cap
+        if self._hist_n < cap:
+            self._hist_n += 1
 
     def _record(self, t_s: float) -> None:
         i = self._hist_head
@@ -764,8 +773,11 @@ class DockEstimator:
         self._odo_rows (see _fill_odo). standstill: both tick deltas have been zero for
         zupt_after_samples samples (a zero-velocity update is tried first).
         """
-        self.predict_to(sample.t_s)
-        self._seen("odometry", sample.t_s)
+        t_s = sample.t_s
+        self.predict_to(t_s)
+        last = self._last_t  # _seen("odometry", t_s), inlined
+        if t_s > last["odometry"]:
+            last["odometry"] = t_s
         prev = self._prev_odo
         if prev is None:
             self._prev_odo = sample
@@ -778,8 +790,11 @@ class DockEstimator:
         if dt > p.max_odom_gap_s:
             self._still_run = 0
             return None  # restart the delta reference after a gap
-        n_l = tick_delta(sample.left_ticks, prev.left_ticks)
-        n_r = tick_delta(sample.right_ticks, prev.right_ticks)
+        # tick_delta, inlined
+        n_l = ((int(sample.left_ticks) - int(prev.left_ticks) + _HALF_MOD) % TICK_MODULO
+               - _HALF_MOD)
+        n_r = ((int(sample.right_ticks) - int(prev.right_ticks) + _HALF_MOD) % TICK_MODULO
+               - _HALF_MOD)
         if n_l == 0 and n_r == 0:
             self._still_run += 1
         else:
@@ -920,7 +935,10 @@ class DockEstimator:
             self.add_imu(imu)
             return
         self._odometry_result(True)
-        self._seen("imu", imu.t_s)  # (add_imu's predict_to: same time as the odometry)
+        t_imu = imu.t_s  # _seen("imu", t_imu) (add_imu's predict_to: same time as the odometry)
+        last = self._last_t
+        if t_imu > last["imu"]:
+            last["imu"] = t_imu
         self._imu_reject_run = 0
         self._check_rate_consistency(imu)
 
