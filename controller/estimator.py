@@ -493,6 +493,7 @@ class DockEstimator:
         self._hist_y = [0.0] * cap
         self._hist_psi = [0.0] * cap
         self._cap = cap
+        self._rate_check_age = 2.5 * p.max_age_odometry_s
         self._max_pos_var = p.max_position_std_m**2
         # per-sample constants of the odometry noise and the rate consistency check (the same
         # sub-expressions as written out there, so the same rounding)
@@ -921,7 +922,7 @@ class DockEstimator:
         rows = self._odo_rows
         v = rows[2]
         w = rows[5]
-        y2 = imu.yaw_rate_radps - (w + self._kf.x.item(IB))
+        y2 = imu.yaw_rate_radps - (w + self._x_flat.item(IB))
         res = 0
         if still:
             res = self._fused_rates(self._Ht_zupt_gyro, (-v, -w), self._r_zupt, y2)
@@ -934,7 +935,7 @@ class DockEstimator:
             self._odometry_update(still, y, r, odo.t_s)
             self.add_imu(imu)
             return
-        self._odometry_result(True)
+        self._odo_reject_run = 0  # _odometry_result(True)
         t_imu = imu.t_s  # _seen("imu", t_imu) (add_imu's predict_to: same time as the odometry)
         last = self._last_t
         if t_imu > last["imu"]:
@@ -990,7 +991,7 @@ class DockEstimator:
         (1 + c), the gyro's for the bias.
         """
         p = self.params
-        if sample.t_s - self._odo_omega_t > 2.5 * p.max_age_odometry_s:
+        if sample.t_s - self._odo_omega_t > self._rate_check_age:
             self._rate_mismatch_run = 0
             return
         kf = self._kf
