@@ -76,10 +76,13 @@ def plot_run(
         ax_zoom.axhline(0.0, color="black", lw=0.8)
         ax_zoom.axvline(0.0, color="black", lw=0.8, ls=":")
         ax_zoom.axhspan(-10, 10, color="tab:green", alpha=0.08, label="contact +-10 mm")
+        ax_zoom.legend(loc="best", fontsize=8)
+    else:
+        ax_zoom.text(0.5, 0.5, "the vehicle did not reach\nthe last metre", ha="center",
+                     va="center", transform=ax_zoom.transAxes)
     ax_zoom.set_xlabel("x_dock [m] (last metre)")
     ax_zoom.set_ylabel("y_dock [mm]")
     ax_zoom.grid(True, alpha=0.3)
-    ax_zoom.legend(loc="best", fontsize=8)
 
     # --- errors over time
     dist = [math.hypot(x, y) for x, y in zip(tx, ty, strict=True)]

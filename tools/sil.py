@@ -172,10 +172,11 @@ def run_sil(
         for cmd in out.commands:
             link.write(cmd)
         tel = out.telemetry
+        truth = vehicle.truth
         if writer is not None:
-            writer.put("/tick", _record(tel, vehicle.truth))
-        elif record:
-            raw.append((tel, vehicle.truth))  # turned into records after the run
+            writer.put("/tick", _record(tel, truth))
+        if record:
+            raw.append((tel, truth))  # turned into records after the run
         for ev in out.events:
             e = {"t_s": t_s, **ev}
             events.append(e)

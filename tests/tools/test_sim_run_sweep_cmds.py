@@ -45,6 +45,19 @@ def test_sim_readable_summary_and_bad_scenario(tmp_path: Path, capsys) -> None:
     assert rc == 2 and "track_width_m" in err and "-1" in err
 
 
+def test_sim_realtime_streams_the_log_from_the_tick(tmp_path: Path, capsys) -> None:
+    log, png = tmp_path / "rt.mcap", tmp_path / "rt.png"
+    rc = main(["sim", "--realtime", "--max-time", "1.0", "--json", "--log", str(log),
+               "--plot", str(png)])
+    out = json.loads(capsys.readouterr().out)
+    assert rc == 1 and out["docked"] is False  # 1 s is not enough to dock: a clean "no"
+    ticks = read_log(log)["/tick"]
+    # one record per tick that ran (a loaded machine may skip late deadlines, never burst)
+    assert 10 <= len(ticks) <= 101 and ticks[-1]["phase"] == "NAVIGATE"
+    assert all(b["t_s"] > a["t_s"] for a, b in zip(ticks, ticks[1:], strict=False))
+    assert png.stat().st_size > 20_000
+
+
 def test_sweep_json(capsys) -> None:
     rc = main(["sweep", "--runs", "2", "--seed", "3", "--json"])
     out = json.loads(capsys.readouterr().out)
