@@ -226,27 +226,30 @@ class CanLink:
             return
         self._rx_error_pending = False
         t_s = self._now()
-        check = self._check
-        routes = self._routes
-        last_t = self._last_t
+        deliver = self._deliver
         for key, data, _, _ in frames:
             if key >= FRAME_REMOTE:  # flagged: error frame, or remote frame (data b"")
                 if key & FRAME_ERROR:
                     self._error_frames += 1
                     continue
                 key &= ~FRAME_REMOTE
-            status = check(key, data)
-            if status is not _OK and status is not _OK_SOME_LOST:
-                continue
-            route = routes.get(key)
-            if route is None:
-                continue
-            k, unpack, get, build, vt_index = route
-            values = unpack(data)
-            buckets[k].append(build(get(values), t_s, None if vt_index is None
-                                    else self._unwrap.update(values[vt_index])))
-            if t_s > last_t[k]:
-                last_t[k] = t_s
+            deliver(key, data, t_s, buckets)
+
+    def _deliver(self, key: int, data: bytes, t_s: float,
+                 buckets: tuple[list[Any], ...]) -> None:
+        """E2E-check one frame; if OK (or OK_SOME_LOST) decode it into its stream's bucket."""
+        status = self._check(key, data)
+        if status is not _OK and status is not _OK_SOME_LOST:
+            return
+        route = self._routes.get(key)
+        if route is None:
+            return
+        k, unpack, get, build, vt_index = route
+        values = unpack(data)
+        buckets[k].append(build(get(values), t_s, None if vt_index is None
+                                else self._unwrap.update(values[vt_index])))
+        if t_s > self._last_t[k]:
+            self._last_t[k] = t_s
 
     def _poll_frames(self) -> Iterator[tuple[float, can.Message]]:
         """Drain bus.recv(timeout=0), stamping every frame with one clock_now() [s]."""
@@ -285,9 +288,7 @@ class CanLink:
     def _process(self, frames: Iterable[tuple[float, can.Message]],
                  buckets: tuple[list[Any], ...]) -> None:
         """E2E-check, decode and bucket every (receive time [s], frame) of `frames`."""
-        check = self._check
-        routes = self._routes
-        last_t = self._last_t
+        deliver = self._deliver
         for t_s, msg in frames:
             if self._log is not None:
                 self._log_frame(t_s, msg, is_rx=True)
@@ -298,18 +299,7 @@ class CanLink:
             if msg.is_extended_id:
                 arb_id |= _EXTENDED_ID_FLAG
             data = b"" if msg.is_remote_frame else msg.data
-            status = check(arb_id, data)
-            if status is not _OK and status is not _OK_SOME_LOST:
-                continue
-            route = routes.get(arb_id)
-            if route is None:
-                continue
-            k, unpack, get, build, vt_index = route
-            values = unpack(data)
-            buckets[k].append(build(get(values), t_s, None if vt_index is None
-                                    else self._unwrap.update(values[vt_index])))
-            if t_s > last_t[k]:
-                last_t[k] = t_s
+            deliver(arb_id, data, t_s, buckets)
 
     def _measurements(self, now: float, buckets: tuple[list[Any], ...]) -> Measurements:
         lt = self._last_t  # now - (-inf) = inf: no frame yet
