@@ -321,9 +321,13 @@ def test_one_10_ms_motor_step_equals_a_thousand_10_us_steps(
         dist += fine.distance_m
     # the speed limit and the stop/hold rules act at step ends: a fine grid resolves them
     # 1000x better, so allow their size for those cases only
-    tol = 1e-9 if abs(coarse.speed_mps) < 1.5 and fine.speed_mps != 0.0 else 2e-3
+    exact = abs(coarse.speed_mps) < 1.5 and fine.speed_mps != 0.0
+    tol = 1e-9 if exact else 2e-3
     assert coarse.speed_mps == pytest.approx(fine.speed_mps, abs=tol)
-    assert coarse.distance_m == pytest.approx(dist, abs=tol * 0.01 + 1e-12)
+    # a hold (the wheel stops below the deadband) on the fine grid can come anywhere inside the
+    # coarse step: then the two distances differ by at most what that one step travels
+    dist_tol = 1e-11 if exact else max(abs(v0), abs(coarse.speed_mps), 1.5) * 0.01
+    assert coarse.distance_m == pytest.approx(dist, abs=dist_tol)
 
 
 @pytest.mark.parametrize("vehicle", ["diffdrive", "ackermann"])
