@@ -260,6 +260,8 @@ class DockingController:
         self._safe_stops: list[list[str]] = []
         """Reasons seen during each safe stop, in order (a stop may have several)."""
         self._stop_reasons: list[str] = []
+        self._stop_keys: set[str] = set()
+        """Reasons of the current safe stop, with their numbers blanked (for de-duplication)."""
         self._last_phase = Phase.IDLE
         self._last_out: MissionOutput | None = None
         self._last_estimate: PoseEstimate | None = None
@@ -343,10 +345,9 @@ class DockingController:
         moving = tw.v_mps != 0.0 or tw.omega_radps != 0.0  # e.g. a scan in place while waiting
         mode = DriveMode.DRIVE if (moving or w.left_mps != 0.0 or w.right_mps != 0.0
                                    or self._speed != 0.0) else DriveMode.IDLE
-        max_dv = cfg.accel_limit_mps2 * dt_s
         cmd: DiffDriveCommand | AckermannCommand
         if self.is_car:
-            self._speed = _slew(out.twist.v_mps, self._speed, max_dv)
+            self._speed = _slew(out.twist.v_mps, self._speed, cfg.accel_limit_mps2 * dt_s)
             steer = out.steer_rad if out.steer_rad is not None else \
                 self._car_mixer.mix(out.twist).steer_rad
             cmd = AckermannCommand(mode, self._speed, steer, True)
@@ -365,7 +366,7 @@ class DockingController:
         if out.phase == Phase.SAFE_STOP:
             if self._last_phase != Phase.SAFE_STOP:
                 self._stop_reasons = []
-                self._stop_keys: set[str] = set()
+                self._stop_keys = set()
                 self._safe_stops.append(self._stop_reasons)
             key = _NUMBERS.sub("#", out.reason)  # "rejected 11 samples" == "rejected 12 ..."
             if out.reason and key not in self._stop_keys:
