@@ -465,17 +465,17 @@ class DockEstimator:
         self._Ht_steer[IW, 0] = 1.0
         self._Ht_dock = np.zeros((NX, 3))
         self._Ht_dock[IX, 0] = self._Ht_dock[IY, 1] = self._Ht_dock[IPSI, 2] = 1.0
-        # preallocated work arrays of the update (by measurement dimension m = 1..3)
-        self._B = {m: np.zeros((NX, m)) for m in (1, 2, 3)}  # P H'
-        self._Bt = {m: b_m.T for m, b_m in self._B.items()}  # views
+        # preallocated work arrays of the update (by measurement dimension m = 1..3), all stored
+        # transposed so that every product writes C-contiguous rows
+        self._Bt = {m: np.zeros((m, NX)) for m in (1, 2, 3)}  # H P = (P H')' (P symmetric)
         self._S = {m: np.zeros((m, m)) for m in (1, 2, 3)}  # H P H'
-        self._Si = {m: np.zeros((m, m)) for m in (1, 2, 3)}  # S^-1
-        self._K = {m: np.zeros((NX, m)) for m in (1, 2, 3)}  # gain
-        self._y = {m: np.zeros((m, 1)) for m in (1, 2, 3)}  # innovation
-        self._dx = np.zeros((NX, 1))
-        # per m: (B, B', K, S^-1, its flat view, y, its flat view) for _apply
-        self._work = {m: (self._B[m], self._Bt[m], self._K[m], self._Si[m],
-                          self._Si[m].reshape(m * m), self._y[m], self._y[m].reshape(m))
+        # [S^-1 ; (S^-1 y)'] ((m + 1) x m) and its product with H P: [K' ; (K y)'] ((m + 1) x NX),
+        # i.e. the gain and the state correction in one product (S^-1 y formed in _apply)
+        self._Si_aug = {m: np.zeros((m + 1, m)) for m in (1, 2, 3)}
+        self._Kt_aug = {m: np.zeros((m + 1, NX)) for m in (1, 2, 3)}
+        # per m: (H P, [S^-1 ; w'] and its flat view, [K' ; (K y)'], K (a view), K y (a view))
+        self._work = {m: (self._Bt[m], self._Si_aug[m], self._Si_aug[m].reshape(-1),
+                          self._Kt_aug[m], self._Kt_aug[m][:m].T, self._Kt_aug[m][m])
                       for m in (1, 2, 3)}
         self._T = np.zeros((NX, NX))
         walk = p.wheel_scale_walk_rths**2
@@ -708,35 +708,41 @@ class DockEstimator:
 
     # ------------------------------------------------------------------ gated update
     def _hph(self, Ht: np.ndarray) -> list[list[float]]:
-        """B = P H' into the work array of that size; returns H P H' (m x m, without R)."""
+        """B' = H P (= (P H')', P symmetric) into the work array of that size; returns H P H'.
+
+        H P H' is m x m, without R.
+        """
         m = Ht.shape[1]
-        B = self._B[m]
-        self._kf.P.dot(Ht, out=B)
+        Bt = self._Bt[m]
+        Ht.T.dot(self._kf.P, out=Bt)
         S = self._S[m]
-        Ht.T.dot(B, out=S)
+        Bt.dot(Ht, out=S)
         return S.tolist()  # type: ignore[no-any-return]
 
     def _apply(self, si: list[list[float]], y: tuple[float, ...]) -> None:
-        """x += K y, P -= K B' with K = B S^-1 (B = P H' from the preceding _hph of that m)."""
+        """x += K y, P -= K B' with K = B S^-1 (B = P H' from the preceding _hph of that m).
+
+        w = S^-1 y is formed here (m^2 products), so one product [S^-1 ; w'] B' gives K' and
+        (K y)' = w' B' together (the same values as (B S^-1) y up to rounding).
+        """
         kf = self._kf
         m = len(y)
-        B, Bt, K, Si, Si_flat, ya, ya_flat = self._work[m]
-        dx = self._dx
-        if m == 1:
-            np.multiply(B, si[0][0], out=K)
-            np.multiply(K, y[0], out=dx)
+        Bt, si_aug, si_aug_flat, Kt_aug, K, dx = self._work[m]
+        if m == 3:
+            (a0, a1, a2), (b0, b1, b2), (c0, c1, c2) = si
+            y0, y1, y2 = y
+            si_aug_flat[:] = (a0, a1, a2, b0, b1, b2, c0, c1, c2, a0 * y0 + b0 * y1 + c0 * y2,
+                              a1 * y0 + b1 * y1 + c1 * y2, a2 * y0 + b2 * y1 + c2 * y2)
+        elif m == 2:
+            (a0, a1), (b0, b1) = si
+            y0, y1 = y
+            si_aug_flat[:] = (a0, a1, b0, b1, a0 * y0 + b0 * y1, a1 * y0 + b1 * y1)
         else:
-            if m == 3:  # a flat tuple into the flat view: ~40 % cheaper than a nested list
-                r0, r1, r2 = si
-                Si_flat[:] = (*r0, *r1, *r2)
-            else:
-                Si[...] = si
-            B.dot(Si, out=K)
-            ya_flat[:] = y
-            K.dot(ya, out=dx)
-        x = kf.x
-        x += dx
+            a0 = si[0][0]
+            si_aug_flat[:] = (a0, a0 * y[0])
+        si_aug.dot(Bt, out=Kt_aug)
         xf = self._x_flat
+        xf += dx
         xf[IPSI] = wrap_angle(xf.item(IPSI))
         T = self._T
         K.dot(Bt, out=T)  # K S K' = K (P H')'
@@ -1239,6 +1245,11 @@ class DockEstimator:
         var_y = 0.0 if var_y < 0.0 else var_y
         var_yaw = 0.0 if var_yaw < 0.0 else var_yaw
         n = self._nis_count
+        last = self._last_t  # stale_streams(t), inlined (one call less per tick)
+        stale: tuple[str, ...] = ()
+        for name, max_age in self._expected_ages:
+            if t - last[name] > max_age:
+                stale += (name,)
         half = 0.5 * self.params.track_width_m * d
         g_l = 1.0 + c - half  # r_nominal / r_true
         g_r = 1.0 + c + half
@@ -1252,7 +1263,7 @@ class DockEstimator:
             math.sqrt(var_y),
             math.sqrt(var_yaw),
             self._initialised,
-            self.stale_streams(t),
+            stale,
             self.outliers_rejected,
             self._nis_last,
             self._nis_sum / n if n else math.nan,
