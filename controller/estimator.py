@@ -611,10 +611,7 @@ class DockEstimator:
         if not dt > 0.0:
             return
         kf = self._kf
-        x = kf.x
-        psi = x.item(IPSI)
-        v = x.item(IV)
-        w = x.item(IW)
+        _, _, psi, v, w, _, _, _ = self._x_flat.tolist()
         h = 0.5 * w * dt
         if abs(h) < 1e-4:
             sinc = 1.0 - h * h / 6.0
@@ -1250,6 +1247,15 @@ class DockEstimator:
         for name, max_age in self._expected_ages:
             if t - last[name] > max_age:
                 stale += (name,)
+        pos_var = var_x + var_y if self._initialised else 0.0
+        n_max = self.params.fault_after_rejections
+        if (not self._diverged and self._odo_reject_run < n_max and self._rate_mismatch_run < n_max
+                and self._imu_reject_run < n_max and not pos_var > self._max_pos_var
+                and math.isfinite(float(self._ones_p.dot(self._P_flat))
+                                  + (x + y + psi + v + w + b + c + d))):
+            faults: tuple[str, ...] = ()  # healthy (_faults' fast path, inlined)
+        else:
+            faults = self._faults(t, x + y + psi + v + w + b + c + d, pos_var)
         half = 0.5 * self.params.track_width_m * d
         g_l = 1.0 + c - half  # r_nominal / r_true
         g_r = 1.0 + c + half
@@ -1275,8 +1281,7 @@ class DockEstimator:
             self.steering_rejected,
             self.reinitialisations,
             self.rate_resyncs,
-            self._faults(t, x + y + psi + v + w + b + c + d,
-                         var_x + var_y if self._initialised else 0.0),
+            faults,
             1.0 / g_l if g_l > 0.0 else math.nan,
             1.0 / g_r if g_r > 0.0 else math.nan,
             self.zero_velocity_updates,
