@@ -104,7 +104,8 @@ def test_csc_lengths_match_the_tangent_line_construction(start: Pose2D, goal: Po
             if path is None:
                 # inner circles tangent within rounding (start ~ goal): the algebraic p^2 may
                 # round below zero where the tangent-line construction still finds a point
-                assert _inner_tangent_gap(start, goal, r, word) <= 1e-9 * r
+                # (that construction counts centre gaps up to 2e-9 R as tangent)
+                assert _inner_tangent_gap(start, goal, r, word) <= 1e-8 * r
                 continue
             # An arc of ~2 pi is the arc of ~0 up to rounding (start ~ goal): compare mod 2 pi R.
             diff = abs(path.length_m - expected) % (2.0 * math.pi * r)
