@@ -182,8 +182,6 @@ class VehicleSim:
         # no tx fault on a LockstepBus: frames go on the bus as they are encoded (same order
         # and counts as through the injector's passthrough queue, flushed at the same grid time)
         self._direct_tx = self.tx_faults.passthrough and self._send_frame is not None
-        self._offer: Callable[[int, int, bytes], None] = (
-            self._send_direct if self._direct_tx else self.tx_faults.push)
         # per-message encoders (own E2E alive counter 0..15): emit(t_us, values in order)
         self._emitters = {name: self._emitter(name) for name in self._packers}
         self._emit_odom = self._emitters["ODOM"]
@@ -453,21 +451,6 @@ class VehicleSim:
     def _emit(self, t_us: int, name: str, signals: dict[str, float]) -> None:
         """Encode one frame (next alive counter) and offer it to the tx fault injector."""
         self._emitters[name](t_us, tuple(signals[n] for n in self._packers[name][1]))
-
-    def _send_direct(self, t_us: int, arb_id: int, data: bytes) -> None:
-        """Passthrough tx on a LockstepBus: send the frame now (counted as offered+delivered)."""
-        st = self.tx_faults.stats
-        st.offered += 1
-        st.delivered += 1
-        try:
-            self._send_frame(arb_id, data)  # type: ignore[misc]
-        except can.CanError as exc:
-            self.tx_errors += 1
-            self.last_tx_error = str(exc)
-            return
-        self.frames_sent += 1
-        if self.tap is not None:
-            self.tap(t_us * 1e-6, arb_id, data)
 
     def _flush_tx(self, t_us: int) -> None:
         tx = self.tx_faults
