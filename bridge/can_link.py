@@ -45,7 +45,6 @@ from bridge import e2e
 from bridge.bus import FRAME_ERROR, FRAME_REMOTE, FastCopyMessage
 from bridge.codec import MESSAGE_OF_TYPE, STREAM_OF_MESSAGE, Codec, VehicleTimeUnwrapper
 from bridge.e2e import COUNTER_MODULO, E2EStatus
-from bridge.slotinit import slot_constructor
 from bridge.wire import VEHICLE_NODE, Wire
 from controller.types import (
     STREAMS,
@@ -67,9 +66,6 @@ _UNKNOWN_ID = E2EStatus.UNKNOWN_ID
 _COMMANDS = ("DD_CMD", "ACK_CMD", "CTRL_HB")
 _STREAM_INDEX = {s: i for i, s in enumerate(STREAMS)}
 
-# built by their slots (bridge.slotinit): same objects without the frozen dataclass __init__
-_new_measurements = slot_constructor(Measurements, 8)
-_new_health = slot_constructor(LinkHealth, 6)
 
 Writable = DiffDriveCommand | AckermannCommand | ControllerHeartbeat
 
@@ -305,7 +301,7 @@ class CanLink:
         lt = self._last_t  # now - (-inf) = inf: no frame yet
         # positional (cheaper than keywords for a frozen dataclass); the field order is
         # pinned by tests/bridge/test_can_link.py::test_seam_field_order_used_positionally
-        return _new_measurements(
+        return Measurements(
             now, tuple(buckets[0]), tuple(buckets[1]), tuple(buckets[2]), tuple(buckets[3]),
             tuple(buckets[4]),
             {STREAMS[0]: now - lt[0], STREAMS[1]: now - lt[1], STREAMS[2]: now - lt[2],
@@ -383,7 +379,7 @@ class CanLink:
             self._detail = self._detail_text()
         up = (not self._closed and not pending
               and self._tx_consecutive_errors < UP_TX_ERROR_LIMIT)
-        return _new_health(up, ok + some_lost, total - ok - some_lost - unknown, self._tx_ok,
+        return LinkHealth(up, ok + some_lost, total - ok - some_lost - unknown, self._tx_ok,
                           self._tx_errors, self._detail)  # positional: see _measurements
 
     def _detail_text(self) -> str:

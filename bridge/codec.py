@@ -18,7 +18,6 @@ from operator import itemgetter
 from typing import Any
 
 from bridge.e2e import CRC_POLY
-from bridge.slotinit import slot_constructor
 from bridge.wire import VEHICLE_TIME_PERIOD_S, Wire, wrap_vehicle_time_s
 from controller.types import (
     AckermannCommand,
@@ -390,39 +389,32 @@ def _dec_hb(f: Sequence[Any], t_s: float, tv: float | None) -> ControllerHeartbe
     return ControllerHeartbeat(_enum(Phase, phase, "CTRL_HB.Phase"), int(fault), bool(clear))
 
 
-# the seam types built by their slots (bridge.slotinit: same objects, no frozen __init__)
-_new_odom = slot_constructor(WheelOdometry, 4)
-_new_imu = slot_constructor(ImuSample, 4)
-_new_dock = slot_constructor(DockPoseSample, 5)
-_new_pose = slot_constructor(Pose2D, 3)
-_new_steer = slot_constructor(SteeringFeedback, 2)
-_new_status = slot_constructor(VehicleStatus, 6)
 
 
 def _dec_odom(f: Sequence[Any], t_s: float, tv: float | None) -> WheelOdometry:
     vt, left, right = f
-    return _new_odom(t_s, float(vt) if tv is None else tv, int(left), int(right))
+    return WheelOdometry(t_s, float(vt) if tv is None else tv, int(left), int(right))
 
 
 def _dec_imu(f: Sequence[Any], t_s: float, tv: float | None) -> ImuSample:
     yaw_rate, ax, ay = f
-    return _new_imu(t_s, float(yaw_rate), float(ax), float(ay))
+    return ImuSample(t_s, float(yaw_rate), float(ax), float(ay))
 
 
 def _dec_dock(f: Sequence[Any], t_s: float, tv: float | None) -> DockPoseSample:
     latency, x, y, yaw, quality, valid = f
-    return _new_dock(t_s, float(latency), _new_pose(float(x), float(y), float(yaw)),
+    return DockPoseSample(t_s, float(latency), Pose2D(float(x), float(y), float(yaw)),
                      int(quality), bool(valid))
 
 
 def _dec_steer(f: Sequence[Any], t_s: float, tv: float | None) -> SteeringFeedback:
-    return _new_steer(t_s, float(f[0]))
+    return SteeringFeedback(t_s, float(f[0]))
 
 
 def _dec_status(f: Sequence[Any], t_s: float, tv: float | None) -> VehicleStatus:
     state, contact, charging, battery, flags = f
     st = _member(_VEHICLE_STATES, VehicleState, state, "VEH_STATUS.State")
-    return _new_status(t_s, st, bool(contact), bool(charging), float(battery), int(flags))
+    return VehicleStatus(t_s, st, bool(contact), bool(charging), float(battery), int(flags))
 
 
 _DECODERS = {

@@ -357,18 +357,9 @@ def _pose_estimate(values: tuple[object, ...]) -> PoseEstimate:
     return _pose_estimate_unrolled(values)  # type: ignore[operator, no-any-return]
 
 
-_POSE2D_SET_X = Pose2D.__dict__["x_m"].__set__
-_POSE2D_SET_Y = Pose2D.__dict__["y_m"].__set__
-_POSE2D_SET_YAW = Pose2D.__dict__["yaw_rad"].__set__
-
-
 def _pose2d(x_m: float, y_m: float, yaw_rad: float) -> Pose2D:
-    """Pose2D(x_m, y_m, yaw_rad) [m, m, rad] by its slots (the frozen __init__ costs ~2x)."""
-    obj = object.__new__(Pose2D)
-    _POSE2D_SET_X(obj, x_m)
-    _POSE2D_SET_Y(obj, y_m)
-    _POSE2D_SET_YAW(obj, yaw_rad)
-    return obj
+    """Pose2D(x_m, y_m, yaw_rad) [m, m, rad]."""
+    return Pose2D(x_m, y_m, yaw_rad)
 
 
 def tick_delta(new_ticks: int, old_ticks: int) -> int:

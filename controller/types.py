@@ -1,4 +1,4 @@
-"""Values that cross a seam: frozen dataclasses in SI units (m, s, rad, m/s, rad/s).
+"""Values that cross a seam: immutable NamedTuples in SI units (m, s, rad, m/s, rad/s).
 
 Frames: `_dock` fields are in the dock frame, which is also the goal frame of
 THEORY.md 5.7.7: its origin is where the vehicle's reference point (centre of
@@ -19,8 +19,10 @@ is the vehicle's own sample time (already unwrapped by the bridge).
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from collections.abc import Mapping
 from enum import IntEnum
+from types import MappingProxyType
+from typing import NamedTuple
 
 
 class DriveMode(IntEnum):
@@ -55,8 +57,7 @@ class Phase(IntEnum):
 
 
 # --------------------------------------------------------------------------- geometry
-@dataclass(frozen=True, slots=True)
-class Pose2D:
+class Pose2D(NamedTuple):
     """Planar pose: position x_m, y_m [m] and heading yaw_rad [rad, wrapped to [-pi, pi)]."""
 
     x_m: float
@@ -64,24 +65,21 @@ class Pose2D:
     yaw_rad: float
 
 
-@dataclass(frozen=True, slots=True)
-class Twist:
+class Twist(NamedTuple):
     """Body velocity: forward speed v_mps [m/s] and yaw rate omega_radps [rad/s, CCW +]."""
 
     v_mps: float
     omega_radps: float
 
 
-@dataclass(frozen=True, slots=True)
-class WheelSpeeds:
+class WheelSpeeds(NamedTuple):
     """Differential-drive wheel rim speeds [m/s], forward positive."""
 
     left_mps: float
     right_mps: float
 
 
-@dataclass(frozen=True, slots=True)
-class AckermannSetpoint:
+class AckermannSetpoint(NamedTuple):
     """Car-like actuation: longitudinal setpoint and front steering angle steer_rad [rad, left +].
 
     `longitudinal` is a speed [m/s] when `is_speed` is True, else a throttle force [N].
@@ -93,8 +91,7 @@ class AckermannSetpoint:
 
 
 # --------------------------------------------------------------------------- commands
-@dataclass(frozen=True, slots=True)
-class DiffDriveCommand:
+class DiffDriveCommand(NamedTuple):
     """Controller -> vehicle wheel-speed command [m/s] with a drive mode."""
 
     mode: DriveMode
@@ -102,8 +99,7 @@ class DiffDriveCommand:
     right_mps: float
 
 
-@dataclass(frozen=True, slots=True)
-class AckermannCommand:
+class AckermannCommand(NamedTuple):
     """Controller -> vehicle throttle/speed + steering command.
 
     longitudinal: speed setpoint [m/s] if is_speed else throttle force [N];
@@ -116,11 +112,20 @@ class AckermannCommand:
     is_speed: bool = True
 
 
-Command = DiffDriveCommand | AckermannCommand
+class TwistCommand(NamedTuple):
+    """Controller -> autopilot body-frame twist: forward speed v_mps [m/s, reverse -] and yaw
+    rate omega_radps [rad/s, CCW + seen from above, i.e. dock-frame z up]; the autopilot closes
+    its own wheel/steering loops (MAVLink vehicles)."""
+
+    mode: DriveMode
+    v_mps: float
+    omega_radps: float
 
 
-@dataclass(frozen=True, slots=True)
-class ControllerHeartbeat:
+Command = DiffDriveCommand | AckermannCommand | TwistCommand
+
+
+class ControllerHeartbeat(NamedTuple):
     """Controller -> vehicle liveness: mission phase, fault code, watchdog-clear request."""
 
     phase: Phase
@@ -129,8 +134,7 @@ class ControllerHeartbeat:
 
 
 # --------------------------------------------------------------------------- measurements
-@dataclass(frozen=True, slots=True)
-class WheelOdometry:
+class WheelOdometry(NamedTuple):
     """Raw wrapping encoder counters sampled at vehicle time t_vehicle_s [s]; t_s = rx time [s]."""
 
     t_s: float
@@ -139,8 +143,7 @@ class WheelOdometry:
     right_ticks: int
 
 
-@dataclass(frozen=True, slots=True)
-class ImuSample:
+class ImuSample(NamedTuple):
     """Gyro yaw rate [rad/s, CCW +] and body accelerations [m/s^2]; t_s = receive time [s]."""
 
     t_s: float
@@ -149,8 +152,7 @@ class ImuSample:
     accel_y_mps2: float
 
 
-@dataclass(frozen=True, slots=True)
-class DockPoseSample:
+class DockPoseSample(NamedTuple):
     """Vehicle pose in the dock frame seen by the dock sensor.
 
     t_s: receive time [s]; latency_s: how long before t_s the image was taken [s];
@@ -164,16 +166,47 @@ class DockPoseSample:
     valid: bool
 
 
-@dataclass(frozen=True, slots=True)
-class SteeringFeedback:
+class SteeringFeedback(NamedTuple):
     """Measured front steering angle steer_rad [rad, left +]; t_s = receive time [s]."""
 
     t_s: float
     steer_rad: float
 
 
-@dataclass(frozen=True, slots=True)
-class VehicleStatus:
+class BodyVelocitySample(NamedTuple):
+    """Autopilot's body-frame velocity estimate: forward v_mps [m/s], lateral vy_left_mps
+    [m/s, left +]; t_s = receive time [s], t_vehicle_s = the autopilot's sample time [s]."""
+
+    t_s: float
+    t_vehicle_s: float
+    v_mps: float
+    vy_left_mps: float
+
+
+class LocalPoseSample(NamedTuple):
+    """Autopilot's own position estimate in its local NED frame: north_m, east_m [m] and
+    yaw_ned_rad [rad, clockwise from north]; t_s = receive time [s], t_vehicle_s = the
+    autopilot's sample time [s]. The controller turns it into the dock frame with the dock's
+    local pose (controller.frames); it is a slow navigation prior, not a docking sensor."""
+
+    t_s: float
+    t_vehicle_s: float
+    north_m: float
+    east_m: float
+    yaw_ned_rad: float
+
+
+class WheelDistanceSample(NamedTuple):
+    """Cumulative distance travelled by each wheel [m, forward +] since the autopilot booted
+    (MAVLink WHEEL_DISTANCE); t_s = receive time [s], t_vehicle_s = sample time [s]."""
+
+    t_s: float
+    t_vehicle_s: float
+    left_m: float
+    right_m: float
+
+
+class VehicleStatus(NamedTuple):
     """Vehicle firmware status: state, dock contact, charging, battery [V], error bit flags."""
 
     t_s: float
@@ -184,8 +217,7 @@ class VehicleStatus:
     error_flags: int
 
 
-@dataclass(frozen=True, slots=True)
-class LinkHealth:
+class LinkHealth(NamedTuple):
     """Counters a link keeps: frames by E2E class, TX errors, and whether the link is up."""
 
     up: bool = True
@@ -196,12 +228,13 @@ class LinkHealth:
     detail: str = ""
 
 
-@dataclass(frozen=True, slots=True)
-class Measurements:
+class Measurements(NamedTuple):
     """Everything a link delivered since the previous read, oldest first, plus freshness.
 
-    ages_s maps a stream name ("odometry", "imu", "dock_pose", "steering", "status")
-    to the age [s] of its newest valid frame at read time (inf if never received).
+    ages_s maps a stream name (STREAMS) to the age [s] of its newest valid frame at read time
+    (inf if never received; a stream the link does not carry may be absent). CAN vehicles
+    deliver odometry/imu/dock_pose/steering/status; an autopilot (MAVLink) delivers imu (yaw
+    rate), body_velocity, local_pose, wheel_distance (with encoders), dock_pose and status.
     """
 
     t_s: float
@@ -210,9 +243,13 @@ class Measurements:
     dock_pose: tuple[DockPoseSample, ...] = ()
     steering: tuple[SteeringFeedback, ...] = ()
     status: tuple[VehicleStatus, ...] = ()
-    ages_s: dict[str, float] = field(default_factory=dict)
-    health: LinkHealth = field(default_factory=LinkHealth)
+    ages_s: Mapping[str, float] = MappingProxyType({})
+    health: LinkHealth = LinkHealth()
+    body_velocity: tuple[BodyVelocitySample, ...] = ()
+    local_pose: tuple[LocalPoseSample, ...] = ()
+    wheel_distance: tuple[WheelDistanceSample, ...] = ()
 
 
-STREAMS = ("odometry", "imu", "dock_pose", "steering", "status")
+STREAMS = ("odometry", "imu", "dock_pose", "steering", "status", "body_velocity", "local_pose",
+           "wheel_distance")
 """Names of the measurement streams, as used in Measurements.ages_s."""

@@ -409,12 +409,10 @@ def test_health_detail_follows_every_counter_change(
 
 def test_seam_field_order_used_positionally() -> None:
     """CanLink builds Measurements and LinkHealth positionally (hot path): pin the order."""
-    import dataclasses
-
     from controller.types import LinkHealth, Measurements
 
-    assert [f.name for f in dataclasses.fields(Measurements)][:8] == [
+    assert list(Measurements._fields)[:8] == [
         "t_s", "odometry", "imu", "dock_pose", "steering", "status", "ages_s", "health"]
-    assert [f.name for f in dataclasses.fields(LinkHealth)][:6] == [
+    assert list(LinkHealth._fields)[:6] == [
         "up", "rx_ok", "rx_rejected", "tx_ok", "tx_errors", "detail"]
-    assert STREAMS == ("odometry", "imu", "dock_pose", "steering", "status")
+    assert STREAMS[:5] == ("odometry", "imu", "dock_pose", "steering", "status")

@@ -57,9 +57,9 @@ def _close(a: object, b: object, path: str = "") -> None:
     if isinstance(a, float) and isinstance(b, float):
         assert abs(a - b) <= 0.0051, path  # half an LSB + rounding; worst LSB is 0.01 V
         return
-    if hasattr(a, "__dataclass_fields__"):
+    if hasattr(a, "_fields"):  # a NamedTuple seam record
         assert type(a) is type(b), path
-        for f in a.__dataclass_fields__:
+        for f in a._fields:
             _close(getattr(a, f), getattr(b, f), f"{path}.{f}")
         return
     assert a == b, path
