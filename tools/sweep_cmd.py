@@ -1,6 +1,9 @@
 """`dockpilot sweep`: a Monte Carlo of lockstep docking runs with randomised conditions.
 
-Each run i draws, from numpy's Generator seeded with (seed, i):
+Seeds: run i of a sweep with master seed S draws everything from numpy's Generator on
+`SeedSequence(S).spawn(runs)[i]` (= `SeedSequence(S, spawn_key=(i,))`, independent of the
+number of runs), so a run's draws depend only on (S, i) and every executor path (in-process,
+process pool, Dask) gives the same row. Each run draws:
 - a start pose: distance 1-6 m from the dock goal, bearing within +-60 deg of the dock axis
   (the start lies in front of the dock), any heading;
 - the emulator's noise seed;
@@ -16,37 +19,59 @@ import dataclasses
 import json
 import math
 import sys
-from concurrent.futures import ProcessPoolExecutor
-from typing import Any
+from typing import Any, NamedTuple
 
 import numpy as np
+
+from tools.executor import ExecutorError, ExecutorSpec, add_executor_args, run_indexed
 
 SUMMARY_KEYS = (
     "docked", "reason", "final_position_error_m", "final_lateral_error_m",
     "final_heading_error_deg", "time_to_dock_s", "direction_changes", "retries", "sim_time_s",
     "wall_time_s", "outliers_rejected", "est_error_final_approach_rms_m",
 )
+# Row keys that depend on the machine, not on the seed (left out when rows are compared).
+TIMING_KEYS = ("wall_time_s",)
+
+
+class SweepJob(NamedTuple):
+    """Everything run `index` of a sweep needs, picklable for a worker process or Dask task."""
+
+    base: Any  # firmware_sim.scenario.Scenario
+    root_seed: int
+    seed_seq: np.random.SeedSequence
+    index: int
+    max_time_s: float
 
 
 def configure(p: argparse.ArgumentParser) -> None:
     """Add the `dockpilot sweep` arguments to parser p."""
     p.add_argument("--runs", type=int, default=50, help="number of runs (default 50)")
-    p.add_argument("--seed", type=int, default=1, help="master seed (default 1)")
+    p.add_argument("--seed", type=int, default=1, help="master seed >= 0 (default 1)")
     p.add_argument("--scenario", metavar="FILE", help="base scenario TOML (default: built-in)")
     p.add_argument("--vehicle", choices=("diffdrive", "ackermann"),
                    help="vehicle type (default: the scenario's)")
-    p.add_argument("--workers", type=int, default=1, help="parallel processes (default 1)")
+    add_executor_args(p)
     p.add_argument("--max-time", type=float, default=90.0, metavar="S",
                    help="simulated time limit per run [s] (default 90)")
     p.add_argument("--json", action="store_true", help="print one JSON object")
-    p.add_argument("--runs-json", metavar="PATH", help="also write every run's summary (JSONL)")
+    p.add_argument("--runs-json", metavar="PATH",
+                   help="also write one JSON row per run (JSONL, ordered by index)")
+    p.add_argument("--plot", metavar="FILE.png",
+                   help="also plot success and final errors against the start conditions")
 
 
-def randomise(base: Any, seed: int, index: int) -> tuple[Any, int, dict[str, float]]:
-    """Scenario for run `index` of a sweep with master `seed`: (scenario, sim seed, draws)."""
+def make_jobs(base: Any, seed: int, runs: int, max_time_s: float) -> list[SweepJob]:
+    """The jobs of a sweep: run i seeded from SeedSequence(seed).spawn(runs)[i]."""
+    children = np.random.SeedSequence(seed).spawn(runs)
+    return [SweepJob(base, seed, ss, i, max_time_s) for i, ss in enumerate(children)]
+
+
+def randomise(base: Any, seed_seq: np.random.SeedSequence) -> tuple[Any, int, dict[str, float]]:
+    """Scenario of one sweep run drawn from seed_seq: (scenario, sim seed, draws)."""
     from firmware_sim.scenario import FloorParams, SlopeRegion
 
-    rng = np.random.default_rng([seed, index])
+    rng = np.random.default_rng(seed_seq)
     dist = rng.uniform(1.0, 6.0)
     bearing = rng.uniform(-math.radians(60.0), math.radians(60.0))
     heading = rng.uniform(-180.0, 180.0)
@@ -67,20 +92,23 @@ def randomise(base: Any, seed: int, index: int) -> tuple[Any, int, dict[str, flo
                                     wheel_radius_scale_right=float(scale_r)),
     )
     draws = {"distance_m": dist, "bearing_deg": math.degrees(bearing), "heading_deg": heading,
-             "grade_deg": grade, "wheel_scale_left": float(scale_l),
-             "wheel_scale_right": float(scale_r)}
+             "start_x_m": x, "start_y_m": y, "slope_center_x_m": band_x,
+             "slope_width_m": width, "grade_deg": grade, "uphill_deg": uphill,
+             "wheel_scale_left": float(scale_l), "wheel_scale_right": float(scale_r)}
     return sc, sim_seed, draws
 
 
-def _one_run(job: tuple[Any, int, int, float]) -> dict[str, Any]:
-    """Run one randomised run (in a worker process); returns its summary row."""
+def run_one(job: SweepJob) -> dict[str, Any]:
+    """Run one randomised run (in-process, in a worker process or a Dask task): its row."""
     from tools.sil import run_sil
 
-    base, seed, index, max_time = job
-    sc, sim_seed, draws = randomise(base, seed, index)
-    r = run_sil(sc, seed=sim_seed, max_time_s=max_time, record=False).summary()
-    row = {k: r[k] for k in SUMMARY_KEYS}
-    row.update(index=index, sim_seed=sim_seed, **draws)
+    sc, sim_seed, draws = randomise(job.base, job.seed_seq)
+    r = run_sil(sc, seed=sim_seed, max_time_s=job.max_time_s, record=False).summary()
+    row: dict[str, Any] = {"index": job.index, "seed": job.root_seed,
+                           "spawn_key": list(job.seed_seq.spawn_key), "sim_seed": sim_seed,
+                           "vehicle": sc.vehicle.type}
+    row.update(draws)
+    row.update({k: r[k] for k in SUMMARY_KEYS})
     return row
 
 
@@ -129,47 +157,46 @@ def format_table(stats: dict[str, Any]) -> str:
         f"{'retries':<28}{'':>10}{stats['max_retries']:>10}",
     ]
     for fail in stats["failures"][:10]:
-        lines.append(f"  run {fail['index']}: {fail['reason']}")
+        lines.append(f"  run {fail['index']}: {fail['reason'] or 'not docked within --max-time'}")
     return "\n".join(lines)
 
 
 def run(args: argparse.Namespace) -> int:
     """Run `dockpilot sweep`; exit 0 when every run docked, 1 otherwise, 2 on bad input."""
-    from tqdm import tqdm
-
     from firmware_sim.scenario import ScenarioError, load_scenario
 
+    def fail(message: str) -> int:
+        print(f"dockpilot sweep: error: {message}", file=sys.stderr)
+        return 2
+
     if args.runs < 1:
-        print(f"dockpilot sweep: error: --runs={args.runs}: expected >= 1")
-        return 2
-    if args.workers < 1:
-        print(f"dockpilot sweep: error: --workers={args.workers}: expected >= 1")
-        return 2
+        return fail(f"--runs={args.runs}: expected an integer >= 1")
+    if args.seed < 0:
+        return fail(f"--seed={args.seed}: expected an integer >= 0")
+    if not args.max_time > 0:
+        return fail(f"--max-time={args.max_time}: expected seconds > 0")
+    if args.plot and not args.plot.lower().endswith(".png"):
+        return fail(f"--plot={args.plot}: expected a file name ending in .png")
     try:
+        spec = ExecutorSpec.from_args(args)
         base = load_scenario(args.scenario, vehicle_type=args.vehicle)
-    except (ScenarioError, ValueError) as exc:
-        print(f"dockpilot sweep: error: {exc}")
-        return 2
-    jobs = [(base, args.seed, i, args.max_time) for i in range(args.runs)]
-    bar = tqdm(total=args.runs, desc="sweep", unit="run", file=sys.stderr,
-               disable=None if not args.json else True)
-    rows: list[dict[str, Any]] = []
-    if args.workers == 1:
-        for job in jobs:
-            rows.append(_one_run(job))
-            bar.update()
-    else:
-        with ProcessPoolExecutor(max_workers=args.workers) as pool:
-            for row in pool.map(_one_run, jobs, chunksize=1):
-                rows.append(row)
-                bar.update()
-    bar.close()
-    rows.sort(key=lambda r: r["index"])
+    except (ExecutorError, ScenarioError, ValueError) as exc:
+        return fail(str(exc))
+    jobs = make_jobs(base, args.seed, args.runs, args.max_time)
+    try:
+        rows = run_indexed(run_one, jobs, spec=spec, progress=not args.json, desc="sweep")
+    except ExecutorError as exc:
+        return fail(str(exc))
     if args.runs_json:
         with open(args.runs_json, "w", encoding="utf-8") as fh:
             for r in rows:
                 fh.write(json.dumps(r) + "\n")
     stats = aggregate(rows)
+    if args.plot:
+        from tools.sweep_plot import plot_sweep
+
+        plot_sweep(rows, args.plot, title=f"dockpilot sweep: {base.vehicle.type}, "
+                   f"{args.runs} runs, seed {args.seed}")
     if args.json:
         print(json.dumps(stats))
     else:
