@@ -4,8 +4,10 @@ One `FrameFaults` per direction ("tx": frames the vehicle sends, "rx": commands 
 receives), each with its own random source. Per frame, in this order (a fixed five
 uniform draws per offered frame, so each rate is independent of the others):
 
-1. bus-off: inside a `busoff` window the frame is dropped (both directions, whatever
-   `apply_to` says: a bus-off CAN controller neither sends nor receives);
+1. bus-off / outage: inside a `busoff` or `outage` window the frame is dropped (both
+   directions, whatever `apply_to` says: a bus-off CAN controller neither sends nor
+   receives; an outage is a cut bus: nothing passes, nobody is told). The controller side of
+   a bus-off (its sends raise, error frames arrive) is tools.fault_bus.BusOffBus;
 2. loss: dropped with probability `loss`;
 3. corruption: with probability `corrupt`, 1 to 3 distinct random bits of the 8 data
    bytes are flipped (the E2E CRC at the receiver classifies it CRC_ERROR);
@@ -15,7 +17,7 @@ uniform draws per offered frame, so each rate is independent of the others):
 6. reordering: with probability `reorder` the frame is held back and released right
    after the next frame of the same direction (or after REORDER_HOLD_S at the latest).
 
-A frame whose release time falls inside a bus-off window is dropped too.
+A frame whose release time falls inside a bus-off or outage window is dropped too.
 Times are integer microseconds of sim time (exact, no float drift).
 """
 
@@ -38,6 +40,7 @@ class FaultStats:
     offered: int = 0
     lost: int = 0
     busoff_dropped: int = 0
+    outage_dropped: int = 0
     corrupted: int = 0
     duplicated: int = 0
     reordered: int = 0
@@ -62,9 +65,12 @@ class FrameFaults:
         self._busoff = tuple(
             (round(w.start_s * 1e6), round((w.start_s + w.duration_s) * 1e6)) for w in spec.busoff
         )
+        self._outage = tuple(
+            (round(w.start_s * 1e6), round((w.start_s + w.duration_s) * 1e6)) for w in spec.outage
+        )
         self.passthrough = not (
             self._loss or self._corrupt or self._dup or self._reorder or self._delay_us
-            or self._jitter_us or self._busoff
+            or self._jitter_us or self._busoff or self._outage
         )
         """No fault configured: frames go straight through (fast path)."""
         self.stats = FaultStats()
@@ -77,6 +83,13 @@ class FrameFaults:
     def busoff_at(self, t_us: int) -> bool:
         """True if t_us [us] lies in a bus-off window."""
         for a, b in self._busoff:
+            if a <= t_us < b:
+                return True
+        return False
+
+    def outage_at(self, t_us: int) -> bool:
+        """True if t_us [us] lies in a total-outage window."""
+        for a, b in self._outage:
             if a <= t_us < b:
                 return True
         return False
@@ -97,6 +110,9 @@ class FrameFaults:
             rng.uniform(), rng.uniform(), rng.uniform(), rng.uniform(), rng.uniform())
         if self._busoff and self.busoff_at(t_us):
             st.busoff_dropped += 1
+            return
+        if self._outage and self.outage_at(t_us):
+            st.outage_dropped += 1
             return
         if u_loss < self._loss:
             st.lost += 1
@@ -160,6 +176,9 @@ class FrameFaults:
             release, _, arb_id, data = heapq.heappop(q)
             if self._busoff and self.busoff_at(release):
                 self.stats.busoff_dropped += 1
+                continue
+            if self._outage and self.outage_at(release):
+                self.stats.outage_dropped += 1
                 continue
             out.append((arb_id, data))
         self.stats.delivered += len(out)

@@ -116,6 +116,9 @@ class Firmware:
         self.commands_accepted = 0
         self.commands_rejected = 0
         self.other_type_ignored = 0
+        self._estop_due_us: list[int] = []
+        """Times [us] the vehicle's own e-stop is pressed (fault injection), soonest last."""
+        self.estop_presses = 0
         self._steer_limit = math.radians(vp.steer_limit_deg)
         self._decel = vp.decel_limit_mps2
         self._estop_decel = vp.estop_decel_mps2
@@ -222,8 +225,25 @@ class Firmware:
         self.target_speed_mps = self.target_force_n = 0.0
 
     # ------------------------------------------------------------------ control tick
+    def schedule_estop(self, times_s: tuple[float, ...]) -> None:
+        """Press the vehicle's e-stop at each of times_s [s] (it latches: state ESTOP)."""
+        self._estop_due_us = sorted((round(t * 1e6) for t in times_s), reverse=True)
+
+    def press_estop(self) -> None:
+        """The e-stop button: state ESTOP (latched until ClearWatchdog + a fresh stream)."""
+        self.state = FirmwareState.ESTOP
+        self.estop_presses += 1
+        self._flags |= ErrorFlag.ESTOP_LATCHED
+        self.clear_pending = False
+        self.fresh_count = 0
+        self._zero_targets()
+
     def tick(self, t_us: int, left_rim_mps: float, right_rim_mps: float) -> None:
         """One firmware tick at t_us [us]; rim speeds [m/s] are the encoder-measured speeds."""
+        due = self._estop_due_us
+        if due and t_us >= due[-1]:
+            due.pop()
+            self.press_estop()
         state = self.state
         if state is _OK and self.armed and t_us - self.last_cmd_us >= self.timeout_us:
             self.state = state = FirmwareState.WATCHDOG

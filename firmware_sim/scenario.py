@@ -360,15 +360,22 @@ def _parse_glitch(key: str, text: str) -> GlitchEvent:
     return GlitchEvent(side, _parse_float(key, t_text, "time"), ticks)
 
 
-_EVENT_PARSERS = {"window": _parse_window, "freeze": _parse_freeze, "glitch": _parse_glitch}
+def _parse_time(key: str, text: str) -> float:
+    """Parse "T" [s]."""
+    return _parse_float(key, text, "time")
+
+
+_EVENT_PARSERS = {"window": _parse_window, "freeze": _parse_freeze, "glitch": _parse_glitch,
+                  "time": _parse_time}
 
 
 @dataclass(frozen=True, slots=True)
 class FaultSpec:
     """[faults] / --faults SPEC: fault injection on the vehicle side.
 
-    Rates are per frame; delay and jitter in seconds; event times (busoff, freeze,
-    encoder_glitch, dock_blackout) are sim time [s] since the start of the run.
+    Rates are per frame; delay and jitter in seconds (delay 40 +- 20 ms: delay=0.02,
+    jitter=0.04); event times (busoff, outage, estop, freeze, encoder_glitch, dock_blackout)
+    are sim time [s] since the start of the run.
     """
 
     loss: float = _num(0.0, 0.0, 1.0, "probability a frame is lost")
@@ -378,7 +385,13 @@ class FaultSpec:
     jitter: float = _num(0.0, 0.0, 1.0, "extra delay uniform in [0, jitter] [s]")
     reorder: float = _num(0.0, 0.0, 1.0, "probability a frame is overtaken by the next one")
     apply_to: str = _choice("both", ("both", "tx", "rx"), "frames sent (tx), received (rx)")
-    busoff: tuple[Window, ...] = _events("window", "START:DURATION", "bus-off periods")
+    busoff: tuple[Window, ...] = _events(
+        "window", "START:DURATION",
+        "bus-off periods (nothing passes; the controller's sends raise, error frames arrive)")
+    outage: tuple[Window, ...] = _events(
+        "window", "START:DURATION", "total bus outage (nothing passes either way, no error)")
+    estop: tuple[float, ...] = _events(
+        "time", "T", "the vehicle's e-stop is pressed at T [s] (latches until cleared)")
     freeze: tuple[FreezeEvent, ...] = _events(
         "freeze", "SENSOR@START:DURATION", "frozen sensor (" + "|".join(FREEZE_SENSORS) + ")"
     )
@@ -393,7 +406,7 @@ class FaultSpec:
         """True if any per-frame fault (loss, dup, ...) or a bus-off is configured."""
         return bool(
             self.loss or self.dup or self.corrupt or self.delay or self.jitter or self.reorder
-            or self.busoff
+            or self.busoff or self.outage
         )
 
 
@@ -585,8 +598,14 @@ def load_scenario(path: str | Path | None = None, vehicle_type: str | None = Non
     try:
         with p.open("rb") as fh:
             data = tomllib.load(fh)
-    except tomllib.TOMLDecodeError as exc:
+    except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
         raise ScenarioError(f"{p}: not valid TOML: {exc}") from None
+    except FileNotFoundError:
+        raise ScenarioError(f"scenario file {str(p)!r}: no such file; expected a TOML "
+                            "scenario file (e.g. examples/default_diffdrive.toml)") from None
+    except OSError as exc:  # a directory, no permission, ...
+        raise ScenarioError(f"scenario file {str(p)!r}: cannot be read "
+                            f"({exc.strerror or exc}); expected a readable TOML file") from None
     try:
         return scenario_from_dict(data, source=str(p))
     except ScenarioError as exc:
@@ -596,7 +615,8 @@ def load_scenario(path: str | Path | None = None, vehicle_type: str | None = Non
 def parse_fault_spec(spec: str) -> dict[str, Any]:
     """Parse a CLI fault SPEC "loss=0.05,dup=0.01,freeze=imu@20:5,..." into a [faults] table.
 
-    Event keys (busoff, freeze, encoder_glitch, dock_blackout) may repeat; they accumulate.
+    Event keys (busoff, outage, estop, freeze, encoder_glitch, dock_blackout) may repeat; they
+    accumulate.
     """
     table: dict[str, Any] = {}
     event_keys = {

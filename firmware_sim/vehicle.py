@@ -169,6 +169,7 @@ class VehicleSim:
             AckermannPlant(*args) if self.is_car else DiffDrivePlant(*args)
         )
         self.firmware = Firmware(vp, self.wire, self.h_us)
+        self.firmware.schedule_estop(scenario.faults.estop)
         f = scenario.faults
         sens = scenario.sensors
         self.encoders = Encoders(vp, f, sens.encoder.rate_hz)
@@ -501,7 +502,9 @@ class VehicleSim:
             "commands_rejected": fw.commands_rejected,
             "watchdog_trips": fw.watchdog_trips,
         }
+        out["estop_presses"] = fw.estop_presses
         for prefix, ff in (("tx", self.tx_faults), ("rx", self.rx_faults)):
-            for name in ("lost", "busoff_dropped", "corrupted", "duplicated", "reordered"):
+            for name in ("lost", "busoff_dropped", "outage_dropped", "corrupted", "duplicated",
+                         "reordered"):
                 out[f"{prefix}_{name}"] = getattr(ff.stats, name)
         return out

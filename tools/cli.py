@@ -6,6 +6,8 @@ import argparse
 import importlib
 import sys
 
+from tools.usage import EXIT_USAGE, OneLineParser, UsageError, one_line
+
 # (sub-command, module in tools/, one-line help). Each module defines
 # `configure(parser)` to add its arguments and `run(args) -> int` (the exit code).
 COMMANDS: tuple[tuple[str, str, str], ...] = (
@@ -15,12 +17,13 @@ COMMANDS: tuple[tuple[str, str, str], ...] = (
     ("emulate", "tools.emulate_cmd", "run the SIL vehicle emulator as its own real-time process"),
     ("track", "tools.track_cmd", "pure-pursuit path-tracking evaluation on a course"),
     ("can-load", "tools.can_load_cmd", "bus load of the DBC frame schedule"),
+    ("faults", "tools.faults_cmd", "closed-loop fault campaign: one pass/fail row per fault"),
 )
 
 
 def build_parser() -> argparse.ArgumentParser:
     """Build the top-level parser with every available sub-command."""
-    parser = argparse.ArgumentParser(
+    parser = OneLineParser(
         prog="dockpilot",
         description="Real-time docking controller for ground vehicles (CAN, SIL emulator).",
     )
@@ -33,14 +36,31 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+def _usage_errors() -> tuple[type[BaseException], ...]:
+    """Exception types that mean bad user input (printed as one line, exit code 2)."""
+    from firmware_sim.scenario import ScenarioError
+    from tools.controller_config import ConfigError
+    from tools.executor import ExecutorError
+
+    return (UsageError, ScenarioError, ConfigError, ExecutorError)
+
+
 def main(argv: list[str] | None = None) -> int:
-    """Entry point of the `dockpilot` console script; returns the process exit code."""
+    """Entry point of the `dockpilot` console script; returns the process exit code.
+
+    Bad user input (UsageError, ScenarioError, ConfigError, ExecutorError, argparse errors)
+    ends as one line on stderr and exit code 2, never a traceback.
+    """
     parser = build_parser()
     args = parser.parse_args(argv)
     if not getattr(args, "_run", None):
         parser.print_help()
-        return 2
-    return int(args._run(args) or 0)
+        return EXIT_USAGE
+    try:
+        return int(args._run(args) or 0)
+    except _usage_errors() as exc:
+        sys.stderr.write(f"dockpilot {args.command}: error: {one_line(exc)}\n")
+        return EXIT_USAGE
 
 
 if __name__ == "__main__":

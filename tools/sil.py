@@ -69,12 +69,20 @@ class SilResult:
     safe_stops: list[str]
     seed: int
     vehicle: str
+    cycles: list[dict[str, Any]] = field(default_factory=list)
+    """Per dock/undock cycle (run_sil(cycles=N)): how it ended (tools.cycles)."""
+    vehicle_stats: dict[str, Any] = field(default_factory=dict)
+    """The emulator's counters at the end (VehicleSim.stats(): fault injector, firmware)."""
+    link_stats: dict[str, Any] = field(default_factory=dict)
+    """The controller link's counters at the end (CanLink.stats(), plus bus-off counts)."""
     ticks: list[dict[str, Any]] = field(default_factory=list, repr=False)
     events: list[dict[str, Any]] = field(default_factory=list, repr=False)
 
     def summary(self) -> dict[str, Any]:
         """JSON-ready summary (no per-tick records)."""
         d = {k: v for k, v in self.__dict__.items() if k not in ("ticks", "events")}
+        if not self.cycles:
+            d.pop("cycles")
         return {k: (None if isinstance(v, float) and not math.isfinite(v) else v)
                 for k, v in d.items()}
 
@@ -114,13 +122,17 @@ def run_sil(
     on_tick: Callable[[float], None] | None = None,
     realtime: bool = False,
     bus: str = "lockstep",
+    cycles: int = 0,
 ) -> SilResult:
     """Run one lockstep docking run of `scenario` [seeded]; stop hold_after_dock_s after docking.
 
     realtime=True paces the same run on the MonotonicClock (SCHED_FIFO requested if permitted).
     bus: "lockstep" (bridge.bus.LockstepBus: python-can's virtual-bus delivery without the
     thread locks and deep copies a single-threaded lockstep run does not need) or "virtual"
-    (python-can's own virtual bus); both give the identical run.
+    (python-can's own virtual bus); both give the identical run. cycles=N >= 1 runs N
+    dock/undock cycles (tools.cycles.CycleDriver) instead of one docking. A scenario bus-off
+    (faults.busoff) also makes the controller's sends raise and error frames arrive
+    (tools.fault_bus.BusOffBus).
     """
     if bus not in SIL_BUSES:
         raise ValueError(f"bus={bus!r}: expected one of {SIL_BUSES}")
@@ -129,8 +141,18 @@ def run_sil(
     wall = MonotonicClock()
     clock = wall if realtime else SimClock()
     vbus = open_bus(f"can:{bus}:{channel}")
-    link = open_link(f"can:{bus}:{channel}", clock_now=clock.now, mode="poll",
-                     log_path=str(can_log_path) if can_log_path else None)
+    log = str(can_log_path) if can_log_path else None
+    busoff_bus = None
+    if scenario.faults.busoff:  # the controller's side of the bus-off: sends raise, error frames
+        from bridge.can_link import CanLink
+        from tools.fault_bus import BusOffBus
+
+        busoff_bus = BusOffBus(open_bus(f"can:{bus}:{channel}"), scenario.faults.busoff,
+                               clock.now)
+        link: Any = CanLink(busoff_bus, clock_now=clock.now, mode="poll", log_path=log)
+    else:
+        link = open_link(f"can:{bus}:{channel}", clock_now=clock.now, mode="poll",
+                         log_path=log)
     vehicle = VehicleSim(scenario, vbus, seed)
     ctrl = DockingController(cfg)
     # the navigation stack's prior: the true start pose with a seeded error of the stated size
@@ -143,6 +165,11 @@ def run_sil(
         Pose2D(st.x_m + ex, st.y_m + ey, wrap_angle(math.radians(st.yaw_deg) + eyaw)),
         max(prior.std_m, 1e-3), max(math.radians(prior.std_deg), 1e-3))
     ctrl.request_dock()
+    driver = None
+    if cycles:
+        from tools.cycles import CycleDriver
+
+        driver = CycleDriver(ctrl, cycles, hold_s=hold_after_dock_s)
 
     # Real time: the tick enqueues each record for the log's writer thread. Lockstep: the
     # records are kept in memory and handed to the writer after the run, so its JSON encoding
@@ -184,9 +211,11 @@ def run_sil(
                 writer.put("/event", e)
         if tel.phase == Phase.DOCKED and state["docked_at"] is None:
             state["docked_at"] = t_s
-        if state["docked_at"] is not None and t_s - state["docked_at"] >= hold_after_dock_s:
+        if driver is not None:
+            state["done"] = driver.after_tick(t_s, tel.phase, tel.mission.reason, truth)
+        elif state["docked_at"] is not None and t_s - state["docked_at"] >= hold_after_dock_s:
             state["done"] = True
-        if tel.phase == Phase.ABORTED:
+        elif tel.phase == Phase.ABORTED:
             state["done"] = True
         if on_tick is not None:
             on_tick(t_s)
@@ -197,6 +226,10 @@ def run_sil(
         stats = runner.run(duration_s=max_time_s, stop_when=lambda: state["done"])
     finally:
         wall_time = wall.now() - w_start
+        link_stats = link.stats()
+        if busoff_bus is not None:
+            link_stats.update(busoff_send_errors=busoff_bus.send_errors,
+                              busoff_error_frames=busoff_bus.error_frames)
         link.close()
         vbus.shutdown()
         if writer is not None:
@@ -217,9 +250,14 @@ def run_sil(
     sim_time = vehicle.t_s
     loop = stats.summary()
     comp = compute.summary()
+    docked, reason = summary["docked"], summary["reason"]
+    if driver is not None:
+        bad = [r for r in driver.records if not (r["docked"] and r["undocked"])]
+        docked = len(driver.records) == cycles and not bad
+        reason = bad[0]["reason"] if bad else ("" if docked else "cycles not finished")
     return SilResult(
-        docked=summary["docked"],
-        reason=summary["reason"],
+        docked=docked,
+        reason=reason,
         final_position_error_m=math.hypot(truth.x_m, truth.y_m),
         final_lateral_error_m=abs(truth.y_m),
         final_heading_error_deg=abs(math.degrees(truth.yaw_rad)),
@@ -244,4 +282,7 @@ def run_sil(
         vehicle=scenario.vehicle.type,
         ticks=ticks,
         events=events,
+        cycles=driver.records if driver is not None else [],
+        vehicle_stats=vehicle.stats(),
+        link_stats=link_stats,
     )

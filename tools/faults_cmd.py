@@ -1,0 +1,9 @@
+"""stub"""
+
+def configure(p):
+    """x"""
+
+
+def run(args):
+    """x"""
+    return 0
