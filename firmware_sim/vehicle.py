@@ -503,6 +503,12 @@ class VehicleSim:
             "watchdog_trips": fw.watchdog_trips,
         }
         out["estop_presses"] = fw.estop_presses
+        out["tx_pending"] = self.tx_faults.pending
+        out["rx_pending"] = self.rx_faults.pending
+        out["watchdog_trip_us"] = -1 if fw.watchdog_trip_us is None else fw.watchdog_trip_us
+        out["firmware_state"] = int(fw.state)
+        for status, n in fw.receiver.e2e.counts.items():  # controller frames by E2E class
+            out[f"fw_e2e_{status.name.lower()}"] = n
         for prefix, ff in (("tx", self.tx_faults), ("rx", self.rx_faults)):
             for name in ("lost", "busoff_dropped", "outage_dropped", "corrupted", "duplicated",
                          "reordered"):

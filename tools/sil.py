@@ -123,6 +123,7 @@ def run_sil(
     realtime: bool = False,
     bus: str = "lockstep",
     cycles: int = 0,
+    probe: Callable[[float, Any, Any, Any], None] | None = None,
 ) -> SilResult:
     """Run one lockstep docking run of `scenario` [seeded]; stop hold_after_dock_s after docking.
 
@@ -132,7 +133,8 @@ def run_sil(
     (python-can's own virtual bus); both give the identical run. cycles=N >= 1 runs N
     dock/undock cycles (tools.cycles.CycleDriver) instead of one docking. A scenario bus-off
     (faults.busoff) also makes the controller's sends raise and error frames arrive
-    (tools.fault_bus.BusOffBus).
+    (tools.fault_bus.BusOffBus). probe(t_s, measurements, step_output, truth), if given, sees
+    every tick (the fault campaign's observers).
     """
     if bus not in SIL_BUSES:
         raise ValueError(f"bus={bus!r}: expected one of {SIL_BUSES}")
@@ -219,6 +221,8 @@ def run_sil(
             state["done"] = True
         if on_tick is not None:
             on_tick(t_s)
+        if probe is not None:
+            probe(t_s, meas, out, truth)
 
     runner = FixedRateRunner(clock, cfg.rate_hz, tick, realtime=realtime)
     w_start = wall.now()
