@@ -23,8 +23,10 @@ suffix: .log = candump -L text, .blf = Vector binary, also .asc/.csv/.trc).
 
 LinkHealth: rx_ok = OK + OK_SOME_LOST frames; rx_rejected = REPEATED + WRONG_SEQUENCE +
 CRC_ERROR + WRONG_LENGTH (frames on our IDs that failed E2E; foreign IDs are counted as
-unknown_id in stats() only); up = not closed, no receive error since the last good frame and
-fewer than UP_TX_ERROR_LIMIT consecutive send failures.
+unknown_id in stats() only); up = not closed, no receive error since the last good frame,
+fewer than UP_TX_ERROR_LIMIT consecutive send failures, and at least RECOVER_GOOD_FRAMES good
+frames received since the latest error frame (a bus-off or a failing bus announces itself
+with error frames: the link is down from the first one).
 """
 
 from __future__ import annotations
@@ -59,6 +61,8 @@ MODES = ("notifier", "poll")
 """Receive modes of CanLink."""
 UP_TX_ERROR_LIMIT = 5
 """Consecutive send failures after which health.up turns False."""
+RECOVER_GOOD_FRAMES = 10
+"""Good (OK / OK_SOME_LOST) frames needed after an error frame before health.up is True again."""
 _EXTENDED_ID_FLAG = 1 << 29  # never a DBC data ID: extended frames classify as UNKNOWN_ID
 _OK = E2EStatus.OK
 _OK_SOME_LOST = E2EStatus.OK_SOME_LOST
@@ -160,6 +164,7 @@ class CanLink:
         self._tx_consecutive_errors = 0
         self._last_tx_error = ""
         self._error_frames = 0
+        self._good_at_error: int | None = None  # rx_ok count at the latest error frame
         self._rx_overflow = 0
         self._rx_errors = 0
         self._last_rx_error = ""
@@ -226,7 +231,7 @@ class CanLink:
         for key, data, _, _ in frames:
             if key >= FRAME_REMOTE:  # flagged: error frame, or remote frame (data b"")
                 if key & FRAME_ERROR:
-                    self._error_frames += 1
+                    self._error_frame()
                     continue
                 key &= ~FRAME_REMOTE
             deliver(key, data, t_s, buckets)
@@ -246,6 +251,12 @@ class CanLink:
                                 else self._unwrap.update(values[vt_index])))
         if t_s > self._last_t[k]:
             self._last_t[k] = t_s
+
+    def _error_frame(self) -> None:
+        """Count an error frame; the link is down until RECOVER_GOOD_FRAMES good frames follow."""
+        self._error_frames += 1
+        c = self._rx.counts
+        self._good_at_error = c[_OK] + c[_OK_SOME_LOST]
 
     def _poll_frames(self) -> Iterator[tuple[float, can.Message]]:
         """Drain bus.recv(timeout=0), stamping every frame with one clock_now() [s]."""
@@ -289,7 +300,7 @@ class CanLink:
             if self._log is not None:
                 self._log_frame(t_s, msg, is_rx=True)
             if msg.is_error_frame:
-                self._error_frames += 1
+                self._error_frame()
                 continue
             arb_id = msg.arbitration_id
             if msg.is_extended_id:
@@ -378,7 +389,9 @@ class CanLink:
             self._detail_key = key
             self._detail = self._detail_text()
         up = (not self._closed and not pending
-              and self._tx_consecutive_errors < UP_TX_ERROR_LIMIT)
+              and self._tx_consecutive_errors < UP_TX_ERROR_LIMIT
+              and (self._good_at_error is None
+                   or ok + some_lost - self._good_at_error >= RECOVER_GOOD_FRAMES))
         return LinkHealth(up, ok + some_lost, total - ok - some_lost - unknown, self._tx_ok,
                           self._tx_errors, self._detail)  # positional: see _measurements
 

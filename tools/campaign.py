@@ -66,6 +66,7 @@ class TickObs(NamedTuple):
     imu_rates: tuple[float, ...]
     n_dock_valid: int
     rx_ok: int
+    link_up: bool
     status_flags: int | None
     status_state: int | None
     truth_x_m: float
@@ -90,7 +91,7 @@ class Observer:
             m.twist.v_mps == 0.0 and m.twist.omega_radps == 0.0,
             len(odo), (odo[-1].left_ticks, odo[-1].right_ticks) if odo else None,
             tuple(s.yaw_rate_radps for s in meas.imu),
-            sum(1 for d in meas.dock_pose if d.valid), meas.health.rx_ok,
+            sum(1 for d in meas.dock_pose if d.valid), meas.health.rx_ok, meas.health.up,
             None if status is None else int(status.error_flags),
             None if status is None else int(status.state),
             truth.x_m, truth.v_mps, int(truth.state)))

@@ -207,18 +207,26 @@ def judge_busoff(job: CaseJob) -> dict[str, Any]:
     stop = first_tick(obs, t0, lambda o: o.phase == Phase.SAFE_STOP)
     stop_ticks = None if stop is None else round((stop.t_s - t0) / period)
     t_end = t0 + dur
-    back = first_tick(obs, t_end, lambda o: True)
+    # the last tick inside the bus-off (its read held the last error frame): count from there
+    back = next((o for o in reversed(obs.ticks) if o.t_s < t_end - 1e-9), None)
     resume = first_tick(obs, t0, lambda o: o.phase != Phase.SAFE_STOP and stop is not None
                         and o.t_s > stop.t_s)
-    good = None
+    good = link_good = None
     if resume is not None and back is not None:
         good = resume.rx_ok - back.rx_ok if resume.t_s >= t_end else -1
+    up = first_tick(obs, t_end, lambda o: o.link_up)
+    if up is not None and back is not None:
+        # good frames the link had received since the bus returned when it reported up again
+        link_good = up.rx_ok - back.rx_ok
+    down_inside = all(not o.link_up for o in obs.ticks if t0 <= o.t_s < t_end)
     v["reacted"] = (stop_ticks is not None and stop_ticks <= 1 and good is not None
-                    and good >= GOOD_FRAMES_TO_RECOVER)
+                    and good >= GOOD_FRAMES_TO_RECOVER and down_inside
+                    and link_good is not None and link_good >= GOOD_FRAMES_TO_RECOVER)
     v["ok"] = True
     v["detail"] = {"send_errors": ls.get("busoff_send_errors", 0),
                    "error_frames": ls.get("busoff_error_frames", 0),
-                   "safe_stop_after_ticks": stop_ticks, "good_frames_before_resume": good,
+                   "safe_stop_after_ticks": stop_ticks, "link_down_throughout": down_inside,
+                   "good_frames_before_link_up": link_good, "good_frames_before_resume": good,
                    "t_busoff_s": t0}
     return v
 

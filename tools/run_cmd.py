@@ -13,6 +13,7 @@ import argparse
 import json
 import math
 import signal
+import sys
 from typing import Any
 
 
@@ -31,6 +32,8 @@ def configure(p: argparse.ArgumentParser) -> None:
     p.add_argument("--rate", type=float, default=None, metavar="HZ", help="control rate [Hz]")
     p.add_argument("--max-time", type=float, default=120.0, metavar="S",
                    help="give up after this long [s] (default 120)")
+    p.add_argument("--wait-s", type=float, default=10.0, metavar="S",
+                   help="give up (exit 1) when no vehicle answered within S seconds (default 10)")
     p.add_argument("--realtime", action="store_true",
                    help="SCHED_FIFO if permitted, GC kept out of the tick")
     p.add_argument("--log", metavar="PATH", help="MCAP log of every tick")
@@ -58,6 +61,11 @@ def run(args: argparse.Namespace) -> int:
     from firmware_sim.scenario import ScenarioError, load_scenario
     from tools.controller_config import ConfigError, controller_config_from_scenario
 
+    from tools.usage import finite_float
+
+    finite_float("--wait-s", args.wait_s, 0.1, 3600.0, allow_none=False)
+    finite_float("--max-time", args.max_time, 0.1, 1e6, allow_none=False)
+    finite_float("--prior-std", args.prior_std, 1e-4, 100.0, allow_none=False)
     try:
         scenario = load_scenario(args.scenario, vehicle_type=args.vehicle)
         cfg = controller_config_from_scenario(scenario, rate_hz=args.rate)
@@ -70,10 +78,11 @@ def run(args: argparse.Namespace) -> int:
         link = open_link(args.link, clock_now=clock.now, mode="notifier",
                          log_path=args.can_log)
     except (ScenarioError, ConfigError, ValueError, NotImplementedError) as exc:
-        print(f"dockpilot run: error: {exc}")
+        print(f"dockpilot run: error: {' '.join(str(exc).split())}", file=sys.stderr)
         return 2
     except Exception as exc:  # the bus could not be opened (no server, no vcan0, ...)
-        print(f"dockpilot run: error: cannot open link {args.link!r}: {exc}")
+        print(f"dockpilot run: error: cannot open link {args.link!r}: "
+              f"{' '.join(str(exc).split())}", file=sys.stderr)
         return 2
 
     ctrl = DockingController(cfg)
@@ -84,12 +93,23 @@ def run(args: argparse.Namespace) -> int:
         from tools.mcap_log import McapLogWriter
 
         writer = McapLogWriter(args.log, {"link": args.link, "controller": cfg.to_dict()})
-    state: dict[str, Any] = {"t_docked": None, "t0": None, "done": False}
+    state: dict[str, Any] = {"t_docked": None, "t0": None, "done": False, "silent": ""}
+    required = ("odometry", "imu", "status") + (("steering",) if cfg.vehicle == "ackermann"
+                                                else ())
+    heard: set[str] = set()
 
     def tick(t_s: float, dt_s: float) -> None:
         if state["t0"] is None:
             state["t0"] = t_s
         meas = link.read(t_s)
+        if len(heard) < len(required):
+            heard.update(n for n in required if math.isfinite(meas.ages_s.get(n, math.inf)))
+            if len(heard) < len(required) and t_s - state["t0"] >= args.wait_s:
+                missing = ", ".join(n for n in required if n not in heard)
+                state["silent"] = (f"no vehicle answered within {args.wait_s:g} s on "
+                                   f"{args.link}: never received {missing}")
+                state["done"] = True
+                return
         out = ctrl.step(meas, t_s, dt_s)
         for cmd in out.commands:
             link.write(cmd)
@@ -128,8 +148,9 @@ def run(args: argparse.Namespace) -> int:
     loop = stats.summary()
     result = {
         "docked": summary["docked"],
-        "reason": summary["reason"] or ("interrupted by " + interrupted[0] if interrupted
-                                        else ("" if summary["docked"] else "timed out")),
+        "reason": state["silent"] or summary["reason"] or (
+            "interrupted by " + interrupted[0] if interrupted
+            else ("" if summary["docked"] else "timed out")),
         "time_to_dock_s": state["t_docked"],
         "retries": summary["retries"],
         "direction_changes": summary["direction_changes"],

@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 import json
 import math
+import sys
 from pathlib import Path
 from typing import Any
 
@@ -33,6 +34,8 @@ def configure(p: argparse.ArgumentParser) -> None:
     p.add_argument("--bus", choices=("lockstep", "virtual"), default="lockstep",
                    help="in-process bus: lockstep (default, fastest) or python-can's virtual "
                         "bus; both give the identical run")
+    p.add_argument("--cycles", type=int, default=0, metavar="N",
+                   help="run N dock/undock cycles in one lockstep run (default: one docking)")
     p.add_argument("--json", action="store_true", help="print one JSON object")
 
 
@@ -88,23 +91,36 @@ def run(args: argparse.Namespace) -> int:
     from tools.controller_config import ConfigError
     from tools.sil import run_sil
 
+    from tools.usage import UsageError
+
+    if args.cycles < 0:
+        raise UsageError(f"--cycles={args.cycles}: expected an integer >= 1 (0: one docking)")
+    if not (math.isfinite(args.max_time) and args.max_time > 0):
+        raise UsageError(f"--max-time={args.max_time}: expected a finite time > 0 [s]")
+    max_time = args.max_time if not args.cycles else max(args.max_time, 90.0 * args.cycles)
     try:
         scenario = load_run_scenario(args)
-        result = run_sil(scenario, seed=args.seed, rate_hz=args.rate, max_time_s=args.max_time,
+        result = run_sil(scenario, seed=args.seed, rate_hz=args.rate, max_time_s=max_time,
                          realtime=args.realtime, bus=args.bus, log_path=_opt_path(args.log),
-                         can_log_path=_opt_path(args.can_log))
+                         can_log_path=_opt_path(args.can_log), cycles=args.cycles)
     except (ScenarioError, ConfigError, ValueError) as exc:
-        print(f"dockpilot sim: error: {exc}")
+        print(f"dockpilot sim: error: {exc}", file=sys.stderr)
         return 2
+    except OSError as exc:  # --log / --can-log not writable
+        raise UsageError(f"cannot write {exc.filename!r}: {exc.strerror}; expected a writable "
+                         "--log / --can-log path") from None
     summary = result.summary()
     plot = _opt_path(args.plot)
     if plot:
         from tools.plot import plot_run
 
         staging = scenario_staging(scenario)
-        plot_run(result.ticks, plot, staging_pose=staging,
-                 title=f"dockpilot sim ({summary['vehicle']}, seed {args.seed}): "
-                       + ("docked" if summary["docked"] else "not docked"))
+        try:
+            plot_run(result.ticks, plot, staging_pose=staging,
+                     title=f"dockpilot sim ({summary['vehicle']}, seed {args.seed}): "
+                           + ("docked" if summary["docked"] else "not docked"))
+        except OSError as exc:
+            raise UsageError(f"--plot={plot!r}: cannot write ({exc.strerror})") from None
         summary["plot"] = str(Path(plot))
     if _opt_path(args.log):
         summary["log"] = str(Path(args.log))
@@ -114,6 +130,13 @@ def run(args: argparse.Namespace) -> int:
         print(json.dumps(summary))
     else:
         print(format_summary(summary))
+        if result.cycles:
+            from tools.cycles import cycles_summary
+
+            c = cycles_summary(result.cycles)
+            print(f"  cycles {c['cycles']}: docked {c['docked']}, undocked {c['undocked']}, "
+                  f"stopped {c['stopped']}" + (f" ({'; '.join(c['stop_reasons'])})"
+                                               if c["stop_reasons"] else ""))
         for key in ("log", "can_log", "plot"):
             if key in summary:
                 print(f"  wrote {summary[key]}")

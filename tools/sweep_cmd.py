@@ -51,6 +51,9 @@ def configure(p: argparse.ArgumentParser) -> None:
     p.add_argument("--scenario", metavar="FILE", help="base scenario TOML (default: built-in)")
     p.add_argument("--vehicle", choices=("diffdrive", "ackermann"),
                    help="vehicle type (default: the scenario's)")
+    p.add_argument("--faults", metavar="SPEC",
+                   help="fault injection in every run, e.g. loss=0.2 or outage=5:0.3 "
+                        "(as dockpilot sim --faults)")
     add_executor_args(p)
     p.add_argument("--max-time", type=float, default=90.0, metavar="S",
                    help="simulated time limit per run [s] (default 90)")
@@ -173,13 +176,21 @@ def run(args: argparse.Namespace) -> int:
         return fail(f"--runs={args.runs}: expected an integer >= 1")
     if args.seed < 0:
         return fail(f"--seed={args.seed}: expected an integer >= 0")
-    if not args.max_time > 0:
+    if not (math.isfinite(args.max_time) and args.max_time > 0):
         return fail(f"--max-time={args.max_time}: expected seconds > 0")
     if args.plot and not args.plot.lower().endswith(".png"):
         return fail(f"--plot={args.plot}: expected a file name ending in .png")
     try:
         spec = ExecutorSpec.from_args(args)
         base = load_scenario(args.scenario, vehicle_type=args.vehicle)
+        if args.faults:
+            from firmware_sim.scenario import with_faults
+
+            base = with_faults(base, args.faults)
+        if args.runs_json:
+            open(args.runs_json, "a", encoding="utf-8").close()  # writable, before the runs
+    except OSError as exc:
+        return fail(f"--runs-json={args.runs_json!r}: cannot write ({exc.strerror})")
     except (ExecutorError, ScenarioError, ValueError) as exc:
         return fail(str(exc))
     jobs = make_jobs(base, args.seed, args.runs, args.max_time)
