@@ -60,7 +60,6 @@ def run(args: argparse.Namespace) -> int:
     from controller.types import Phase, Pose2D
     from firmware_sim.scenario import ScenarioError, load_scenario
     from tools.controller_config import ConfigError, controller_config_from_scenario
-
     from tools.usage import finite_float
 
     finite_float("--wait-s", args.wait_s, 0.1, 3600.0, allow_none=False)

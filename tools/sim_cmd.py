@@ -90,7 +90,6 @@ def run(args: argparse.Namespace) -> int:
     from firmware_sim.scenario import ScenarioError
     from tools.controller_config import ConfigError
     from tools.sil import run_sil
-
     from tools.usage import UsageError
 
     if args.cycles < 0:
