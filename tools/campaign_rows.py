@@ -319,7 +319,7 @@ def judge_car(job: CaseJob) -> dict[str, Any]:
 ROWS: dict[str, Row] = {r.key: r for r in (
     Row("1", "20 % frame loss, both directions",
         ">= 99 % dock; time <= 1.5x fault-free; lateral <= 5 mm, heading <= 0.5 deg; "
-        "no watchdog trip, no safe stop", "diffdrive", 100, 4, True, judge_loss),
+        "no watchdog trip, no safe stop", "diffdrive", 100, 2, True, judge_loss),
     Row("2", "300 ms total bus outage, mid-approach",
         "vehicle watchdog trips; controller stale within 3 ticks of its threshold; zero twist; "
         "docks after the bus returns", "diffdrive", 20, 2, True, judge_outage),
@@ -342,7 +342,7 @@ ROWS: dict[str, Row] = {r.key: r for r in (
         "safe stop naming ESTOP; latched until cleared; vehicle standing", "diffdrive", 20, 2,
         False, judge_estop),
     Row("8", "Ackermann: 20 % frame loss + 2 s dock blackout in the final approach",
-        ">= 99 % dock; lateral <= 20 mm, heading <= 1 deg", "ackermann", 100, 3, True,
+        ">= 99 % dock; lateral <= 20 mm, heading <= 1 deg", "ackermann", 100, 2, True,
         judge_car),
 )}
 """The campaign rows by key (row 7, MAVLink, needs the MAVLink link and emulator)."""

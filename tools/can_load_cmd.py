@@ -85,8 +85,17 @@ def configure(parser: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    """Print the bus load; exit code 0."""
-    wire = Wire(args.dbc)
+    """Print the bus load; exit code 0 (2 when --dbc is not a usable DBC file)."""
+    from tools.usage import UsageError
+
+    try:
+        wire = Wire(args.dbc)
+    except OSError as exc:
+        raise UsageError(f"--dbc={args.dbc!r}: cannot read ({exc.strerror}); expected a DBC "
+                         "file such as bridge/dbc/dockpilot.dbc") from None
+    except Exception as exc:  # noqa: BLE001 - cantools' parse errors have no common base
+        raise UsageError(f"--dbc={args.dbc!r}: not a usable dockpilot DBC file "
+                         f"({type(exc).__name__}: {exc})") from None
     result = bus_load(wire, args.schedule)
     result["schedules"] = {
         name: {k: v for k, v in bus_load(wire, name).items() if k != "frames"}

@@ -54,8 +54,7 @@ def main(argv: list[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
     if not getattr(args, "_run", None):
-        parser.print_help()
-        return EXIT_USAGE
+        parser.error(f"a COMMAND is required, one of {', '.join(n for n, _, _ in COMMANDS)}")
     try:
         return int(args._run(args) or 0)
     except _usage_errors() as exc:

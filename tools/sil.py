@@ -145,16 +145,22 @@ def run_sil(
     vbus = open_bus(f"can:{bus}:{channel}")
     log = str(can_log_path) if can_log_path else None
     busoff_bus = None
-    if scenario.faults.busoff:  # the controller's side of the bus-off: sends raise, error frames
-        from bridge.can_link import CanLink
-        from tools.fault_bus import BusOffBus
+    try:
+        if scenario.faults.busoff:  # the controller's side of a bus-off: sends raise, error frames
+            from bridge.can_link import CanLink
+            from tools.fault_bus import BusOffBus
 
-        busoff_bus = BusOffBus(open_bus(f"can:{bus}:{channel}"), scenario.faults.busoff,
-                               clock.now)
-        link: Any = CanLink(busoff_bus, clock_now=clock.now, mode="poll", log_path=log)
-    else:
-        link = open_link(f"can:{bus}:{channel}", clock_now=clock.now, mode="poll",
-                         log_path=log)
+            busoff_bus = BusOffBus(open_bus(f"can:{bus}:{channel}"), scenario.faults.busoff,
+                                   clock.now)
+            link: Any = CanLink(busoff_bus, clock_now=clock.now, mode="poll", log_path=log)
+        else:
+            link = open_link(f"can:{bus}:{channel}", clock_now=clock.now, mode="poll",
+                             log_path=log)
+    except BaseException:  # e.g. --can-log not writable: leave no bus open behind
+        if busoff_bus is not None:
+            busoff_bus.shutdown()
+        vbus.shutdown()
+        raise
     vehicle = VehicleSim(scenario, vbus, seed)
     ctrl = DockingController(cfg)
     # the navigation stack's prior: the true start pose with a seeded error of the stated size
