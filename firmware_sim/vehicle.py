@@ -510,7 +510,7 @@ class VehicleSim:
         for status, n in fw.receiver.e2e.counts.items():  # controller frames by E2E class
             out[f"fw_e2e_{status.name.lower()}"] = n
         for prefix, ff in (("tx", self.tx_faults), ("rx", self.rx_faults)):
-            for name in ("lost", "busoff_dropped", "outage_dropped", "corrupted", "duplicated",
-                         "reordered"):
+            for name in ("offered", "lost", "busoff_dropped", "outage_dropped", "corrupted",
+                         "duplicated", "reordered", "delivered"):
                 out[f"{prefix}_{name}"] = getattr(ff.stats, name)
         return out

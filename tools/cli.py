@@ -18,6 +18,7 @@ COMMANDS: tuple[tuple[str, str, str], ...] = (
     ("track", "tools.track_cmd", "pure-pursuit path-tracking evaluation on a course"),
     ("can-load", "tools.can_load_cmd", "bus load of the DBC frame schedule"),
     ("faults", "tools.faults_cmd", "closed-loop fault campaign: one pass/fail row per fault"),
+    ("soak", "tools.soak_cmd", "dock/undock cycles for a simulated hour with random faults"),
 )
 
 

@@ -124,6 +124,7 @@ def run_sil(
     bus: str = "lockstep",
     cycles: int = 0,
     probe: Callable[[float, Any, Any, Any], None] | None = None,
+    on_open: Callable[[Any, Any], None] | None = None,
 ) -> SilResult:
     """Run one lockstep docking run of `scenario` [seeded]; stop hold_after_dock_s after docking.
 
@@ -134,7 +135,8 @@ def run_sil(
     dock/undock cycles (tools.cycles.CycleDriver) instead of one docking. A scenario bus-off
     (faults.busoff) also makes the controller's sends raise and error frames arrive
     (tools.fault_bus.BusOffBus). probe(t_s, measurements, step_output, truth), if given, sees
-    every tick (the fault campaign's observers).
+    every tick (the fault campaign's observers); on_open(vehicle, link) is called once both
+    exist (the soak's queue and counter checks). Mission events are kept only when record.
     """
     if bus not in SIL_BUSES:
         raise ValueError(f"bus={bus!r}: expected one of {SIL_BUSES}")
@@ -173,6 +175,8 @@ def run_sil(
         Pose2D(st.x_m + ex, st.y_m + ey, wrap_angle(math.radians(st.yaw_deg) + eyaw)),
         max(prior.std_m, 1e-3), max(math.radians(prior.std_deg), 1e-3))
     ctrl.request_dock()
+    if on_open is not None:
+        on_open(vehicle, link)
     driver = None
     if cycles:
         from tools.cycles import CycleDriver
@@ -214,7 +218,8 @@ def run_sil(
             raw.append((tel, truth))  # turned into records after the run
         for ev in out.events:
             e = {"t_s": t_s, **ev}
-            events.append(e)
+            if record:
+                events.append(e)
             if writer is not None:
                 writer.put("/event", e)
         if tel.phase == Phase.DOCKED and state["docked_at"] is None:

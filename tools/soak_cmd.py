@@ -1,0 +1,210 @@
+"""`dockpilot soak`: dock/undock cycles for a long simulated time with noise and random faults.
+
+    dockpilot soak [--sim-time S] [--seed N] [--vehicle diffdrive|ackermann] [--json]
+
+One lockstep run (tools.sil.run_sil with cycles) of `--sim-time` seconds (default 3600: one
+simulated hour at 100 Hz). The scenario keeps its sensor noise and gets random faults drawn
+from the seed: 2 % frame loss and 0.5 % duplication throughout, and one fault event per minute
+on average (a 300 ms outage, a 0.5 s bus-off, a 2 s dock blackout, a 1 s frozen encoder or
+gyro). Checked at the end (exit 0 only if every check holds):
+
+- memory: tracemalloc's traced size grows by at most MEMORY_LIMIT_B after the warm-up (traced
+  from half-way through the warm-up, so buffers that only turn over do not count as growth);
+- queue bounds: per tick at most MAX_FRAMES_PER_READ frames of a stream reach the controller,
+  and the fault injector's in-flight queues stay below MAX_PENDING;
+- counter consistency: every frame the emulator offered is accounted for (lost, dropped,
+  delivered, in flight), every frame it sent was classified by the controller's E2E receiver,
+  every command the controller sent reached the emulator (but the last tick's);
+- every cycle docked and undocked, or stopped safely: a reason, the vehicle standing, and a
+  fault event active in that cycle (a stop without one is an unexplained failure).
+"""
+
+from __future__ import annotations
+
+import argparse
+import gc
+import json
+import math
+import sys
+import time
+import tracemalloc
+from typing import Any
+
+import numpy as np
+
+from tools.usage import UsageError
+
+MEMORY_LIMIT_B = 1_000_000
+"""Allowed growth of traced memory after the warm-up [bytes]."""
+WARMUP_S = 120.0
+"""Simulated warm-up before the memory baseline [s] (capped at a tenth of the run)."""
+MAX_FRAMES_PER_READ = 8
+"""Frames of one stream a single read may deliver (100 Hz streams: 1 or 2 per 10 ms tick)."""
+MAX_PENDING = 64
+"""Frames the fault injector may hold in flight (delayed / held back) in one direction."""
+EVENT_KINDS = ("outage", "busoff", "dock_blackout", "freeze=encoder", "freeze=imu")
+EVENT_DURATION_S = {"outage": 0.3, "busoff": 0.5, "dock_blackout": 2.0, "freeze=encoder": 1.0,
+                    "freeze=imu": 1.0}
+
+
+def random_faults(seed: int, sim_time_s: float) -> tuple[str, list[tuple[float, float, str]]]:
+    """A fault SPEC for the soak and its events (start [s], end [s], kind), drawn from seed."""
+    rng = np.random.default_rng([seed, 0x50A])
+    parts = ["loss=0.02", "dup=0.005"]
+    events = []
+    t = float(rng.uniform(20.0, 60.0))
+    while t < sim_time_s - 5.0:
+        kind = EVENT_KINDS[int(rng.integers(len(EVENT_KINDS)))]
+        dur = EVENT_DURATION_S[kind]
+        t0 = round(t, 2)
+        if kind.startswith("freeze="):
+            parts.append(f"freeze={kind.split('=')[1]}@{t0}:{dur}")
+        else:
+            parts.append(f"{kind}={t0}:{dur}")
+        events.append((t0, t0 + dur, kind))
+        t += float(rng.exponential(60.0)) + dur + 5.0
+    return ",".join(parts), events
+
+
+class SoakMonitor:
+    """run_sil hooks: per-tick queue bounds and the memory baseline after the warm-up."""
+
+    def __init__(self, warmup_s: float) -> None:
+        self.warmup_s = warmup_s
+        self.vehicle: Any = None
+        self.link: Any = None
+        self.max_frames_per_read = 0
+        self.max_pending = 0
+        self.memory_at_warmup_b: int | None = None
+        self.peak_after_warmup_b = 0
+        self.ticks = 0
+
+    def open(self, vehicle: Any, link: Any) -> None:
+        """on_open hook: keep the emulator and the link for the queue checks."""
+        self.vehicle, self.link = vehicle, link
+
+    def __call__(self, t_s: float, meas: Any, out: Any, truth: Any) -> None:
+        """probe hook: one tick's queue figures; start tracing memory at the warm-up."""
+        self.ticks += 1
+        n = max(len(meas.odometry), len(meas.imu), len(meas.dock_pose), len(meas.status),
+                len(meas.steering))
+        if n > self.max_frames_per_read:
+            self.max_frames_per_read = n
+        if self.ticks % 100 == 0:
+            p = max(self.vehicle.tx_faults.pending, self.vehicle.rx_faults.pending)
+            if p > self.max_pending:
+                self.max_pending = p
+            # tracing starts half-way through the warm-up, so the ring buffers and caches that
+            # turn over (random-number blocks, bounded deques) are traced before the baseline
+            if not tracemalloc.is_tracing() and t_s >= 0.5 * self.warmup_s:
+                tracemalloc.start()
+            if self.memory_at_warmup_b is None and t_s >= self.warmup_s:
+                gc.collect()  # live memory, not garbage waiting for the next full collection
+                self.memory_at_warmup_b = tracemalloc.get_traced_memory()[0]
+
+
+def counter_checks(vs: dict[str, Any], ls: dict[str, Any]) -> dict[str, bool]:
+    """Consistency of the emulator's and the link's counters at the end of a run."""
+    checks = {}
+    for d in ("tx", "rx"):
+        accounted = (vs[f"{d}_lost"] + vs[f"{d}_busoff_dropped"] + vs[f"{d}_outage_dropped"]
+                     + vs[f"{d}_delivered"] + vs[f"{d}_pending"])
+        checks[f"{d}_frames_accounted"] = vs[f"{d}_offered"] + vs[f"{d}_duplicated"] == accounted
+    checks["sent_equals_delivered"] = vs["frames_sent"] == vs["tx_delivered"] - vs["tx_errors"]
+    checks["every_sent_frame_classified"] = sum(ls["e2e"].values()) == vs["frames_sent"]
+    checks["rx_offered_equals_received"] = vs["rx_offered"] == vs["frames_received"]
+    in_flight = ls["tx_ok"] - vs["frames_received"]
+    checks["commands_reached_vehicle"] = 0 <= in_flight <= 2  # the last tick's, not yet drained
+    return checks
+
+
+def judge_cycles(cycles: list[dict[str, Any]],
+                 events: list[tuple[float, float, str]]) -> dict[str, Any]:
+    """Cycles docked/undocked or stopped safely; a stop with no fault event in its cycle is an
+    unexplained failure."""
+    unexplained = []
+    unsafe = []
+    ends = [c["t_start_s"] for c in cycles[1:]] + [math.inf]
+    for c, t_end in zip(cycles, ends, strict=True):
+        if c["docked"] and c["undocked"]:
+            continue
+        if not c["reason"] or c["stop_speed_mps"] is None or c["stop_speed_mps"] > 0.05:
+            unsafe.append(c["cycle"])
+        if not any(a < t_end and b > c["t_start_s"] for a, b, _ in events):
+            unexplained.append({"cycle": c["cycle"], "reason": c["reason"]})
+    return {"unsafe_stops": unsafe, "unexplained_failures": unexplained}
+
+
+def run_soak(sim_time_s: float, seed: int, vehicle: str = "diffdrive") -> dict[str, Any]:
+    """Run the soak and return its figures and checks (see the module docstring)."""
+    from firmware_sim.scenario import load_scenario, with_faults
+    from tools.cycles import cycles_summary
+    from tools.sil import run_sil
+
+    spec, events = random_faults(seed, sim_time_s)
+    scenario = with_faults(load_scenario(None, vehicle_type=vehicle), spec)
+    monitor = SoakMonitor(min(WARMUP_S, 0.1 * sim_time_s))
+    w0 = time.perf_counter()
+    try:
+        r = run_sil(scenario, seed=seed, max_time_s=sim_time_s, record=False, cycles=10**9,
+                    probe=monitor, on_open=monitor.open)
+        growth = None
+        if monitor.memory_at_warmup_b is not None:
+            gc.collect()
+            growth = tracemalloc.get_traced_memory()[0] - monitor.memory_at_warmup_b
+    finally:
+        tracemalloc.stop()
+    wall = time.perf_counter() - w0
+    counters = counter_checks(r.vehicle_stats, r.link_stats)
+    cycles = judge_cycles(r.cycles, events)
+    checks = {
+        "memory_growth_ok": growth is not None and growth <= MEMORY_LIMIT_B,
+        "frames_per_read_ok": monitor.max_frames_per_read <= MAX_FRAMES_PER_READ,
+        "pending_ok": monitor.max_pending <= MAX_PENDING,
+        **counters,
+        "every_cycle_docked_or_stopped_safely": not cycles["unsafe_stops"],
+        "no_unexplained_failure": not cycles["unexplained_failures"],
+        "cycles_ran": len(r.cycles) >= 1,
+    }
+    return {
+        "passed": all(checks.values()), "sim_time_s": r.sim_time_s, "wall_time_s": wall,
+        "seed": seed, "vehicle": vehicle, "fault_events": len(events),
+        "memory_growth_b": growth, "max_frames_per_read": monitor.max_frames_per_read,
+        "max_pending": monitor.max_pending, **cycles_summary(r.cycles), **cycles,
+        "checks": checks, "vehicle_stats": r.vehicle_stats,
+    }
+
+
+def configure(p: argparse.ArgumentParser) -> None:
+    """Add the `dockpilot soak` arguments to parser p."""
+    p.add_argument("--sim-time", type=float, default=3600.0, metavar="S",
+                   help="simulated time [s] (default 3600: one hour at 100 Hz)")
+    p.add_argument("--seed", type=int, default=1, help="seed of the noise and the faults")
+    p.add_argument("--vehicle", choices=("diffdrive", "ackermann"), default="diffdrive")
+    p.add_argument("--json", action="store_true", help="print one JSON object")
+
+
+def run(args: argparse.Namespace) -> int:
+    """Run `dockpilot soak`; exit 0 when every check holds, 1 otherwise, 2 on bad input."""
+    if not (math.isfinite(args.sim_time) and 30.0 <= args.sim_time <= 86400.0):
+        raise UsageError(f"--sim-time={args.sim_time}: expected seconds in [30, 86400]")
+    if args.seed < 0:
+        raise UsageError(f"--seed={args.seed}: expected an integer >= 0")
+    res = run_soak(args.sim_time, args.seed, args.vehicle)
+    if args.json:
+        print(json.dumps(res, default=str))
+    else:
+        growth = res["memory_growth_b"]
+        print(f"dockpilot soak: {res['sim_time_s']:.0f} s simulated in {res['wall_time_s']:.1f} s "
+              f"wall, seed {res['seed']}: {'PASSED' if res['passed'] else 'FAILED'}")
+        print(f"  cycles {res['cycles']}: docked {res['docked']}, undocked {res['undocked']}, "
+              f"stopped {res['stopped']}; fault events {res['fault_events']}")
+        print(f"  memory growth after warm-up "
+              f"{'-' if growth is None else f'{growth / 1e3:.1f} kB'}; max frames per read "
+              f"{res['max_frames_per_read']}; max in flight {res['max_pending']}")
+        for name, ok in res["checks"].items():
+            if not ok:
+                print(f"  FAILED check: {name}", file=sys.stderr)
+        for reason in res["stop_reasons"][:8]:
+            print(f"  stop: {reason}")
+    return 0 if res["passed"] else 1
