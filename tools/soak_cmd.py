@@ -144,7 +144,7 @@ def run_soak(sim_time_s: float, seed: int, vehicle: str = "diffdrive") -> dict[s
     spec, events = random_faults(seed, sim_time_s)
     scenario = with_faults(load_scenario(None, vehicle_type=vehicle), spec)
     monitor = SoakMonitor(min(WARMUP_S, 0.1 * sim_time_s))
-    w0 = time.perf_counter()
+    w0, c0 = time.perf_counter(), time.process_time()
     try:
         r = run_sil(scenario, seed=seed, max_time_s=sim_time_s, record=False, cycles=10**9,
                     probe=monitor, on_open=monitor.open)
@@ -154,7 +154,7 @@ def run_soak(sim_time_s: float, seed: int, vehicle: str = "diffdrive") -> dict[s
             growth = tracemalloc.get_traced_memory()[0] - monitor.memory_at_warmup_b
     finally:
         tracemalloc.stop()
-    wall = time.perf_counter() - w0
+    wall, cpu = time.perf_counter() - w0, time.process_time() - c0
     counters = counter_checks(r.vehicle_stats, r.link_stats)
     cycles = judge_cycles(r.cycles, events)
     checks = {
@@ -168,6 +168,7 @@ def run_soak(sim_time_s: float, seed: int, vehicle: str = "diffdrive") -> dict[s
     }
     return {
         "passed": all(checks.values()), "sim_time_s": r.sim_time_s, "wall_time_s": wall,
+        "cpu_time_s": cpu,
         "seed": seed, "vehicle": vehicle, "fault_events": len(events),
         "memory_growth_b": growth, "max_frames_per_read": monitor.max_frames_per_read,
         "max_pending": monitor.max_pending, **cycles_summary(r.cycles), **cycles,
@@ -196,7 +197,8 @@ def run(args: argparse.Namespace) -> int:
     else:
         growth = res["memory_growth_b"]
         print(f"dockpilot soak: {res['sim_time_s']:.0f} s simulated in {res['wall_time_s']:.1f} s "
-              f"wall, seed {res['seed']}: {'PASSED' if res['passed'] else 'FAILED'}")
+              f"wall ({res['cpu_time_s']:.1f} s CPU), seed {res['seed']}: "
+              f"{'PASSED' if res['passed'] else 'FAILED'}")
         print(f"  cycles {res['cycles']}: docked {res['docked']}, undocked {res['undocked']}, "
               f"stopped {res['stopped']}; fault events {res['fault_events']}")
         print(f"  memory growth after warm-up "
