@@ -9,7 +9,7 @@ at the next 100 Hz controller tick, as a lockstep link does.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field, fields, replace
+from dataclasses import dataclass, field
 
 import numpy as np
 import pytest
@@ -20,6 +20,8 @@ from hypothesis import strategies as st
 from controller.angles import wrap_angle
 from controller.estimator import (
     IB,
+    IV,
+    IW,
     DockEstimator,
     EstimatorParams,
     PoseEstimate,
@@ -282,7 +284,7 @@ def test_odometry_speed_across_counter_wrap(v_mps: float) -> None:
     wrapped = _odometry_run(65535 - 200 if v_mps > 0 else 200, v_mps)
     plain = _odometry_run(30000, v_mps)
     assert wrapped.estimate().v_mps == pytest.approx(v_mps, abs=0.01)
-    assert wrapped.odometry_rejected == 0
+    assert wrapped.counts.odometry_rejected == 0
     np.testing.assert_allclose(wrapped.state, plain.state, atol=1e-12)
 
 
@@ -300,7 +302,7 @@ def test_duplicated_and_reordered_odometry_frames_are_ignored() -> None:
         clean.add_odometry(sample(i))
     for i in order:
         messy.add_odometry(sample(i))
-    assert messy.odometry_rejected == 0
+    assert messy.counts.odometry_rejected == 0
     assert messy.estimate().v_mps == pytest.approx(0.5, abs=0.01)
     np.testing.assert_allclose(messy.state, clean.state, atol=1e-9)
 
@@ -309,7 +311,7 @@ def test_odometry_gap_restarts_reference_instead_of_huge_speed() -> None:
     est = DockEstimator(make_params(max_odom_gap_s=0.2))
     est.add_odometry(WheelOdometry(0.0, 0.0, 0, 0))
     assert est.add_odometry(WheelOdometry(1.0, 1.0, 5000, 5000)) is False
-    assert est.odometry_rejected == 0
+    assert est.counts.odometry_rejected == 0
     assert est.add_odometry(WheelOdometry(1.01, 1.01, 5000, 5000)) is True
 
 
@@ -318,8 +320,8 @@ def test_predict_exact_arc_independent_of_step_size() -> None:
     one, many = DockEstimator(), DockEstimator()
     for est in (one, many):
         est.initialise_pose(Pose2D(-1.0, 0.5, 0.3), 0.01, 0.01)
-        est._kf.x[3, 0] = 0.4
-        est._kf.x[4, 0] = 0.9
+        est.ekf.x[IV] = 0.4
+        est.ekf.x[IW] = 0.9
         est.predict_to(0.0)
     one.predict_to(2.0)
     for i in range(1, 1001):
@@ -341,10 +343,10 @@ def test_predict_jacobian_matches_finite_differences(psi: float, v: float, w: fl
                                                      dt: float) -> None:
     def propagate(x0: np.ndarray) -> np.ndarray:
         est = DockEstimator()
-        est._kf.x[:, 0] = x0
+        est.ekf.x[:] = x0
         est.predict_to(0.0)
         est.predict_to(dt)
-        return est.state, est._kf.F.copy()
+        return est.state, est.ekf.F.copy()
 
     x0 = np.array([0.3, -0.2, psi, v, w, 0.01, 0.004, -0.02])
     _, F = propagate(x0)
@@ -372,9 +374,9 @@ def test_update_equals_filterpy_joseph_update(seed: int, m: int) -> None:
     r = tuple(float(v) for v in rng.uniform(0.01, 1.0, m))
     z = rng.normal(size=(m, 1))
     est = DockEstimator()
-    est._kf.P[...] = P0
-    est._kf.x[...] = x0
-    ok, nis = est._gated_update(np.ascontiguousarray(H.T), tuple((z - H @ x0)[:, 0]), r, 1e300)
+    est.ekf.P[...] = P0
+    est.ekf.x[...] = x0[:, 0]
+    ok, nis = est.ekf.gated_update(H, tuple((z - H @ x0)[:, 0]), r, 1e300)
     kf = ExtendedKalmanFilter(dim_x=n, dim_z=m)
     kf.x = x0.copy()
     kf.P = P0.copy()
@@ -384,14 +386,14 @@ def test_update_equals_filterpy_joseph_update(seed: int, m: int) -> None:
     assert nis == pytest.approx(float((y.T @ kf.SI @ y)[0, 0]), rel=1e-9)
     x_ref = kf.x.copy()
     x_ref[2, 0] = wrap_angle(float(x_ref[2, 0]))
-    np.testing.assert_allclose(est._kf.x, x_ref, rtol=1e-9, atol=1e-12)
-    np.testing.assert_allclose(est._kf.P, kf.P, rtol=1e-8, atol=1e-12)
+    np.testing.assert_allclose(est.ekf.x, x_ref[:, 0], rtol=1e-9, atol=1e-12)
+    np.testing.assert_allclose(est.ekf.P, kf.P, rtol=1e-8, atol=1e-12)
 
 
 def test_rejected_update_changes_nothing() -> None:
     est = DockEstimator()
     x0, P0 = est.state, est.covariance
-    ok, nis = est._gated_update(est._Ht_gyro, (100.0,), est._r_gyro, 10.0)
+    ok, nis = est.ekf.gated_update(est.rates.H_gyro, (100.0,), (est.rates.r_gyro,), 10.0)
     assert not ok and nis > 10.0
     np.testing.assert_array_equal(est.state, x0)
     np.testing.assert_array_equal(est.covariance, P0)
@@ -512,7 +514,7 @@ def test_pose_unknown_until_first_valid_dock_pose() -> None:
     q = DockEstimator(make_params(dock_min_quality=3))
     q.step(Measurements(t_s=0.2, dock_pose=(
         DockPoseSample(0.2, 0.05, Pose2D(-1.0, 0.1, 0.0), 2, valid=True),)), 0.2)
-    assert not q.initialised and q.dock_low_quality == 1
+    assert not q.initialised and q.counts.dock_low_quality == 1
     e = est.step(Measurements(t_s=0.3, dock_pose=(
         DockPoseSample(0.3, 0.05, Pose2D(-1.0, 0.1, 0.2), 7, valid=True),)), 0.3)
     assert e.initialised
@@ -755,13 +757,14 @@ def test_estimate_is_frozen_and_copyable() -> None:
     e = est.estimate(0.0)
     with pytest.raises(AttributeError):
         e.t_s = 1.0  # type: ignore[misc]
-    assert replace(e, t_s=1.0).t_s == 1.0
-    # estimate() writes the slots directly: the same as the dataclass constructor, every field
-    values = [getattr(e, f.name) for f in fields(PoseEstimate)]
-    assert PoseEstimate(*values) == e and len(values) == 26
+    assert e._replace(t_s=1.0).t_s == 1.0
+    # a NamedTuple: positional construction from every field gives the same record
+    values = [getattr(e, name) for name in PoseEstimate._fields]
+    assert PoseEstimate(*values) == e and len(values) == 29 and type(e) is PoseEstimate
+    assert (e.body_velocity_rejected, e.local_pose_updates, e.local_pose_rejected) == (0, 0, 0)
     assert (e.wheel_scale_left, e.wheel_scale_right, e.zero_velocity_updates) == (1.0, 1.0, 0)
     assert e.last_reinit_t_s == -math.inf
-    # the pose is built by its slots too: equal to (and as frozen as) the constructor's
+    # the pose is a Pose2D NamedTuple, as frozen as the estimate
     pose = e.pose_dock
     assert pose == Pose2D(pose.x_m, pose.y_m, pose.yaw_rad) and type(pose) is Pose2D
     assert (pose.x_m, pose.y_m, pose.yaw_rad) == pytest.approx((-1.0, 0.2, 0.1))

@@ -1,0 +1,203 @@
+"""The filter equations of the dock estimator: EKF predict and gated update on numpy arrays.
+
+State indices (controller/estimator.py has the model): x = [x, y, psi, v, omega, bias, c, d].
+
+    predict   x = f(x) (the caller writes it),  P = F P F' + Q dt     (Q diagonal, Q dt kept
+                                                                        until dt changes)
+    update    y = z - h(x),  S = H P H' + R  (R diagonal),  NIS = y' S^-1 y
+              gate: only if NIS <= chi2:  K = P H' S^-1,  x += K y,  P -= K H P
+
+The arrays are held here (x, P, F, Q and the work arrays of each measurement size m = 1..3,
+allocated once); S^-1 of the m x m S is written out in closed form (`inverse_spd`), which for
+m <= 3 is a few multiplications where a general inverse is a library call. P -= K H P equals
+filterpy's Joseph form (I - KH) P (I - KH)' + K R K' for the optimal K up to rounding (a test
+checks it against filterpy's ExtendedKalmanFilter.update).
+
+`joint_update` applies a leading block of rows (odometry, a speed) and one trailing row (the
+gyro) as one update when each passes its own gate, the trailing row's gated conditioned on the
+leading block exactly as a sequential update would gate it: the same linear update as two
+sequential ones, for one product instead of two.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from controller.angles import wrap_angle
+
+IX, IY, IPSI, IV, IW, IB, IC, ID = range(8)
+NX = 8
+"""State dimension."""
+
+Matrix = list[list[float]]
+
+
+def inverse_spd(S: Matrix, r: tuple[float, ...]) -> Matrix | None:
+    """Inverse of the symmetric m x m matrix S + diag(r) (m = 1..3); None if not positive."""
+    m = len(r)
+    a = S[0][0] + r[0]
+    if m == 1:
+        return [[1.0 / a]] if a > 0.0 else None
+    b = 0.5 * (S[0][1] + S[1][0])
+    d = S[1][1] + r[1]
+    if m == 2:
+        det = a * d - b * b
+        if not (a > 0.0 and det > 0.0):
+            return None
+        return [[d / det, -b / det], [-b / det, a / det]]
+    c = 0.5 * (S[0][2] + S[2][0])
+    e = 0.5 * (S[1][2] + S[2][1])
+    f = S[2][2] + r[2]
+    c00 = d * f - e * e
+    c01 = c * e - b * f
+    c02 = b * e - c * d
+    c22 = a * d - b * b
+    det = a * c00 + b * c01 + c * c02
+    if not (a > 0.0 and c22 > 0.0 and det > 0.0):  # leading minors: positive definite
+        return None
+    i = 1.0 / det
+    c01 *= i
+    c02 *= i
+    c12 = (b * c - a * e) * i
+    return [[c00 * i, c01, c02], [c01, (a * f - c * c) * i, c12], [c02, c12, c22 * i]]
+
+
+def quadratic_form(Si: Matrix, y: tuple[float, ...]) -> float:
+    """y' Si y (the NIS when Si = S^-1)."""
+    nis = 0.0
+    for i, row in enumerate(Si):
+        acc = 0.0
+        for j, s_ij in enumerate(row):
+            acc += s_ij * y[j]
+        nis += y[i] * acc
+    return nis
+
+
+def _block_inverse(Si_lead: Matrix, t: list[float], s_g: float) -> Matrix:
+    """S^-1 of [[A, g], [g', c]] from A^-1, t = A^-1 g and the Schur complement s_g = c - g't."""
+    inv_g = 1.0 / s_g
+    n = len(t)
+    out = [[Si_lead[i][j] + t[i] * t[j] * inv_g for j in range(n)] + [-t[i] * inv_g]
+           for i in range(n)]
+    out.append([-ti * inv_g for ti in t] + [inv_g])
+    return out
+
+
+class _UpdateWork:
+    """Work arrays of an m-row update, allocated once."""
+
+    __slots__ = ("HP", "S", "G", "KtKy", "Kt", "Ky")
+
+    def __init__(self, m: int) -> None:
+        """Arrays for m measurement rows."""
+        self.HP = np.zeros((m, NX))  # H P  (= (P H')', P symmetric)
+        self.S = np.zeros((m, m))  # H P H' (without R)
+        self.G = np.zeros((m + 1, m))  # [S^-1 ; (S^-1 y)']
+        self.KtKy = np.zeros((m + 1, NX))  # G H P = [K' ; (K y)']
+        self.Kt = self.KtKy[:m]  # K' (a view)
+        self.Ky = self.KtKy[m]  # K y (a view)
+
+
+class GatedEkf:
+    """x (NX,), P (NX, NX), F and Q of an EKF with a chi-square gate on every update."""
+
+    def __init__(self, q_density: np.ndarray) -> None:
+        """q_density: diagonal of the process noise density Q (Q dt is the noise over dt)."""
+        self.x = np.zeros(NX)
+        self.P = np.zeros((NX, NX))
+        self.F = np.eye(NX)
+        self.Q = np.zeros((NX, NX))
+        self._q_density = np.diag(q_density)
+        self._q_dt = 0.0  # the dt of the Q held (0: none yet)
+        self._FP = np.zeros((NX, NX))
+        self._KHP = np.zeros((NX, NX))
+        self._work = {m: _UpdateWork(m) for m in (1, 2, 3)}
+
+    def predict(self, dt: float) -> None:
+        """P = F P F' + Q dt (the caller has written x = f(x) and the Jacobian F)."""
+        F, P = self.F, self.P
+        F.dot(P, out=self._FP)
+        self._FP.dot(F.T, out=P)
+        if dt != self._q_dt:
+            np.multiply(self._q_density, dt, out=self.Q)
+            self._q_dt = dt
+        P += self.Q
+
+    def _hph(self, H: np.ndarray) -> Matrix:
+        """H P into the work array of that m; returns H P H' (m x m, without R)."""
+        w = self._work[H.shape[0]]
+        H.dot(self.P, out=w.HP)
+        w.HP.dot(H.T, out=w.S)
+        return w.S.tolist()  # type: ignore[no-any-return]
+
+    def _correct(self, Si: Matrix, y: tuple[float, ...]) -> None:
+        """x += K y, P -= K H P with K = P H' S^-1 (H P from the preceding _hph of that m).
+
+        [S^-1 ; (S^-1 y)'] H P gives K' and (K y)' in one product.
+        """
+        m = len(y)
+        w = self._work[m]
+        Si_y = [sum(Si[i][j] * y[j] for j in range(m)) for i in range(m)]
+        w.G[:m] = Si
+        w.G[m] = Si_y
+        w.G.dot(w.HP, out=w.KtKy)
+        x = self.x
+        x += w.Ky
+        x[IPSI] = wrap_angle(x.item(IPSI))
+        w.Kt.T.dot(w.HP, out=self._KHP)
+        self.P -= self._KHP
+
+    def gated_update(self, H: np.ndarray, y: tuple[float, ...], r: tuple[float, ...],
+                     chi2: float) -> tuple[bool, float]:
+        """Update with innovation y, Jacobian H (m x NX), R = diag(r) if NIS <= chi2.
+
+        Returns (accepted, nis); a rejected sample, or a non-positive S, changes nothing.
+        """
+        Si = inverse_spd(self._hph(H), r)
+        if Si is None:
+            return False, math.nan
+        nis = quadratic_form(Si, y)
+        if not nis <= chi2:  # also rejects NaN
+            return False, nis
+        self._correct(Si, y)
+        return True, nis
+
+    def joint_update(self, H: np.ndarray, y: tuple[float, ...], r: tuple[float, ...],
+                     chi2_lead: float, chi2_last: float) -> int:
+        """Rows 0..m-2 (lead) and row m-1 (last) of H as one update if both pass their gates.
+
+        The lead block is gated on its own, the last row conditioned on it (as the sequential
+        update gates it). Returns 2 if applied, 1 if the lead passes but the last row does not,
+        0 if the lead does not pass (nothing is changed unless 2).
+        """
+        S = self._hph(H)
+        n = len(y) - 1
+        Si_lead = inverse_spd([row[:n] for row in S[:n]], r[:n])
+        if Si_lead is None:
+            return 0
+        y_lead = y[:n]
+        if not quadratic_form(Si_lead, y_lead) <= chi2_lead:
+            return 0
+        g = S[n][:n]
+        t = [sum(Si_lead[i][j] * g[j] for j in range(n)) for i in range(n)]
+        s_g = S[n][n] + r[n] - sum(g[i] * t[i] for i in range(n))
+        y_g = y[n] - sum(t[i] * y_lead[i] for i in range(n))
+        if not (s_g > 0.0 and y_g * y_g / s_g <= chi2_last):
+            return 1
+        self._correct(_block_inverse(Si_lead, t, s_g), y)
+        return 2
+
+    def reset_block(self, first: int, last: int, variances: tuple[float, ...]) -> None:
+        """Forget the correlations of states first..last and set their variances."""
+        P = self.P
+        P[first:last + 1, :] = 0.0
+        P[:, first:last + 1] = 0.0
+        for k, var in enumerate(variances):
+            P[first + k, first + k] = var
+
+    def finite(self) -> bool:
+        """True if every element of x and P is finite."""
+        return bool(math.isfinite(float(self.P.sum()) + float(self.x.sum()))
+                    or (np.isfinite(self.x).all() and np.isfinite(self.P).all()))

@@ -1,0 +1,66 @@
+"""The process model of the dock estimator: the exact unicycle arc and its Jacobian F.
+
+x += s cos(psi + h), y += s sin(psi + h), psi += omega dt with h = omega dt / 2 and the chord
+s = v dt sin(h) / h (controller/estimator.py has the whole model).
+"""
+
+from __future__ import annotations
+
+import math
+from typing import NamedTuple
+
+import numpy as np
+
+from controller.angles import wrap_angle
+from controller.ekf import IPSI, IV, IW, IX, IY
+
+TICK_MODULO = 65536
+
+
+def tick_delta(new_ticks: int, old_ticks: int) -> int:
+    """Signed difference of two wrapping uint16 counters (modulo 65536, in [-32768, 32767])."""
+    half = TICK_MODULO // 2
+    return ((int(new_ticks) - int(old_ticks) + half) % TICK_MODULO) - half
+
+
+class Arc(NamedTuple):
+    """One predict step's arc: chord_m along psi + half_turn_rad, then turn_rad of heading."""
+
+    chord_m: float
+    half_turn_rad: float
+    turn_rad: float
+
+
+def predict_arc(x: np.ndarray, F: np.ndarray, dt: float) -> Arc:
+    """Move state x along the exact arc over dt [s] in place and write the Jacobian F.
+
+    F is the identity but for the pose rows' derivatives by psi, v and omega.
+    """
+    psi, v, w = x.item(IPSI), x.item(IV), x.item(IW)
+    h = 0.5 * w * dt
+    if abs(h) < 1e-4:
+        sinc = 1.0 - h * h / 6.0
+        dsinc = -h / 3.0
+    else:
+        sh = math.sin(h)
+        sinc = sh / h
+        dsinc = (h * math.cos(h) - sh) / (h * h)
+    s = v * dt * sinc
+    ds_dv = dt * sinc
+    ds_dw = v * dt * dsinc * 0.5 * dt
+    phi = psi + h
+    c = math.cos(phi)
+    sn = math.sin(phi)
+    sc = s * c
+    ss = s * sn
+    F[IX, IPSI] = -ss
+    F[IX, IV] = c * ds_dv
+    F[IX, IW] = c * ds_dw - ss * 0.5 * dt
+    F[IY, IPSI] = sc
+    F[IY, IV] = sn * ds_dv
+    F[IY, IW] = sn * ds_dw + sc * 0.5 * dt
+    F[IPSI, IW] = dt
+    x[IX] += sc
+    x[IY] += ss
+    x[IPSI] = wrap_angle(psi + w * dt)
+    return Arc(s, h, w * dt)

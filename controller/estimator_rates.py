@@ -1,0 +1,315 @@
+"""Rate-sensor updates of the dock estimator: encoders, wheel distances, body speed, gyro, steering.
+
+Each sample is applied at the state the estimator has predicted to its receive time. A speed
+sample and a gyro sample of the same receive time are fused as one update (GatedEkf.
+joint_update) when each passes its gate, else applied one after the other. The measurement
+models and their noise are in controller/estimator.py.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import NamedTuple
+
+import numpy as np
+
+from controller.ekf import IB, IC, ID, IV, IW, NX, GatedEkf
+from controller.estimator_health import Counters, FaultMonitor, StreamClock
+from controller.estimator_models import tick_delta
+from controller.estimator_params import EstimatorParams
+from controller.types import (
+    BodyVelocitySample,
+    ImuSample,
+    SteeringFeedback,
+    WheelDistanceSample,
+    WheelOdometry,
+)
+
+
+class EncoderInnovation(NamedTuple):
+    """Innovation y and noise r of the encoder (v, omega) rows; still: standstill detected."""
+
+    still: bool
+    y: tuple[float, float]
+    r: tuple[float, float]
+
+
+def _rows(m: int, *entries: tuple[int, int]) -> np.ndarray:
+    """An m x NX Jacobian with ones at the (row, state) entries."""
+    H = np.zeros((m, NX))
+    for row, col in entries:
+        H[row, col] = 1.0
+    return H
+
+
+class RateFusion:
+    """Applies rate samples to the filter and keeps their bookkeeping (previous samples, runs)."""
+
+    def __init__(self, p: EstimatorParams, ekf: GatedEkf, clock: StreamClock,
+                 faults: FaultMonitor, counts: Counters) -> None:
+        """Constant Jacobian rows and noise from the parameters; no previous sample."""
+        self.p, self.ekf, self.clock, self.faults, self.counts = p, ekf, clock, faults, counts
+        b = p.track_width_m
+        self._q4 = 0.25 * b * b
+        self._m_per_tick = 2.0 * math.pi * p.wheel_radius_m / p.ticks_per_rev
+        self._chi2_1 = p.chi2(1, p.rate_gate_probability)
+        self._chi2_2 = p.chi2(2, p.rate_gate_probability)
+        # Jacobians: encoder (v_enc, omega_enc; bilinear rows written per sample), standstill
+        # (v = 0, omega = 0), gyro (omega + bias), speed (v), steering (omega - v k)
+        self.H_enc = np.zeros((2, NX))
+        self.H_enc_gyro = _rows(3, (2, IW), (2, IB))
+        self.H_zupt = _rows(2, (0, IV), (1, IW))
+        self.H_zupt_gyro = _rows(3, (0, IV), (1, IW), (2, IW), (2, IB))
+        self.H_gyro = _rows(1, (0, IW), (0, IB))
+        self.H_speed = _rows(1, (0, IV))
+        self.H_speed_gyro = _rows(2, (0, IV), (1, IW), (1, IB))
+        self.H_steer = _rows(1, (0, IW))
+        zv = p.zupt_std_mps**2
+        self.r_zupt = (0.5 * zv, 2.0 * zv / (b * b))
+        self.r_gyro = p.gyro_std_radps**2
+        self.r_speed = p.body_velocity_std_mps**2
+        self._var_quant = self._m_per_tick * self._m_per_tick / 6.0
+        self._var_speed = p.wheel_speed_std_mps**2
+        self._var_slip = p.wheel_slip_rths * p.wheel_slip_rths * 0.5
+        first = p.speed_streams.split(",")[0]
+        # the gyro's partner for the resync: (fault run, stream of the clock)
+        self._partner = ("odometry" if first == "wheel_distance" else first, first)
+        self.reset()
+
+    def reset(self) -> None:
+        """Forget the previous samples (delta references) and the standstill run."""
+        self._prev_odo: WheelOdometry | None = None
+        self._prev_dist: WheelDistanceSample | None = None
+        self._still_run = 0
+        self._enc_omega = 0.0
+        self._enc_omega_var = 0.0
+        self._enc_omega_t = -math.inf
+
+    # ------------------------------------------------------------------ encoders
+    def _ticks_to_speeds(self, s: WheelOdometry) -> tuple[float, float, float, float] | None:
+        """(u_l, u_r [m/s], dt [s], quantisation variance [m^2]) or None (no update)."""
+        prev = self._prev_odo
+        if prev is None:
+            self._prev_odo = s
+            return None
+        dt = s.t_vehicle_s - prev.t_vehicle_s
+        if not dt > 0.0:
+            return None  # duplicate or reordered (older) frame: keep the newer reference
+        self._prev_odo = s
+        if dt > self.p.max_odom_gap_s:
+            self._still_run = 0
+            return None  # restart the delta reference after a gap
+        mpt = self._m_per_tick
+        n_l = tick_delta(s.left_ticks, prev.left_ticks)
+        n_r = tick_delta(s.right_ticks, prev.right_ticks)
+        return n_l * mpt / dt, n_r * mpt / dt, dt, self._var_quant
+
+    def _distances_to_speeds(self, s: WheelDistanceSample
+                             ) -> tuple[float, float, float, float] | None:
+        """(u_l, u_r [m/s], dt [s], 0) from cumulative wheel distances, or None (no update)."""
+        prev = self._prev_dist
+        if prev is None:
+            self._prev_dist = s
+            return None
+        dt = s.t_vehicle_s - prev.t_vehicle_s
+        if not dt > 0.0:
+            return None
+        self._prev_dist = s
+        d_l, d_r = s.left_m - prev.left_m, s.right_m - prev.right_m
+        if dt > self.p.max_odom_gap_s or not (math.isfinite(d_l) and math.isfinite(d_r)):
+            self._still_run = 0
+            return None
+        return d_l / dt, d_r / dt, dt, 0.0
+
+    def _encoder_innovation(self, u_l: float, u_r: float, dt: float,
+                            var_quant: float, t_s: float) -> EncoderInnovation:
+        """Encoder model at wheel speeds u_l, u_r [m/s]: fills H_enc, returns y, r, still.
+
+        v_enc = (1 + c) v + b^2/4 d omega,  omega_enc = (1 + c) omega + d v.
+        """
+        self._still_run = self._still_run + 1 if (u_l == 0.0 and u_r == 0.0) else 0
+        b = self.p.track_width_m
+        v_z = 0.5 * (u_l + u_r)
+        w_z = (u_r - u_l) / b
+        inv_dt = 1.0 / dt
+        var_wheel = (var_quant * inv_dt * inv_dt + self._var_speed
+                     + self._var_slip * (u_l * u_l + u_r * u_r) * inv_dt)
+        x = self.ekf.x
+        v, w, c, d = x.item(IV), x.item(IW), x.item(IC), x.item(ID)
+        c1, q4 = 1.0 + c, self._q4
+        for H in (self.H_enc, self.H_enc_gyro):
+            H[0, IV], H[0, IW], H[0, IC], H[0, ID] = c1, q4 * d, v, q4 * w
+            H[1, IV], H[1, IW], H[1, IC], H[1, ID] = d, c1, w, v
+        r_w = 2.0 * var_wheel / (b * b)
+        self._enc_omega, self._enc_omega_var, self._enc_omega_t = w_z, r_w, t_s
+        return EncoderInnovation(self._still_run >= self.p.zupt_after_samples,
+                                 (v_z - (c1 * v + q4 * d * w), w_z - (c1 * w + d * v)),
+                                 (0.5 * var_wheel, r_w))
+
+    def _encoder_update(self, inn: EncoderInnovation, t_s: float) -> bool:
+        """Zero-velocity update if still and it passes its gate, else the encoder update."""
+        ekf = self.ekf
+        if inn.still:
+            x = ekf.x
+            ok, _ = ekf.gated_update(self.H_zupt, (-x.item(IV), -x.item(IW)), self.r_zupt,
+                                     self._chi2_2)
+            if ok:
+                self.counts.zero_velocity_updates += 1
+                self.faults.result("odometry", True)
+                return True
+        ok, _ = ekf.gated_update(self.H_enc, inn.y, inn.r, self._chi2_2)
+        if not ok and self._should_resync(self.faults.runs["imu"], "imu", t_s,
+                                          self.faults.runs["odometry"] + 1):
+            ok, _ = ekf.gated_update(self.H_enc, inn.y, inn.r, self._chi2_2)
+        self._rate_result("odometry", ok)
+        return ok
+
+    def _encoder_sample(self, speeds: tuple[float, float, float, float] | None, t_s: float,
+                        imu: ImuSample | None) -> bool:
+        """Encoder update from wheel speeds (fused with imu of the same time if given)."""
+        if speeds is None:
+            if imu is not None:
+                self.imu(imu)
+            return False
+        inn = self._encoder_innovation(*speeds, t_s)
+        if imu is None:
+            return self._encoder_update(inn, t_s)
+        x = self.ekf.x
+        y_g = imu.yaw_rate_radps - (x.item(IW) + x.item(IB))
+        res = 0
+        if inn.still:
+            res = self.ekf.joint_update(self.H_zupt_gyro, (-x.item(IV), -x.item(IW), y_g),
+                                        (*self.r_zupt, self.r_gyro), self._chi2_2, self._chi2_1)
+            if res == 2:
+                self.counts.zero_velocity_updates += 1
+        if res == 0:
+            res = self.ekf.joint_update(self.H_enc_gyro, (*inn.y, y_g), (*inn.r, self.r_gyro),
+                                        self._chi2_2, self._chi2_1)
+        if res != 2:
+            ok = self._encoder_update(inn, t_s)
+            self.imu(imu)
+            return ok
+        self.faults.result("odometry", True)
+        self._imu_accepted(imu)
+        return True
+
+    def odometry(self, sample: WheelOdometry, imu: ImuSample | None = None) -> bool:
+        """Wheel tick deltas -> encoder (v, omega) update (with imu of the same time fused)."""
+        self.clock.seen("odometry", sample.t_s)
+        return self._encoder_sample(self._ticks_to_speeds(sample), sample.t_s, imu)
+
+    def wheel_distance(self, sample: WheelDistanceSample, imu: ImuSample | None = None) -> bool:
+        """Cumulative wheel distances -> the same encoder update, without tick quantisation."""
+        self.clock.seen("wheel_distance", sample.t_s)
+        return self._encoder_sample(self._distances_to_speeds(sample), sample.t_s, imu)
+
+    # ------------------------------------------------------------------ speed, gyro, steering
+    def body_velocity(self, sample: BodyVelocitySample, imu: ImuSample | None = None) -> bool:
+        """Autopilot forward speed z = v (with imu of the same time fused); True if applied."""
+        self.clock.seen("body_velocity", sample.t_s)
+        x = self.ekf.x
+        if not math.isfinite(sample.v_mps):
+            self._rate_result("body_velocity", False)
+            if imu is not None:
+                self.imu(imu)
+            return False
+        y_v = sample.v_mps - x.item(IV)
+        if imu is not None:
+            y_g = imu.yaw_rate_radps - (x.item(IW) + x.item(IB))
+            res = self.ekf.joint_update(self.H_speed_gyro, (y_v, y_g), (self.r_speed, self.r_gyro),
+                                        self._chi2_1, self._chi2_1)
+            if res == 2:
+                self._rate_result("body_velocity", True)
+                self._imu_accepted(imu)
+                return True
+        ok, _ = self.ekf.gated_update(self.H_speed, (y_v,), (self.r_speed,), self._chi2_1)
+        if not ok and self._should_resync(self.faults.runs["imu"], "imu", sample.t_s,
+                                          self.faults.runs["body_velocity"] + 1):
+            ok, _ = self.ekf.gated_update(self.H_speed, (y_v,), (self.r_speed,), self._chi2_1)
+        self._rate_result("body_velocity", ok)
+        if imu is not None:
+            self.imu(imu)
+        return ok
+
+    def imu(self, sample: ImuSample) -> bool:
+        """Gyro update z = omega + bias [rad/s]; True if applied."""
+        self.clock.seen("imu", sample.t_s)
+        x = self.ekf.x
+        y = (sample.yaw_rate_radps - (x.item(IW) + x.item(IB)),)
+        r = (self.r_gyro,)
+        ok, _ = self.ekf.gated_update(self.H_gyro, y, r, self._chi2_1)
+        run_key, stream = self._partner
+        if not ok and self._should_resync(self.faults.runs[run_key], stream, sample.t_s,
+                                          self.faults.runs["imu"] + 1):
+            ok, _ = self.ekf.gated_update(self.H_gyro, y, r, self._chi2_1)
+        if ok:
+            self._imu_accepted(sample)
+        else:
+            self._rate_result("imu", False)
+            self._check_rate_consistency(sample)
+        return ok
+
+    def _imu_accepted(self, sample: ImuSample) -> None:
+        """Book an applied gyro sample (received at sample.t_s)."""
+        self.clock.seen("imu", sample.t_s)  # the fused paths have not booked it yet
+        self.faults.result("imu", True)
+        self._check_rate_consistency(sample)
+
+    def steering(self, sample: SteeringFeedback) -> bool:
+        """Ackermann pseudo-measurement 0 = omega - v tan(delta)/L; True if applied."""
+        self.clock.seen("steering", sample.t_s)
+        p = self.p
+        L = p.wheelbase_m
+        if L <= 0.0:
+            return False
+        delta = sample.steer_rad
+        if not (math.isfinite(delta) and abs(delta) < 1.4):
+            self.counts.steering_rejected += 1
+            return False
+        x = self.ekf.x
+        v = x.item(IV)
+        tan_d = math.tan(delta)
+        k = tan_d / L
+        self.H_steer[0, IV] = -k
+        r = ((v * (1.0 + tan_d * tan_d) / L * p.steer_std_rad) ** 2 + p.steer_model_std_radps**2,)
+        ok, _ = self.ekf.gated_update(self.H_steer, (0.0 - (x.item(IW) - v * k),), r, self._chi2_1)
+        if not ok:
+            self.counts.steering_rejected += 1
+        return ok
+
+    # ------------------------------------------------------------------ consistency
+    def _rate_result(self, sensor: str, ok: bool) -> None:
+        """Book a rate sample's gate result (counters and fault runs)."""
+        self.faults.result(sensor, ok)
+        if not ok:
+            name = f"{sensor}_rejected"
+            setattr(self.counts, name, getattr(self.counts, name) + 1)
+
+    def _should_resync(self, other_run: int, other: str, t_s: float, own_run: int) -> bool:
+        """Both rate sensors disagree with the prior (or the other is silent): the prior is wrong.
+
+        Resets the v / omega covariance to its initial value so the sensors re-capture the rates
+        (a manoeuvre faster than the process noise allows); True if a resync was done.
+        """
+        if not (other_run >= 1 or (self.clock.silent(other, t_s) and own_run >= 3)):
+            return False
+        p = self.p
+        self.ekf.reset_block(IV, IW, (p.init_v_std_mps**2, p.init_omega_std_radps**2))
+        self.counts.rate_resyncs += 1
+        return True
+
+    def _check_rate_consistency(self, sample: ImuSample) -> None:
+        """Count gyro samples whose yaw rate disagrees with the encoders' (both corrected).
+
+        Encoders: (omega_enc - d v) / (1 + c); gyro: yaw rate - bias.
+        """
+        if sample.t_s - self._enc_omega_t > 2.5 * self.p.max_age_odometry_s:
+            self.faults.mismatch_run = 0
+            return
+        x, P = self.ekf.x, self.ekf.P
+        v, bias, c, d = x.item(IV), x.item(IB), x.item(IC), x.item(ID)
+        w_enc = (self._enc_omega - d * v) / (1.0 + c)
+        r = w_enc - (sample.yaw_rate_radps - bias)
+        sigma = math.sqrt(self._enc_omega_var + self.r_gyro + P.item(IB, IB)
+                          + v * v * P.item(ID, ID))
+        self.faults.mismatch(r, 5.0 * sigma + self.p.rate_mismatch_floor_radps)
