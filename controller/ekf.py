@@ -15,13 +15,14 @@ checks it against filterpy's ExtendedKalmanFilter.update).
 
 `joint_update` applies a leading block of rows (odometry, a speed) and one trailing row (the
 gyro) as one update when each passes its own gate, the trailing row's gated conditioned on the
-leading block exactly as a sequential update would gate it: the same linear update as two
-sequential ones, for one product instead of two.
+leading block exactly as a sequential update would gate it (its conditional NIS is the joint
+NIS minus the block's): the same linear update as two sequential ones, for one update's work.
 """
 
 from __future__ import annotations
 
 import math
+from operator import mul
 
 import numpy as np
 
@@ -35,7 +36,8 @@ Matrix = list[list[float]]
 
 
 def inverse_spd(S: Matrix, r: tuple[float, ...]) -> Matrix | None:
-    """Inverse of the symmetric m x m matrix S + diag(r) (m = 1..3); None if not positive."""
+    """Inverse of the symmetric m x m matrix S + diag(r), m = len(r) = 1..3 (S may be larger:
+    its leading m x m block is used); None if not positive definite."""
     m = len(r)
     a = S[0][0] + r[0]
     if m == 1:
@@ -64,25 +66,20 @@ def inverse_spd(S: Matrix, r: tuple[float, ...]) -> Matrix | None:
     return [[c00 * i, c01, c02], [c01, (a * f - c * c) * i, c12], [c02, c12, c22 * i]]
 
 
-def quadratic_form(Si: Matrix, y: tuple[float, ...]) -> float:
-    """y' Si y (the NIS when Si = S^-1)."""
-    nis = 0.0
-    for i, row in enumerate(Si):
-        acc = 0.0
-        for j, s_ij in enumerate(row):
-            acc += s_ij * y[j]
-        nis += y[i] * acc
-    return nis
+def dot(a: list[float] | tuple[float, ...], b: list[float] | tuple[float, ...]) -> float:
+    """Inner product of two short vectors."""
+    return sum(map(mul, a, b))
 
 
-def _block_inverse(Si_lead: Matrix, t: list[float], s_g: float) -> Matrix:
-    """S^-1 of [[A, g], [g', c]] from A^-1, t = A^-1 g and the Schur complement s_g = c - g't."""
-    inv_g = 1.0 / s_g
-    n = len(t)
-    out = [[Si_lead[i][j] + t[i] * t[j] * inv_g for j in range(n)] + [-t[i] * inv_g]
-           for i in range(n)]
-    out.append([-ti * inv_g for ti in t] + [inv_g])
-    return out
+def mat_vec(A: Matrix, v: list[float] | tuple[float, ...]) -> list[float]:
+    """A v for a square matrix A of size len(v) = 1..3 (list of rows)."""
+    if len(v) == 1:
+        return [A[0][0] * v[0]]
+    if len(v) == 2:
+        v0, v1 = v
+        return [a0 * v0 + a1 * v1 for a0, a1 in A]
+    v0, v1, v2 = v
+    return [a0 * v0 + a1 * v1 + a2 * v2 for a0, a1, a2 in A]
 
 
 class _UpdateWork:
@@ -111,6 +108,8 @@ class GatedEkf:
         self.Q = np.zeros((NX, NX))
         self._q_density = np.diag(q_density)
         self._q_dt = 0.0  # the dt of the Q held (0: none yet)
+        self._P_elements = self.P.reshape(NX * NX)  # a view: read by finite()
+        self._ones = np.ones(NX * NX)
         self._FP = np.zeros((NX, NX))
         self._KHP = np.zeros((NX, NX))
         self._work = {m: _UpdateWork(m) for m in (1, 2, 3)}
@@ -132,16 +131,13 @@ class GatedEkf:
         w.HP.dot(H.T, out=w.S)
         return w.S.tolist()  # type: ignore[no-any-return]
 
-    def _correct(self, Si: Matrix, y: tuple[float, ...]) -> None:
+    def _correct(self, Si: Matrix, Si_y: list[float]) -> None:
         """x += K y, P -= K H P with K = P H' S^-1 (H P from the preceding _hph of that m).
 
         [S^-1 ; (S^-1 y)'] H P gives K' and (K y)' in one product.
         """
-        m = len(y)
-        w = self._work[m]
-        Si_y = [sum(Si[i][j] * y[j] for j in range(m)) for i in range(m)]
-        w.G[:m] = Si
-        w.G[m] = Si_y
+        w = self._work[len(Si_y)]
+        w.G[...] = (*Si, Si_y)
         w.G.dot(w.HP, out=w.KtKy)
         x = self.x
         x += w.Ky
@@ -158,35 +154,38 @@ class GatedEkf:
         Si = inverse_spd(self._hph(H), r)
         if Si is None:
             return False, math.nan
-        nis = quadratic_form(Si, y)
+        Si_y = mat_vec(Si, y)
+        nis = dot(y, Si_y)
         if not nis <= chi2:  # also rejects NaN
             return False, nis
-        self._correct(Si, y)
+        self._correct(Si, Si_y)
         return True, nis
 
     def joint_update(self, H: np.ndarray, y: tuple[float, ...], r: tuple[float, ...],
                      chi2_lead: float, chi2_last: float) -> int:
         """Rows 0..m-2 (lead) and row m-1 (last) of H as one update if both pass their gates.
 
-        The lead block is gated on its own, the last row conditioned on it (as the sequential
-        update gates it). Returns 2 if applied, 1 if the lead passes but the last row does not,
-        0 if the lead does not pass (nothing is changed unless 2).
+        The lead block is gated on its own, the last row conditioned on it, as the sequential
+        update gates it: the conditional NIS of the last row is the joint NIS minus the lead's
+        (the Mahalanobis distance splits so). Returns 2 if applied, 1 if the lead passes but the
+        last row does not, 0 if the lead does not pass (nothing is changed unless 2).
         """
         S = self._hph(H)
         n = len(y) - 1
-        Si_lead = inverse_spd([row[:n] for row in S[:n]], r[:n])
+        Si_lead = inverse_spd(S, r[:n])  # uses the leading n x n block of S
         if Si_lead is None:
             return 0
         y_lead = y[:n]
-        if not quadratic_form(Si_lead, y_lead) <= chi2_lead:
+        nis_lead = dot(y_lead, mat_vec(Si_lead, y_lead))
+        if not nis_lead <= chi2_lead:
             return 0
-        g = S[n][:n]
-        t = [sum(Si_lead[i][j] * g[j] for j in range(n)) for i in range(n)]
-        s_g = S[n][n] + r[n] - sum(g[i] * t[i] for i in range(n))
-        y_g = y[n] - sum(t[i] * y_lead[i] for i in range(n))
-        if not (s_g > 0.0 and y_g * y_g / s_g <= chi2_last):
+        Si = inverse_spd(S, r)
+        if Si is None:
             return 1
-        self._correct(_block_inverse(Si_lead, t, s_g), y)
+        Si_y = mat_vec(Si, y)
+        if not dot(y, Si_y) - nis_lead <= chi2_last:
+            return 1
+        self._correct(Si, Si_y)
         return 2
 
     def reset_block(self, first: int, last: int, variances: tuple[float, ...]) -> None:
@@ -197,7 +196,8 @@ class GatedEkf:
         for k, var in enumerate(variances):
             P[first + k, first + k] = var
 
-    def finite(self) -> bool:
-        """True if every element of x and P is finite."""
-        return bool(math.isfinite(float(self.P.sum()) + float(self.x.sum()))
-                    or (np.isfinite(self.x).all() and np.isfinite(self.P).all()))
+    def finite(self, x_sum: float) -> bool:
+        """True if every element of x (whose sum is x_sum) and P is finite."""
+        total = float(self._ones.dot(self._P_elements)) + x_sum
+        return math.isfinite(total) or bool(np.isfinite(self.x).all()
+                                             and np.isfinite(self.P).all())  # an overflow

@@ -184,6 +184,34 @@ def _process_noise_density(p: EstimatorParams) -> np.ndarray:
                      p.gyro_bias_walk_radps_rths**2, 0.5 * walk, 2.0 * walk / (b * b)])
 
 
+SpeedSample = WheelOdometry | WheelDistanceSample | BodyVelocitySample
+
+
+def _fusable_pair(speed_groups: tuple[tuple[SpeedSample, ...], ...], imu: tuple[ImuSample, ...],
+                  rest: tuple[tuple[object, ...], ...]) -> tuple[SpeedSample, ImuSample] | None:
+    """The tick's lone speed and gyro sample if they share a receive time no other sample of
+    the tick precedes (they can then be fused into one update), else None."""
+    if len(imu) != 1:
+        return None
+    odometry, wheel_distance, body_velocity = speed_groups
+    if odometry and not (wheel_distance or body_velocity):
+        group = odometry
+    elif wheel_distance and not (odometry or body_velocity):
+        group = wheel_distance
+    elif body_velocity and not (odometry or wheel_distance):
+        group = body_velocity
+    else:
+        return None
+    t0 = group[0].t_s
+    if len(group) != 1 or imu[0].t_s != t0:
+        return None
+    for samples in rest:
+        for s in samples:
+            if s.t_s < t0:  # type: ignore[attr-defined]
+                return None
+    return group[0], imu[0]
+
+
 class DockEstimator:
     """EKF over [x, y, psi, v, omega, gyro_bias, c, d] in the dock frame; feed it Measurements.
 
@@ -312,24 +340,18 @@ class DockEstimator:
         local pose, dock pose (then arrival order). A lone speed sample and a lone gyro sample of
         the same receive time are fused into one update.
         """
-        imu = meas.imu
         speed_groups = (meas.odometry, meas.wheel_distance, meas.body_velocity)
         rest = (meas.steering, meas.local_pose, meas.dock_pose)
-        speeds = [g for g in speed_groups if g]
-        if len(speeds) == 1 and len(speeds[0]) == 1 and len(imu) == 1:
-            speed = speeds[0][0]
-            t0 = speed.t_s
-            if imu[0].t_s == t0 and all(s.t_s >= t0 for g in rest for s in g):
-                self._apply_fused(speed, imu[0])
-                if any(rest):
-                    self._apply_in_order(((), (), (), (), *rest))
-                self.predict_to(meas.t_s)
-                return
-        self._apply_in_order((*speed_groups, imu, *rest))
+        pair = _fusable_pair(speed_groups, meas.imu, rest)
+        if pair is None:
+            self._apply_in_order((*speed_groups, meas.imu, *rest))
+        else:
+            self._apply_fused(*pair)
+            if rest != ((), (), ()):
+                self._apply_in_order(((), (), (), (), *rest))
         self.predict_to(meas.t_s)
 
-    def _apply_fused(self, speed: WheelOdometry | WheelDistanceSample | BodyVelocitySample,
-                     imu: ImuSample) -> None:
+    def _apply_fused(self, speed: SpeedSample, imu: ImuSample) -> None:
         """Apply a speed and a gyro sample of one receive time as one update."""
         self.predict_to(speed.t_s)
         if isinstance(speed, WheelOdometry):
@@ -361,26 +383,26 @@ class DockEstimator:
         """Names of the required (or seen) streams whose newest sample is too old at t_s."""
         return self.clock.stale(t_s)
 
-    def _position_variance(self) -> float:
-        """var x + var y [m^2] (each clipped at 0) once initialised, else 0."""
-        if not self.fixes.initialised:
-            return 0.0
-        P = self.ekf.P
-        return max(P.item(IX, IX), 0.0) + max(P.item(IY, IY), 0.0)
-
     def faults(self, t_s: float) -> tuple[str, ...]:
         """Human-readable estimator faults at t_s [s] (empty when healthy)."""
-        pos_var = self._position_variance()
-        if self.health.healthy(self.ekf.finite(), pos_var):
+        P = self.ekf.P
+        return self._faults(sum(self.ekf.x.tolist()), P.item(IX, IX), P.item(IY, IY))
+
+    def _faults(self, x_sum: float, var_x: float, var_y: float) -> tuple[str, ...]:
+        """faults() from the state's sum and the position variances (clipped at 0)."""
+        pos_var = max(var_x, 0.0) + max(var_y, 0.0) if self.fixes.initialised else 0.0
+        if self.health.healthy(self.ekf.finite(x_sum), pos_var):
             return ()
         return self.health.faults(pos_var, self.params.max_position_std_m)
 
     def estimate(self, t_s: float | None = None) -> PoseEstimate:
         """Current estimate as an immutable PoseEstimate (stale/faults evaluated at t_s)."""
         t = (self._t if self._t is not None else 0.0) if t_s is None else t_s
-        x, y, psi, v, w, b, c, d = self.ekf.x.tolist()
+        state = self.ekf.x.tolist()
+        x, y, psi, v, w, b, c, d = state
         P = self.ekf.P
-        var_x, var_y, var_yaw = (max(P.item(i, i), 0.0) for i in (IX, IY, IPSI))
+        var_x, var_y, var_yaw = max(P.item(IX, IX), 0.0), max(P.item(IY, IY), 0.0), max(
+            P.item(IPSI, IPSI), 0.0)
         g_l = 1.0 + c - self._half_track_m * d  # r_nominal / r_true
         g_r = 1.0 + c + self._half_track_m * d
         fixes, n = self.fixes, self.counts
@@ -389,7 +411,8 @@ class DockEstimator:
             math.sqrt(var_yaw), fixes.initialised, self.clock.stale(t), n.outliers_rejected,
             fixes.nis_last, fixes.nis_mean, n.dock_updates, fixes.dock_streak,
             t - fixes.last_dock_accept_t, n.odometry_rejected, n.imu_rejected,
-            n.steering_rejected, n.reinitialisations, n.rate_resyncs, self.faults(t),
+            n.steering_rejected, n.reinitialisations, n.rate_resyncs,
+            self._faults(sum(state), var_x, var_y),
             1.0 / g_l if g_l > 0.0 else math.nan, 1.0 / g_r if g_r > 0.0 else math.nan,
             n.zero_velocity_updates, fixes.last_reinit_t, n.body_velocity_rejected,
             n.local_pose_updates, n.local_pose_rejected)

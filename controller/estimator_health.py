@@ -81,7 +81,7 @@ class StreamClock:
     def stale(self, t_s: float) -> tuple[str, ...]:
         """Required (and seen optional) streams older than their maximum age at t_s [s]."""
         last = self._last_t
-        return tuple(name for name, max_age in self._watched if t_s - last[name] > max_age)
+        return tuple([name for name, max_age in self._watched if t_s - last[name] > max_age])
 
 
 class Counters:
@@ -135,7 +135,7 @@ class FaultMonitor:
             self.diverged = True
         n = self._n_max
         return (not self.diverged and self.mismatch_run < n and not pos_var_m2 > self._max_pos_var
-                and all(run < n for run in self.runs.values()))
+                and max(self.runs.values()) < n)
 
     def faults(self, pos_var_m2: float, max_position_std_m: float) -> tuple[str, ...]:
         """Human-readable fault texts (built here, only when some condition holds)."""

@@ -36,7 +36,7 @@ def predict_arc(x: np.ndarray, F: np.ndarray, dt: float) -> Arc:
 
     F is the identity but for the pose rows' derivatives by psi, v and omega.
     """
-    psi, v, w = x.item(IPSI), x.item(IV), x.item(IW)
+    _, _, psi, v, w, _, _, _ = x.tolist()
     h = 0.5 * w * dt
     if abs(h) < 1e-4:
         sinc = 1.0 - h * h / 6.0

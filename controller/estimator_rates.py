@@ -56,8 +56,8 @@ class RateFusion:
         self._chi2_2 = p.chi2(2, p.rate_gate_probability)
         # Jacobians: encoder (v_enc, omega_enc; bilinear rows written per sample), standstill
         # (v = 0, omega = 0), gyro (omega + bias), speed (v), steering (omega - v k)
-        self.H_enc = np.zeros((2, NX))
         self.H_enc_gyro = _rows(3, (2, IW), (2, IB))
+        self.H_enc = self.H_enc_gyro[:2]  # the encoder rows alone (a view)
         self.H_zupt = _rows(2, (0, IV), (1, IW))
         self.H_zupt_gyro = _rows(3, (0, IV), (1, IW), (2, IW), (2, IB))
         self.H_gyro = _rows(1, (0, IW), (0, IB))
@@ -134,12 +134,11 @@ class RateFusion:
         inv_dt = 1.0 / dt
         var_wheel = (var_quant * inv_dt * inv_dt + self._var_speed
                      + self._var_slip * (u_l * u_l + u_r * u_r) * inv_dt)
-        x = self.ekf.x
-        v, w, c, d = x.item(IV), x.item(IW), x.item(IC), x.item(ID)
+        _, _, _, v, w, _, c, d = self.ekf.x.tolist()
         c1, q4 = 1.0 + c, self._q4
-        for H in (self.H_enc, self.H_enc_gyro):
-            H[0, IV], H[0, IW], H[0, IC], H[0, ID] = c1, q4 * d, v, q4 * w
-            H[1, IV], H[1, IW], H[1, IC], H[1, ID] = d, c1, w, v
+        H = self.H_enc
+        H[0, IV], H[0, IW], H[0, IC], H[0, ID] = c1, q4 * d, v, q4 * w
+        H[1, IV], H[1, IW], H[1, IC], H[1, ID] = d, c1, w, v
         r_w = 2.0 * var_wheel / (b * b)
         self._enc_omega, self._enc_omega_var, self._enc_omega_t = w_z, r_w, t_s
         return EncoderInnovation(self._still_run >= self.p.zupt_after_samples,
@@ -306,8 +305,8 @@ class RateFusion:
         if sample.t_s - self._enc_omega_t > 2.5 * self.p.max_age_odometry_s:
             self.faults.mismatch_run = 0
             return
-        x, P = self.ekf.x, self.ekf.P
-        v, bias, c, d = x.item(IV), x.item(IB), x.item(IC), x.item(ID)
+        _, _, _, v, _, bias, c, d = self.ekf.x.tolist()
+        P = self.ekf.P
         w_enc = (self._enc_omega - d * v) / (1.0 + c)
         r = w_enc - (sample.yaw_rate_radps - bias)
         sigma = math.sqrt(self._enc_omega_var + self.r_gyro + P.item(IB, IB)
