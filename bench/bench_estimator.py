@@ -2,8 +2,9 @@
 
 Replays the measurements of one recorded lockstep SIL run (bench.bench_tick.record_run) into a
 fresh DockEstimator (process + predict_to + estimate per tick) and times, interleaved in the same
-process, one bare filterpy EKF predict + update (8 states, 3 measurement rows). Prints p50/p99
-of both and their ratios.
+process, one bare filterpy EKF predict + update (8 states, 3 measurement rows) and the same
+predict + 3-row update on the estimator's own arrays (controller.ekf.GatedEkf). Prints p50/p99
+of each and the ratios to the filterpy baseline.
 
     .venv/bin/python -m bench.bench_estimator [--vehicle diffdrive|ackermann] [--repeat N]
 """
@@ -18,6 +19,7 @@ import numpy as np
 from filterpy.kalman import ExtendedKalmanFilter
 
 from bench.bench_tick import _fresh, record_run
+from controller.ekf import NX, GatedEkf
 
 
 def _filterpy_tick_s(n: int) -> list[float]:
@@ -41,6 +43,24 @@ def _filterpy_tick_s(n: int) -> list[float]:
     return out
 
 
+def _gated_ekf_tick_s(n: int) -> list[float]:
+    """Per-call cost [s] of the same predict + 3-row update on controller.ekf.GatedEkf."""
+    ekf = GatedEkf(np.full(NX, 1e-2))
+    ekf.P[...] = np.eye(NX)
+    H = np.zeros((3, NX))
+    H[0, 0] = H[1, 1] = H[2, 2] = 1.0
+    r = (1e-3, 1e-3, 1e-3)
+    pc = time.perf_counter
+    out = []
+    for _ in range(n):
+        t0 = pc()
+        ekf.predict(0.01)
+        x = ekf.x
+        ekf.gated_update(H, (0.01 - x.item(0), 0.02 - x.item(1), 0.03 - x.item(2)), r, 1e300)
+        out.append(pc() - t0)
+    return out
+
+
 def main(argv: list[str] | None = None) -> int:
     """Print estimator-per-tick and filterpy baseline p50 / p99 [us] and their ratios."""
     ap = argparse.ArgumentParser(prog="bench_estimator", description=__doc__.splitlines()[0])
@@ -51,9 +71,11 @@ def main(argv: list[str] | None = None) -> int:
     pc = time.perf_counter
     est_costs: list[float] = []
     base_costs: list[float] = []
+    own_costs: list[float] = []
     for _ in range(args.repeat):
         gc.collect()
         base_costs += _filterpy_tick_s(len(rec))
+        own_costs += _gated_ekf_tick_s(len(rec))
         est = _fresh(cfg, prior).estimator
         for meas, t_s, _dt in rec:
             t0 = pc()
@@ -65,8 +87,11 @@ def main(argv: list[str] | None = None) -> int:
     b = np.asarray(base_costs) * 1e6
     e50, e99 = np.percentile(e, [50, 99])
     b50, b99 = np.percentile(b, [50, 99])
+    o50, o99 = np.percentile(np.asarray(own_costs) * 1e6, [50, 99])
     print(f"{args.vehicle}: {len(rec)} ticks x {args.repeat}")
     print(f"  filterpy EKF predict+update   p50 {b50:6.1f} us  p99 {b99:6.1f} us")
+    print(f"  GatedEkf predict+update       p50 {o50:6.1f} us  p99 {o99:6.1f} us  "
+          f"(ratio p50 {o50 / b50:.2f})")
     print(f"  estimator per tick            p50 {e50:6.1f} us  p99 {e99:6.1f} us")
     print(f"  ratio estimator / filterpy    p50 {e50 / b50:5.2f}     p99 {e99 / b50:5.2f} "
           "(p99 over the baseline's p50)")

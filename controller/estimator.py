@@ -291,9 +291,9 @@ class DockEstimator:
         dt = t_s - self._t
         if not dt > 0.0:
             return
-        arc = predict_arc(self.ekf.x, self.ekf.F, dt)
+        chord_m, half_turn_rad, turn_rad = predict_arc(self.ekf.x, self.ekf.F, dt)
         self.ekf.predict(dt)
-        self.track.advance(t_s, arc.chord_m, arc.half_turn_rad, arc.turn_rad)
+        self.track.advance(t_s, chord_m, half_turn_rad, turn_rad)
         self._t = t_s
 
     # ------------------------------------------------------------------ measurements

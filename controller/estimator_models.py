@@ -7,7 +7,6 @@ s = v dt sin(h) / h (controller/estimator.py has the whole model).
 from __future__ import annotations
 
 import math
-from typing import NamedTuple
 
 import numpy as np
 
@@ -23,18 +22,12 @@ def tick_delta(new_ticks: int, old_ticks: int) -> int:
     return ((int(new_ticks) - int(old_ticks) + half) % TICK_MODULO) - half
 
 
-class Arc(NamedTuple):
-    """One predict step's arc: chord_m along psi + half_turn_rad, then turn_rad of heading."""
-
-    chord_m: float
-    half_turn_rad: float
-    turn_rad: float
-
-
-def predict_arc(x: np.ndarray, F: np.ndarray, dt: float) -> Arc:
+def predict_arc(x: np.ndarray, F: np.ndarray, dt: float) -> tuple[float, float, float]:
     """Move state x along the exact arc over dt [s] in place and write the Jacobian F.
 
-    F is the identity but for the pose rows' derivatives by psi, v and omega.
+    F is the identity but for the pose rows' derivatives by psi, v and omega. Returns the arc
+    (chord_m along psi + half_turn_rad, then turn_rad of heading) for the dead-reckoning track
+    (a plain tuple: built every tick).
     """
     _, _, psi, v, w, _, _, _ = x.tolist()
     h = 0.5 * w * dt
@@ -63,4 +56,4 @@ def predict_arc(x: np.ndarray, F: np.ndarray, dt: float) -> Arc:
     x[IX] += sc
     x[IY] += ss
     x[IPSI] = wrap_angle(psi + w * dt)
-    return Arc(s, h, w * dt)
+    return s, h, w * dt

@@ -9,7 +9,6 @@ models and their noise are in controller/estimator.py.
 from __future__ import annotations
 
 import math
-from typing import NamedTuple
 
 import numpy as np
 
@@ -25,13 +24,9 @@ from controller.types import (
     WheelOdometry,
 )
 
-
-class EncoderInnovation(NamedTuple):
-    """Innovation y and noise r of the encoder (v, omega) rows; still: standstill detected."""
-
-    still: bool
-    y: tuple[float, float]
-    r: tuple[float, float]
+EncoderInnovation = tuple[bool, tuple[float, float], tuple[float, float]]
+"""(still, y, r) of the encoder (v, omega) rows: standstill detected, innovation, noise (a plain
+tuple: built every tick)."""
 
 
 def _rows(m: int, *entries: tuple[int, int]) -> np.ndarray:
@@ -141,14 +136,14 @@ class RateFusion:
         H[1, IV], H[1, IW], H[1, IC], H[1, ID] = d, c1, w, v
         r_w = 2.0 * var_wheel / (b * b)
         self._enc_omega, self._enc_omega_var, self._enc_omega_t = w_z, r_w, t_s
-        return EncoderInnovation(self._still_run >= self.p.zupt_after_samples,
-                                 (v_z - (c1 * v + q4 * d * w), w_z - (c1 * w + d * v)),
-                                 (0.5 * var_wheel, r_w))
+        return (self._still_run >= self.p.zupt_after_samples,
+                (v_z - (c1 * v + q4 * d * w), w_z - (c1 * w + d * v)), (0.5 * var_wheel, r_w))
 
     def _encoder_update(self, inn: EncoderInnovation, t_s: float) -> bool:
         """Zero-velocity update if still and it passes its gate, else the encoder update."""
         ekf = self.ekf
-        if inn.still:
+        still, y, r = inn
+        if still:
             x = ekf.x
             ok, _ = ekf.gated_update(self.H_zupt, (-x.item(IV), -x.item(IW)), self.r_zupt,
                                      self._chi2_2)
@@ -156,10 +151,10 @@ class RateFusion:
                 self.counts.zero_velocity_updates += 1
                 self.faults.result("odometry", True)
                 return True
-        ok, _ = ekf.gated_update(self.H_enc, inn.y, inn.r, self._chi2_2)
+        ok, _ = ekf.gated_update(self.H_enc, y, r, self._chi2_2)
         if not ok and self._should_resync(self.faults.runs["imu"], "imu", t_s,
                                           self.faults.runs["odometry"] + 1):
-            ok, _ = ekf.gated_update(self.H_enc, inn.y, inn.r, self._chi2_2)
+            ok, _ = ekf.gated_update(self.H_enc, y, r, self._chi2_2)
         self._rate_result("odometry", ok)
         return ok
 
@@ -173,16 +168,17 @@ class RateFusion:
         inn = self._encoder_innovation(*speeds, t_s)
         if imu is None:
             return self._encoder_update(inn, t_s)
+        still, y, r = inn
         x = self.ekf.x
         y_g = imu.yaw_rate_radps - (x.item(IW) + x.item(IB))
         res = 0
-        if inn.still:
+        if still:
             res = self.ekf.joint_update(self.H_zupt_gyro, (-x.item(IV), -x.item(IW), y_g),
                                         (*self.r_zupt, self.r_gyro), self._chi2_2, self._chi2_1)
             if res == 2:
                 self.counts.zero_velocity_updates += 1
         if res == 0:
-            res = self.ekf.joint_update(self.H_enc_gyro, (*inn.y, y_g), (*inn.r, self.r_gyro),
+            res = self.ekf.joint_update(self.H_enc_gyro, (*y, y_g), (*r, self.r_gyro),
                                         self._chi2_2, self._chi2_1)
         if res != 2:
             ok = self._encoder_update(inn, t_s)
