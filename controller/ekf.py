@@ -22,7 +22,6 @@ NIS minus the block's): the same linear update as two sequential ones, for one u
 from __future__ import annotations
 
 import math
-from operator import mul
 
 import numpy as np
 
@@ -66,26 +65,27 @@ def inverse_spd(S: Matrix, r: tuple[float, ...]) -> Matrix | None:
     return [[c00 * i, c01, c02], [c01, (a * f - c * c) * i, c12], [c02, c12, c22 * i]]
 
 
-def dot(a: list[float] | tuple[float, ...], b: list[float] | tuple[float, ...]) -> float:
-    """Inner product of two short vectors."""
-    return sum(map(mul, a, b))
-
-
-def mat_vec(A: Matrix, v: list[float] | tuple[float, ...]) -> list[float]:
-    """A v for a square matrix A of size len(v) = 1..3 (list of rows)."""
-    if len(v) == 1:
-        return [A[0][0] * v[0]]
-    if len(v) == 2:
-        v0, v1 = v
-        return [a0 * v0 + a1 * v1 for a0, a1 in A]
-    v0, v1, v2 = v
-    return [a0 * v0 + a1 * v1 + a2 * v2 for a0, a1, a2 in A]
+def solve(Si: Matrix, y: tuple[float, ...]) -> tuple[list[float], float]:
+    """(S^-1 y, y' S^-1 y) for S^-1 = Si of size len(y) = 1..3 (list of rows): the gain's
+    right-hand side and the NIS."""
+    if len(y) == 1:
+        w0 = Si[0][0] * y[0]
+        return [w0], y[0] * w0
+    if len(y) == 2:
+        y0, y1 = y
+        (a, b), (c, d) = Si
+        w0, w1 = a * y0 + b * y1, c * y0 + d * y1
+        return [w0, w1], y0 * w0 + y1 * w1
+    y0, y1, y2 = y
+    (a, b, c), (d, e, f), (g, h, i) = Si
+    w0, w1, w2 = a * y0 + b * y1 + c * y2, d * y0 + e * y1 + f * y2, g * y0 + h * y1 + i * y2
+    return [w0, w1, w2], y0 * w0 + y1 * w1 + y2 * w2
 
 
 class _UpdateWork:
     """Work arrays of an m-row update, allocated once."""
 
-    __slots__ = ("HP", "S", "G", "KtKy", "Kt", "Ky")
+    __slots__ = ("HP", "S", "G", "KtKy", "K", "Ky")
 
     def __init__(self, m: int) -> None:
         """Arrays for m measurement rows."""
@@ -93,7 +93,7 @@ class _UpdateWork:
         self.S = np.zeros((m, m))  # H P H' (without R)
         self.G = np.zeros((m + 1, m))  # [S^-1 ; (S^-1 y)']
         self.KtKy = np.zeros((m + 1, NX))  # G H P = [K' ; (K y)']
-        self.Kt = self.KtKy[:m]  # K' (a view)
+        self.K = self.KtKy[:m].T  # K (NX x m, a view)
         self.Ky = self.KtKy[m]  # K y (a view)
 
 
@@ -142,7 +142,7 @@ class GatedEkf:
         x = self.x
         x += w.Ky
         x[IPSI] = wrap_angle(x.item(IPSI))
-        w.Kt.T.dot(w.HP, out=self._KHP)
+        w.K.dot(w.HP, out=self._KHP)
         self.P -= self._KHP
 
     def gated_update(self, H: np.ndarray, y: tuple[float, ...], r: tuple[float, ...],
@@ -154,8 +154,7 @@ class GatedEkf:
         Si = inverse_spd(self._hph(H), r)
         if Si is None:
             return False, math.nan
-        Si_y = mat_vec(Si, y)
-        nis = dot(y, Si_y)
+        Si_y, nis = solve(Si, y)
         if not nis <= chi2:  # also rejects NaN
             return False, nis
         self._correct(Si, Si_y)
@@ -175,15 +174,14 @@ class GatedEkf:
         Si_lead = inverse_spd(S, r[:n])  # uses the leading n x n block of S
         if Si_lead is None:
             return 0
-        y_lead = y[:n]
-        nis_lead = dot(y_lead, mat_vec(Si_lead, y_lead))
+        _, nis_lead = solve(Si_lead, y[:n])
         if not nis_lead <= chi2_lead:
             return 0
         Si = inverse_spd(S, r)
         if Si is None:
             return 1
-        Si_y = mat_vec(Si, y)
-        if not dot(y, Si_y) - nis_lead <= chi2_last:
+        Si_y, nis = solve(Si, y)
+        if not nis - nis_lead <= chi2_last:
             return 1
         self._correct(Si, Si_y)
         return 2

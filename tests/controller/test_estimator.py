@@ -9,7 +9,7 @@ at the next 100 Hz controller tick, as a lockstep link does.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, fields
 
 import numpy as np
 import pytest
@@ -27,6 +27,7 @@ from controller.estimator import (
     PoseEstimate,
     tick_delta,
 )
+from controller.params import describe
 from controller.types import (
     DockPoseSample,
     ImuSample,
@@ -253,6 +254,16 @@ def test_params_validation_names_field_and_value(field_name: str, value: object)
         EstimatorParams(**{field_name: value})  # type: ignore[arg-type]
     msg = str(info.value)
     assert field_name in msg and repr(value) in msg and "expected" in msg
+
+
+def test_every_param_is_declared_with_range_unit_and_doc() -> None:
+    rows = describe(EstimatorParams)
+    assert [r[0] for r in rows] == [f.name for f in fields(EstimatorParams)]
+    assert all(unit and doc for _, _, _, unit, doc in rows)
+    # the defaults are the documented ones scenario files rely on (a few spot checks)
+    p = EstimatorParams()
+    assert (p.wheel_radius_m, p.ticks_per_rev, p.gate_probability, p.history_capacity) == (
+        0.1, 4096, 0.999, 1024)
 
 
 def test_chi2_bounds_for_999() -> None:
