@@ -105,6 +105,7 @@ class GatedEkf:
         self.x = np.zeros(NX)
         self.P = np.zeros((NX, NX))
         self.F = np.eye(NX)
+        self._Ft = self.F.T  # F' (a view)
         self.Q = np.zeros((NX, NX))
         self._q_density = np.diag(q_density)
         self._q_dt = 0.0  # the dt of the Q held (0: none yet)
@@ -118,7 +119,7 @@ class GatedEkf:
         """P = F P F' + Q dt (the caller has written x = f(x) and the Jacobian F)."""
         F, P = self.F, self.P
         F.dot(P, out=self._FP)
-        self._FP.dot(F.T, out=P)
+        self._FP.dot(self._Ft, out=P)
         if dt != self._q_dt:
             np.multiply(self._q_density, dt, out=self.Q)
             self._q_dt = dt

@@ -368,7 +368,7 @@ class DockEstimator:
                     self.add_imu, self.add_steering, self.add_local_pose, self.add_dock_pose)
         events = [(s.t_s, k, i, s) for k, group in enumerate(groups)  # type: ignore[attr-defined]
                   for i, s in enumerate(group)]
-        events.sort(key=lambda e: (e[0], e[1], e[2]))
+        events.sort()  # (t, group, index) are unique: the samples themselves are never compared
         for _, kind, _, sample in events:
             handlers[kind](sample)  # type: ignore[operator]
 
