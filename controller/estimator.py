@@ -10,7 +10,7 @@ State (dock frame, see controller/types.py; x into the dock, a docked vehicle is
     X = [x_m, y_m, psi_rad, v_mps, omega_radps, gyro_bias_radps, c, d_1pm]
 
 c and d are the encoders' systematic scale errors (below). Predict (exact arc of constant v,
-omega over dt; h = omega*dt/2, chord s = v*dt*sin(h)/h), controller/estimator_models.py:
+omega over dt; h = omega*dt/2, chord s = v*dt*sin(h)/h), controller/estimator_motion.py:
 
     x += s*cos(psi + h)    y += s*sin(psi + h)    psi += omega*dt    (v, omega, bias, c, d:
                                                                       random walks)
@@ -96,7 +96,7 @@ import numpy as np
 
 from controller.ekf import IB, IC, ID, IPSI, IV, IW, IX, IY, NX, GatedEkf
 from controller.estimator_health import Counters, FaultMonitor, StreamClock
-from controller.estimator_models import TICK_MODULO, predict_arc, tick_delta
+from controller.estimator_motion import TICK_MODULO, predict_arc, tick_delta
 from controller.estimator_params import CHI2_QUANTILES, SPEED_STREAMS, EstimatorParams
 from controller.estimator_pose import PoseFixes
 from controller.estimator_rates import RateFusion

@@ -14,7 +14,7 @@ import numpy as np
 
 from controller.ekf import IB, IC, ID, IV, IW, NX, GatedEkf
 from controller.estimator_health import Counters, FaultMonitor, StreamClock
-from controller.estimator_models import tick_delta
+from controller.estimator_motion import tick_delta
 from controller.estimator_params import EstimatorParams
 from controller.types import (
     BodyVelocitySample,
