@@ -41,7 +41,7 @@ def test_sim_readable_summary_and_bad_scenario(tmp_path: Path, capsys) -> None:
     bad = tmp_path / "bad.toml"
     bad.write_text("[vehicle]\ntrack_width_m = -1.0\n")
     rc = main(["sim", "--scenario", str(bad), "--log", "none", "--plot", "none"])
-    err = capsys.readouterr().out
+    err = capsys.readouterr().err  # user-input errors go to stderr (issue 11)
     assert rc == 2 and "track_width_m" in err and "-1" in err
 
 
