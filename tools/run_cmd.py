@@ -32,6 +32,9 @@ def configure(p: argparse.ArgumentParser) -> None:
     p.add_argument("--rate", type=float, default=None, metavar="HZ", help="control rate [Hz]")
     p.add_argument("--max-time", type=float, default=120.0, metavar="S",
                    help="give up after this long [s] (default 120)")
+    p.add_argument("--undock", action="store_true",
+                   help="back a docked vehicle out to the staging pose and stop (exit 0 there, "
+                        "1 with the reason); the prior pose defaults to the docked pose")
     p.add_argument("--wait-s", type=float, default=10.0, metavar="S",
                    help="give up (exit 1) when no vehicle answered within S seconds (default 10)")
     p.add_argument("--realtime", action="store_true",
@@ -49,6 +52,38 @@ def _parse_pose(text: str) -> tuple[float, float, float]:
     except ValueError:
         raise ValueError(f"--start-pose={text!r}: expected X,Y,YAW_DEG (three numbers)") from None
     return x, y, math.radians(yaw)
+
+
+def _undock_progress(state: dict[str, Any], phase: Any) -> None:
+    """--undock: done once the mission is back in IDLE after UNDOCK, refused or aborted."""
+    from controller.types import Phase
+
+    if state["undock"].startswith("refused"):
+        state["done"] = True
+    elif phase == Phase.UNDOCK:
+        state["undocking"] = True
+    elif phase == Phase.IDLE and state.get("undocking"):
+        state["undocked"] = True
+        state["done"] = True
+    elif phase == Phase.ABORTED:
+        state["done"] = True
+
+
+def _undock_result(args: argparse.Namespace, state: dict[str, Any], summary: dict[str, Any],
+                   stats: Any) -> int:
+    """Print the --undock outcome; exit 0 when the staging pose was reached, else 1."""
+    ok = state["undocked"]
+    reason = ("" if ok else state["silent"] or (state["undock"] if state["undock"].startswith(
+        "refused") else summary["reason"]) or "timed out")
+    result = {"undocked": ok, "reason": reason, "safe_stops": summary["safe_stops"],
+              "phase": summary["phase"]}
+    if args.json:
+        print(json.dumps(result, default=str))
+    else:
+        print(f"dockpilot run --undock over {args.link}: "
+              + ("UNDOCKED (staging pose reached)" if ok else f"NOT UNDOCKED ({reason})"))
+        print("  " + stats.format().replace("\n", "\n  "))
+    return 0 if ok else 1
 
 
 def run(args: argparse.Namespace) -> int:
@@ -70,6 +105,8 @@ def run(args: argparse.Namespace) -> int:
         cfg = controller_config_from_scenario(scenario, rate_hz=args.rate)
         if args.start_pose:
             x, y, yaw = _parse_pose(args.start_pose)
+        elif args.undock:
+            x, y, yaw = 0.0, 0.0, 0.0  # docked: the reference point at the dock goal
         else:
             st = scenario.start
             x, y, yaw = st.x_m, st.y_m, math.radians(st.yaw_deg)
@@ -86,13 +123,15 @@ def run(args: argparse.Namespace) -> int:
 
     ctrl = DockingController(cfg)
     ctrl.initialise_pose(Pose2D(x, y, yaw), args.prior_std, math.radians(5.0))
-    ctrl.request_dock()
+    if not args.undock:
+        ctrl.request_dock()
     writer = None
     if args.log:
         from tools.mcap_log import McapLogWriter
 
         writer = McapLogWriter(args.log, {"link": args.link, "controller": cfg.to_dict()})
-    state: dict[str, Any] = {"t_docked": None, "t0": None, "done": False, "silent": ""}
+    state: dict[str, Any] = {"t_docked": None, "t0": None, "done": False, "silent": "",
+                             "undock": "", "undocked": False}
     required = ("odometry", "imu", "status") + (("steering",) if cfg.vehicle == "ackermann"
                                                 else ())
     heard: set[str] = set()
@@ -109,9 +148,16 @@ def run(args: argparse.Namespace) -> int:
                                    f"{args.link}: never received {missing}")
                 state["done"] = True
                 return
+        if args.undock and not state["undock"] and len(heard) == len(required):
+            # every stream heard: ask the mission once
+            accepted, why = ctrl.request_undock()
+            state["undock"] = why if accepted else f"refused: {why}"
         out = ctrl.step(meas, t_s, dt_s)
         for cmd in out.commands:
             link.write(cmd)
+        if args.undock:
+            _undock_progress(state, out.telemetry.phase)
+            return
         if writer is not None:
             writer.put("/tick", out.telemetry.to_record())
             for ev in out.events:
@@ -145,6 +191,8 @@ def run(args: argparse.Namespace) -> int:
             writer.close()
     summary = ctrl.summary()
     loop = stats.summary()
+    if args.undock:
+        return _undock_result(args, state, summary, stats)
     result = {
         "docked": summary["docked"],
         "reason": state["silent"] or summary["reason"] or (
