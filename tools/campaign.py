@@ -51,6 +51,7 @@ class CaseJob(NamedTuple):
     root_seed: int
     max_time_s: float
     baseline: Baseline | None = None
+    scenario_path: str | None = None
 
 
 class TickObs(NamedTuple):
@@ -97,13 +98,15 @@ class Observer:
             truth.x_m, truth.v_mps, int(truth.state)))
 
 
-def case_scenario(vehicle: str, root_seed: int, index: int) -> tuple[Any, int]:
+def case_scenario(vehicle: str, root_seed: int, index: int,
+                  scenario_path: str | None = None) -> tuple[Any, int]:
     """(randomised scenario, emulator seed) of run `index`: the same for every row."""
     from firmware_sim.scenario import load_scenario
     from tools.sweep_cmd import randomise
 
     seed_seq = np.random.SeedSequence(root_seed, spawn_key=(index,))
-    scenario, sim_seed, _ = randomise(load_scenario(None, vehicle_type=vehicle), seed_seq)
+    base = load_scenario(scenario_path, vehicle_type=vehicle)
+    scenario, sim_seed, _ = randomise(base, seed_seq)
     return scenario, sim_seed
 
 
@@ -111,7 +114,7 @@ def run_baseline(job: CaseJob) -> Baseline:
     """Phase 1: the fault-free run of a case (executor job)."""
     from tools.sil import run_sil
 
-    scenario, sim_seed = case_scenario(job.vehicle, job.root_seed, job.index)
+    scenario, sim_seed = case_scenario(job.vehicle, job.root_seed, job.index, job.scenario_path)
     obs = Observer()
     r = run_sil(scenario, seed=sim_seed, max_time_s=job.max_time_s, record=False, probe=obs)
     t_fa = next((o.t_s for o in obs.ticks if o.phase == Phase.FINAL_APPROACH), None)
@@ -140,7 +143,7 @@ def faulted_run(job: CaseJob, spec: str, scenario_edit: Any = None,
     from firmware_sim.scenario import with_faults
     from tools.sil import run_sil
 
-    scenario, sim_seed = case_scenario(job.vehicle, job.root_seed, job.index)
+    scenario, sim_seed = case_scenario(job.vehicle, job.root_seed, job.index, job.scenario_path)
     if scenario_edit is not None:
         scenario = scenario_edit(scenario)
     if spec:

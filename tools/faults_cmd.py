@@ -40,6 +40,8 @@ def configure(p: argparse.ArgumentParser) -> None:
                    help="a few runs per row (the reduced campaign of the test suite)")
     p.add_argument("--rows", default=None, metavar="KEYS",
                    help=f"comma-separated row keys (default all: {','.join(ROWS)})")
+    p.add_argument("--scenario", metavar="FILE",
+                   help="base scenario TOML of every case (default: the built-in one per vehicle)")
     p.add_argument("--wire", default="can", choices=WIRES, help="vehicle wire (default can)")
     p.add_argument("--seed", type=int, default=DEFAULT_ROOT_SEED,
                    help=f"root seed >= 0 (default {DEFAULT_ROOT_SEED})")
@@ -71,19 +73,20 @@ def runs_of(row: Row, runs: int | None, reduced: bool) -> int:
 
 def run_campaign(rows: list[Row], runs: int | None, reduced: bool, root_seed: int,
                  max_time_s: float, spec: ExecutorSpec | None = None,
-                 progress: bool = True) -> dict[str, Any]:
+                 progress: bool = True, scenario_path: str | None = None) -> dict[str, Any]:
     """Baselines, then every (row, run) case; returns {"passed", "rows", "seed"}."""
     n_of = {row.key: runs_of(row, runs, reduced) for row in rows}
     need: dict[str, int] = {}
     for row in rows:
         need[row.vehicle] = max(need.get(row.vehicle, 0), n_of[row.key])
-    base_jobs = [CaseJob("baseline", i, veh, root_seed, max_time_s)
+    base_jobs = [CaseJob("baseline", i, veh, root_seed, max_time_s, None, scenario_path)
                  for veh, n in need.items() for i in range(n)]
     baselines: list[Baseline] = run_indexed(run_baseline, base_jobs, spec=spec,
                                             progress=progress, desc="faults: baselines")
     base_of = {(b.vehicle, b.index): b for b in baselines}
     jobs = [CaseJob(row.key, i, row.vehicle, root_seed, max_time_s,
-                    base_of[(row.vehicle, i)]) for row in rows for i in range(n_of[row.key])]
+                    base_of[(row.vehicle, i)], scenario_path)
+            for row in rows for i in range(n_of[row.key])]
     verdicts = run_indexed(run_case, jobs, spec=spec, progress=progress, desc="faults: runs")
     out_rows = []
     for row in rows:
@@ -226,11 +229,15 @@ def run(args: argparse.Namespace) -> int:
                          "(issue 9); expected --wire can")
     rows = select_rows(args.rows)
     spec = ExecutorSpec.from_args(args)
+    if args.scenario:
+        from firmware_sim.scenario import load_scenario
+
+        load_scenario(args.scenario)  # ScenarioError (exit 2) before any run
     if args.report and not Path(args.report).resolve().parent.is_dir():
         raise UsageError(f"--report={args.report!r}: its folder does not exist; expected a "
                          "writable FILE.md path")
     result = run_campaign(rows, args.runs, args.reduced, args.seed, args.max_time, spec,
-                          progress=not args.json)
+                          progress=not args.json, scenario_path=args.scenario)
     if args.report:
         try:
             with open(args.report, "w", encoding="utf-8") as fh:
