@@ -52,16 +52,16 @@ def configure(p: argparse.ArgumentParser) -> None:
     p.add_argument("--report", metavar="FILE.md", help="also write the table as Markdown")
 
 
-def select_rows(text: str | None) -> list[Row]:
-    """Rows named by --rows (all when None); UsageError for an unknown key."""
+def select_rows(text: str | None) -> tuple[list[Row], list[str]]:
+    """(runnable rows, keys of rows not built yet) named by --rows (all when None)."""
     if text is None:
-        return list(ROWS.values())
+        return list(ROWS.values()), [p[0] for p in PENDING_ROWS]
     keys = [k.strip() for k in text.split(",") if k.strip()]
     unknown = [k for k in keys if k not in ROWS and k not in {p[0] for p in PENDING_ROWS}]
     if not keys or unknown:
         raise UsageError(f"--rows={text!r}: expected comma-separated keys from "
                          f"{', '.join([*ROWS, *(p[0] for p in PENDING_ROWS)])}")
-    return [ROWS[k] for k in keys if k in ROWS]
+    return [ROWS[k] for k in keys if k in ROWS], [k for k in keys if k not in ROWS]
 
 
 def runs_of(row: Row, runs: int | None, reduced: bool) -> int:
@@ -73,8 +73,10 @@ def runs_of(row: Row, runs: int | None, reduced: bool) -> int:
 
 def run_campaign(rows: list[Row], runs: int | None, reduced: bool, root_seed: int,
                  max_time_s: float, spec: ExecutorSpec | None = None,
-                 progress: bool = True, scenario_path: str | None = None) -> dict[str, Any]:
-    """Baselines, then every (row, run) case; returns {"passed", "rows", "seed"}."""
+                 progress: bool = True, scenario_path: str | None = None,
+                 pending_keys: tuple[str, ...] = ()) -> dict[str, Any]:
+    """Baselines, then every (row, run) case; returns {"passed", "rows", "seed"}. Rows of
+    pending_keys are reported as NOT RUN (a failing row)."""
     n_of = {row.key: runs_of(row, runs, reduced) for row in rows}
     need: dict[str, int] = {}
     for row in rows:
@@ -93,7 +95,7 @@ def run_campaign(rows: list[Row], runs: int | None, reduced: bool, root_seed: in
         vs = [v for v in verdicts if v["row"] == row.key]
         out_rows.append(aggregate(row, vs, root_seed))
     for key, fault, criterion in PENDING_ROWS:
-        if rows == list(ROWS.values()):
+        if key in pending_keys:
             out_rows.append({"fault": fault, "key": key, "criterion": criterion, "runs": 0,
                              "docked": 0, "passed": False, "status": "NOT RUN",
                              "why": "needs the MAVLink link and emulator (issue 9)"})
@@ -227,7 +229,7 @@ def run(args: argparse.Namespace) -> int:
     if args.wire == "mavlink":
         raise UsageError("--wire=mavlink: the MAVLink SIL link and emulator are not built yet "
                          "(issue 9); expected --wire can")
-    rows = select_rows(args.rows)
+    rows, pending = select_rows(args.rows)
     spec = ExecutorSpec.from_args(args)
     if args.scenario:
         from firmware_sim.scenario import load_scenario
@@ -237,7 +239,8 @@ def run(args: argparse.Namespace) -> int:
         raise UsageError(f"--report={args.report!r}: its folder does not exist; expected a "
                          "writable FILE.md path")
     result = run_campaign(rows, args.runs, args.reduced, args.seed, args.max_time, spec,
-                          progress=not args.json, scenario_path=args.scenario)
+                          progress=not args.json, scenario_path=args.scenario,
+                          pending_keys=tuple(pending))
     if args.report:
         try:
             with open(args.report, "w", encoding="utf-8") as fh:
