@@ -21,9 +21,12 @@ r and y are in the measured unit (m/s for a speed loop).
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import dataclass
-from typing import Literal
+from typing import Any, Literal, NamedTuple
+
+from controller.params import choice, number, validate
 
 AntiWindup = Literal["conditional", "back_calculation", "none"]
 _ANTI_WINDUP_MODES: tuple[str, ...] = ("conditional", "back_calculation", "none")
@@ -32,6 +35,11 @@ _ANTI_WINDUP_MODES: tuple[str, ...] = ("conditional", "back_calculation", "none"
 def p_control(r: float, y_m: float, k_p: float) -> float:
     """P law (5.11, 5.12): u = K_p (r - y_m), in the plant's input unit."""
     return k_p * (r - y_m)
+
+
+def _required(declared: Any) -> Any:
+    """A declared field (controller.params) without its default: the caller must give it."""
+    return dataclasses.field(metadata=declared.metadata)
 
 
 @dataclass(frozen=True, slots=True)
@@ -44,41 +52,27 @@ class PIParams:
     tracking_time_s: back-calculation time constant T_t [s].
     """
 
-    k_p: float
-    k_i: float = 0.0
-    k_ff: float = 0.0
+    k_p: float = _required(number(0.0, 0.0, 1e6, "u/error", "proportional gain"))
+    k_i: float = number(0.0, 0.0, 1e6, "u/(error s)", "integral gain, 0 = P only")
+    k_ff: float = number(0.0, -1e6, 1e6, "u/r", "static feed-forward on the reference")
     u_min: float = -math.inf
     u_max: float = math.inf
     rate_max: float = math.inf
-    anti_windup: AntiWindup = "conditional"
-    tracking_time_s: float = 0.1
+    anti_windup: AntiWindup = choice("conditional", _ANTI_WINDUP_MODES, "anti-windup scheme")
+    tracking_time_s: float = number(0.1, 1e-6, 1e3, "s", "back-calculation time constant T_t")
 
     def __post_init__(self) -> None:
-        """Validate every field; errors name the field, its value and what is expected."""
-        for name in ("k_p", "k_i", "k_ff"):
-            value = getattr(self, name)
-            if not math.isfinite(value):
-                raise ValueError(f"{name}={value!r}: expected a finite number")
-        if self.k_p < 0.0:
-            raise ValueError(f"k_p={self.k_p!r}: expected >= 0")
-        if self.k_i < 0.0:
-            raise ValueError(f"k_i={self.k_i!r}: expected >= 0")
+        """Validate every declared field, then the limits (which may be infinite)."""
+        validate(self)
         if math.isnan(self.u_min) or math.isnan(self.u_max) or not self.u_min < self.u_max:
             raise ValueError(
                 f"u_min={self.u_min!r}, u_max={self.u_max!r}: expected u_min < u_max"
             )
         if math.isnan(self.rate_max) or self.rate_max <= 0.0:
             raise ValueError(f"rate_max={self.rate_max!r}: expected > 0 (inf for no limit)")
-        if self.anti_windup not in _ANTI_WINDUP_MODES:
-            raise ValueError(
-                f"anti_windup={self.anti_windup!r}: expected one of {_ANTI_WINDUP_MODES}"
-            )
-        if not (math.isfinite(self.tracking_time_s) and self.tracking_time_s > 0.0):
-            raise ValueError(f"tracking_time_s={self.tracking_time_s!r}: expected a finite > 0")
 
 
-@dataclass(frozen=True, slots=True)
-class LongitudinalStatus:
+class LongitudinalStatus(NamedTuple):
     """What one PI step did.
 
     error: r - y; integral: I after the step [error * s]; u_unsat: output before limits;

@@ -46,11 +46,13 @@ heading within tolerance. Units: m, s, rad, m/s, rad/s.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field, fields
+from dataclasses import dataclass, field
+from typing import NamedTuple
 
 import numpy as np
 
 from controller.angles import wrap_angle
+from controller.params import flag, number, validate
 from controller.types import Pose2D, Twist
 
 _PI = math.pi
@@ -89,8 +91,7 @@ def to_goal_frame(pose: Pose2D, goal: Pose2D) -> Pose2D:
     return Pose2D(c * dx + s * dy, -s * dx + c * dy, wrap_angle(pose.yaw_rad - goal.yaw_rad))
 
 
-@dataclass(frozen=True, slots=True)
-class PolarError:
+class PolarError(NamedTuple):
     """Polar error of a robot in the goal frame: rho_m [m], alpha_rad, theta_rad [rad] (5.22-5.24).
 
     beta_rad = -theta_rad is the angle of the linear law; heading_rad = theta - alpha = psi.
@@ -279,51 +280,39 @@ class PoseRegulatorParams:
     """
 
     gains: Gains = field(default_factory=LyapunovGains)
-    v_max_mps: float = 0.5
-    omega_max_radps: float = 1.5
-    position_tolerance_m: float = 1e-3
-    heading_tolerance_rad: float = math.radians(0.1)
-    allow_reverse: bool = False
-    reverse_hysteresis_rad: float = 0.2
-    v_min_mps: float = 0.0
-    v_min_alpha_max_rad: float = 0.3
+    v_max_mps: float = number(0.5, 1e-6, 100.0, "m/s", "speed limit (common-factor saturation)")
+    omega_max_radps: float = number(1.5, 1e-6, 100.0, "rad/s", "yaw rate limit")
+    position_tolerance_m: float = number(1e-3, 1e-9, 100.0, "m", "stop rule: position")
+    heading_tolerance_rad: float = number(math.radians(0.1), 1e-9, _PI, "rad",
+                                          "stop rule: heading")
+    allow_reverse: bool = flag(False, "backwards approach with a latched direction")
+    reverse_hysteresis_rad: float = number(0.2, 0.0, _HALF_PI - 1e-9, "rad",
+                                           "past |alpha| = pi/2 before the direction flips")
+    v_min_mps: float = number(0.0, 0.0, 100.0, "m/s", "speed floor (motor deadband), 0: none")
+    v_min_alpha_max_rad: float = number(0.3, 1e-9, _HALF_PI - 1e-9, "rad",
+                                        "speed floor only while |alpha| is below this")
     v_min_rate_max_hz: float = 10.0
-    align_in_place: bool = False
+    align_in_place: bool = flag(False, "inside the position tolerance: turn on the spot")
 
     def __post_init__(self) -> None:
         """Validate limits and tolerances, naming the field, its value and the expected range."""
         if not isinstance(self.gains, (LinearGains, LyapunovGains)):
             raise ValueError(f"gains={self.gains!r}: expected LinearGains or LyapunovGains")
-        for name in (
-            "v_max_mps",
-            "omega_max_radps",
-            "position_tolerance_m",
-            "heading_tolerance_rad",
-        ):
-            value = _finite(name, getattr(self, name))
-            if not value > 0.0:
-                raise ValueError(f"{name}={value!r}: expected > 0")
-        h = _finite("reverse_hysteresis_rad", self.reverse_hysteresis_rad)
-        if not 0.0 <= h < _HALF_PI:
-            raise ValueError(f"reverse_hysteresis_rad={h!r}: expected in [0, pi/2)")
-        vmin = _finite("v_min_mps", self.v_min_mps)
-        if not 0.0 <= vmin <= self.v_max_mps:
+        validate(self)
+        vmin = self.v_min_mps
+        if not vmin <= self.v_max_mps:
             raise ValueError(f"v_min_mps={vmin!r}: expected in [0, v_max_mps={self.v_max_mps!r}]")
         if vmin > 0.0 and not isinstance(self.gains, LyapunovGains):
             raise ValueError(
                 f"v_min_mps={vmin!r} needs LyapunovGains: the linear law loses stability once "
                 "v/rho exceeds k_alpha - (its damping becomes negative near the goal)"
             )
-        amax = _finite("v_min_alpha_max_rad", self.v_min_alpha_max_rad)
-        if not 0.0 < amax < _HALF_PI:
-            raise ValueError(f"v_min_alpha_max_rad={amax!r}: expected in (0, pi/2)")
         rate = float(self.v_min_rate_max_hz)
         if not rate > 0.0:  # inf allowed: no cap
             raise ValueError(f"v_min_rate_max_hz={rate!r}: expected > 0 (or inf)")
 
 
-@dataclass(frozen=True, slots=True)
-class PoseRegulatorStatus:
+class PoseRegulatorStatus(NamedTuple):
     """What the regulator saw and did on one update.
 
     rho_m [m]; alpha_rad, theta_rad, beta_rad [rad] in the current driving frame (mirrored when
@@ -345,21 +334,6 @@ class PoseRegulatorStatus:
     v_min_active: bool
     at_goal: bool
     aligning_in_place: bool = False
-
-
-_STATUS_SETTERS = tuple(PoseRegulatorStatus.__dict__[f.name].__set__
-                        for f in fields(PoseRegulatorStatus))
-
-
-def _status(*values: object) -> PoseRegulatorStatus:
-    """PoseRegulatorStatus(*values) with all 12 fields, without the frozen __init__ (~3x cheaper).
-
-    Writes the slots directly; tests compare it with the dataclass constructor.
-    """
-    obj = object.__new__(PoseRegulatorStatus)
-    for setter, value in zip(_STATUS_SETTERS, values, strict=True):
-        setter(obj, value)
-    return obj
 
 
 class PoseRegulator:
@@ -472,7 +446,7 @@ class PoseRegulator:
         v, omega, scale = saturate_twist(v, omega, p.v_max_mps, p.omega_max_radps)
         if d < 0:
             v = -v
-        return Twist(v, omega), _status(
+        return Twist(v, omega), PoseRegulatorStatus(
             err.rho_m,
             err.alpha_rad,
             err.theta_rad,

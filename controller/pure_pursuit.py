@@ -35,8 +35,10 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import NamedTuple
 
 from controller.angles import wrap_angle
+from controller.params import number, validate
 from controller.path import Path, Projection
 from controller.types import AckermannSetpoint, Pose2D
 
@@ -56,37 +58,25 @@ class PurePursuitParams:
     search and the projection look [m] (None: 2 lookahead_max_m + 2).
     """
 
-    wheelbase_m: float = 2.9
-    k_dd_s: float = 1.0
-    lookahead_min_m: float = 1.5
-    lookahead_max_m: float = 8.0
-    steer_limit_rad: float = math.radians(45.0)
-    lat_accel_max_mps2: float = 1.5
-    decel_mps2: float = 1.0
-    speed_min_mps: float = 0.1
-    goal_tolerance_m: float = 0.05
+    wheelbase_m: float = number(2.9, 1e-3, 100.0, "m", "wheelbase L")
+    k_dd_s: float = number(1.0, 0.0, 100.0, "s", "lookahead gain K_dd")
+    lookahead_min_m: float = number(1.5, 1e-3, 1000.0, "m", "lookahead clamp: minimum")
+    lookahead_max_m: float = number(8.0, 1e-3, 1000.0, "m", "lookahead clamp: maximum")
+    steer_limit_rad: float = number(math.radians(45.0), 1e-6, 0.5 * math.pi - 1e-6, "rad",
+                                    "steering angle limit")
+    lat_accel_max_mps2: float = number(1.5, 1e-3, 100.0, "m/s^2", "curvature speed limit")
+    decel_mps2: float = number(1.0, 1e-3, 100.0, "m/s^2", "end-of-path deceleration")
+    speed_min_mps: float = number(0.1, 0.0, 100.0, "m/s", "regulated speed floor before the end")
+    goal_tolerance_m: float = number(0.05, 1e-6, 100.0, "m", "end reached within this arc length")
     search_window_m: float | None = None
 
     def __post_init__(self) -> None:
-        """Validate every field; errors name the field, its value and what is expected."""
-        positive = ("wheelbase_m", "lookahead_min_m", "lookahead_max_m", "lat_accel_max_mps2",
-                    "decel_mps2", "goal_tolerance_m")
-        for name in positive:
-            value = getattr(self, name)
-            if not (math.isfinite(value) and value > 0.0):
-                raise ValueError(f"{name}={value!r}: expected a finite number > 0")
-        for name in ("k_dd_s", "speed_min_mps"):
-            value = getattr(self, name)
-            if not (math.isfinite(value) and value >= 0.0):
-                raise ValueError(f"{name}={value!r}: expected a finite number >= 0")
+        """Validate every declared field, then the optional and cross-field rules."""
+        validate(self)
         if self.lookahead_max_m < self.lookahead_min_m:
             raise ValueError(
                 f"lookahead_max_m={self.lookahead_max_m!r}: expected >= lookahead_min_m="
                 f"{self.lookahead_min_m!r}"
-            )
-        if not (0.0 < self.steer_limit_rad < 0.5 * math.pi):
-            raise ValueError(
-                f"steer_limit_rad={self.steer_limit_rad!r}: expected in (0, pi/2)"
             )
         if self.search_window_m is not None and not (
             math.isfinite(self.search_window_m) and self.search_window_m > 0.0
@@ -107,8 +97,7 @@ class PurePursuitParams:
         return min(max(self.k_dd_s * abs(speed_mps), self.lookahead_min_m), self.lookahead_max_m)
 
 
-@dataclass(frozen=True, slots=True)
-class PursuitStatus:
+class PursuitStatus(NamedTuple):
     """What one pure pursuit step saw and decided.
 
     cross_track_m: signed offset of the rear axle from the path, + left of the path [m];

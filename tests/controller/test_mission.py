@@ -14,6 +14,7 @@ from controller.dubins import dubins_shortest
 from controller.kinematics import rear_axle_step, unicycle_step
 from controller.mission import (
     ACKERMANN,
+    DIFF_DRIVE,
     DockingMission,
     MissionOutput,
     MissionParams,
@@ -599,13 +600,40 @@ def test_dock_still_lost_backs_out_to_look_again():
     assert 1.0 <= w.t - t0 <= 1.1
 
 
-def test_fast_mission_output_equals_the_dataclass_constructor() -> None:
-    """The slot-writing builder used per tick makes the same MissionOutput as its __init__."""
-    from controller.mission import _mission_output
-    from controller.types import Phase, Twist
+def test_mission_output_is_an_immutable_named_tuple() -> None:
+    """The per-tick output is a typing.NamedTuple (cheap to build, immutable)."""
+    m = DockingMission()
+    m.dock()
+    out = m.update(0.0, STAGING, dock_seen=False, dock_stable=False)
+    assert isinstance(out, MissionOutput) and isinstance(out, tuple)
+    assert out == MissionOutput(*out) and out.steer_rad is None
+    with pytest.raises(AttributeError):
+        out.phase = Phase.IDLE  # type: ignore[misc]
 
-    values = (Phase.NAVIGATE, Twist(0.1, -0.2), None, "why", ("a->b",), 1, 2, False, True,
-              3.5, None, None)
-    fast = _mission_output(*values)
-    assert fast == MissionOutput(*values)
-    assert repr(fast) == repr(MissionOutput(*values))
+
+def test_every_transition_made_is_declared_and_others_are_refused() -> None:
+    """Closed-loop runs (dock, undock, a retry, a safe stop) only make declared transitions,
+    every phase has a handler, and an undeclared transition fails the assertion."""
+    from controller.mission import TRANSITIONS
+
+    assert set(TRANSITIONS) == set(Phase)
+    for vehicle in (DIFF_DRIVE, ACKERMANN):
+        m = DockingMission(MissionParams(vehicle=vehicle, wait_detection_timeout_s=1.0))
+        m.dock()
+        w = World(m, Pose2D(-2.0, 0.5, 0.2))
+        w.run_until(phase_is(Phase.WAIT_DETECTION), 40.0)
+        w.run_until(phase_is(Phase.RETRY), 3.0, dock_seen=False)
+        w.run_until(phase_is(Phase.FINAL_APPROACH), 60.0)
+        w.step(fault_reason="stale measurements: odometry")
+        w.run_until(phase_is(Phase.DOCKED, Phase.ABORTED), 90.0)
+        m.undock()
+        w.run_until(phase_is(Phase.IDLE, Phase.ABORTED), 30.0)
+        names = {p.name: p for p in Phase}
+        made = {tuple(names[n] for n in e.split(":")[0].split("->")) for e in w.events}
+        assert (Phase.FINAL_APPROACH, Phase.SAFE_STOP) in made and (
+            Phase.WAIT_DETECTION, Phase.RETRY) in made, w.events
+        assert all(b in TRANSITIONS[a] for a, b in made)
+        assert w.outputs[-1].phase == Phase.IDLE, w.events
+    m = DockingMission()
+    with pytest.raises(AssertionError, match="IDLE->DOCKED"):
+        m._enter(Phase.DOCKED, "not allowed")

@@ -442,10 +442,12 @@ def test_align_in_place_inside_the_position_tolerance():
     assert not st_.aligning_in_place and twist.v_mps != 0.0
 
 
-def test_fast_status_equals_the_dataclass_constructor() -> None:
-    """The slot-writing builder used per update makes the same status as its __init__."""
-    from controller.pose_regulator import PoseRegulatorStatus, _status
+def test_status_is_an_immutable_named_tuple() -> None:
+    """The per-update status is a typing.NamedTuple (cheap to build every tick, immutable)."""
+    from controller.pose_regulator import PoseRegulatorStatus
 
-    values = (1.0, 0.1, -0.2, 0.2, 0.05, -1, 3, True, 0.5, False, False, False)
-    assert _status(*values) == PoseRegulatorStatus(*values)
-    assert repr(_status(*values)) == repr(PoseRegulatorStatus(*values))
+    _, st_ = PoseRegulator().update(Pose2D(-1.0, 0.1, 0.0))
+    assert isinstance(st_, PoseRegulatorStatus) and isinstance(st_, tuple)
+    assert st_ == PoseRegulatorStatus(*st_) and not st_.at_goal
+    with pytest.raises(AttributeError):
+        st_.rho_m = 0.0  # type: ignore[misc]
