@@ -5,6 +5,8 @@ the emulator alone also knows the true deviations). The [controller] table may s
 
     rate_hz, accel_limit_mps2, status_max_age_s, dock_seen_max_age_s, dock_stable_count,
     heartbeat_period_s, max_wheel_speed_mps     (any scalar field of ControllerConfig)
+    output                                      "auto" | "wheels" | "ackermann" | "twist"
+    required_streams                            list of stream names (default: by output)
     staging_distance_m                          staging pose (-d, 0, 0) [m]
     nav_prior_std_m, nav_prior_std_deg          SIL: error of the navigation prior pose
     [controller.estimator]                      any field of controller.estimator.EstimatorParams
@@ -111,6 +113,8 @@ def controller_config_from_scenario(
         "mission": mission,
     }
     kwargs.update(table)
+    if isinstance(kwargs.get("required_streams"), list):  # TOML arrays are lists
+        kwargs["required_streams"] = tuple(kwargs["required_streams"])
     if rate_hz is not None:
         kwargs["rate_hz"] = rate_hz
     return _build(ControllerConfig, "controller", **kwargs)
