@@ -6,10 +6,8 @@ estimator and the link know, once per control tick:
     out = mission.update(t_s, pose_dock, dock_seen=..., dock_stable=..., vehicle_state=...,
                          contact_docked=..., fault_reason=..., speed_mps=...)
 
-and sends out.twist (v [m/s], omega [rad/s]) to the mixers: DiffDriveMixer for a differential
-drive, or AckermannMixer for a car (which gives back exactly out.steer_rad = atan(omega L / v),
-the pure-pursuit steering angle, and holds it at v = 0). The output is ALWAYS a Twist; for a car
-the mission runs pure pursuit itself, so the caller never needs a second code path.
+and hands out.twist (v [m/s], omega [rad/s]; for a car also out.steer_rad) to the output
+stage (controller.output_stage). The output is ALWAYS a Twist, whatever the vehicle.
 
 Phases (controller.types.Phase), all positions in the dock frame (vehicle reference point: axle
 centre for a diff drive, rear axle for a car; docked = (0, 0, 0), staging default (-0.7, 0, 0)):
@@ -36,18 +34,13 @@ centre for a diff drive, rear axle for a car; docked = (0, 0, 0), staging defaul
     fault is a vehicle WATCHDOG, the output asks the caller to clear it (clear_watchdog, for
     the controller heartbeat).
 
-Commands: dock() when DOCKED or already docking is a no-op (accepted, reason says why);
-undock() when not DOCKED is refused with a CommandResult(accepted=False, reason) rather than an
-exception, so an operator request can never crash the control loop; cancel() -> IDLE.
+Commands: dock() when DOCKED or docking is a no-op (accepted, reason says why); undock() when
+not DOCKED is refused (CommandResult accepted=False), never raised; cancel() -> IDLE.
 
-Vehicles: the phase handlers are the same for every vehicle; what differs (driving to
-staging, scanning for the dock, the final approach law, backing out) is one VehicleBehaviour
-(controller.mission_types), chosen once from MissionParams.vehicle: DiffDriveBehaviour
-(controller.docking_diffdrive: pose regulator, dock-axis law) or CarBehaviour
-(controller.docking_car: Dubins lead-in, pure pursuit, axis law as a curvature). Parameters:
-controller.mission_params. Phases are dispatched through a table; the allowed transitions are
-TRANSITIONS, asserted in the one transition function.
-
+Vehicles: what differs (to staging, scanning, final approach law, backing out) is one
+VehicleBehaviour (controller.mission_types), chosen once from MissionParams.vehicle:
+DiffDriveBehaviour (controller.docking_diffdrive) or CarBehaviour (controller.docking_car).
+Phases are dispatched through a table; transitions are declared once (TRANSITIONS).
 Units: m, s, rad, m/s, rad/s.
 """
 
@@ -64,6 +57,11 @@ from controller.docking_car import (
     straight_path,
 )
 from controller.docking_diffdrive import DiffDriveBehaviour, dock_axis_twist
+from controller.mission_checks import (
+    approach_failure,
+    check_tick_inputs,
+    within_docked_tolerance,
+)
 from controller.mission_params import (
     ACKERMANN,
     DIFF_DRIVE,
@@ -76,7 +74,9 @@ from controller.mission_params import (
     _default_pursuit,
 )
 from controller.mission_types import (
+    ACTIVE_PHASES,
     STILL,
+    TRANSITIONS,
     ZERO_TWIST,
     CommandResult,
     MissionOutput,
@@ -89,34 +89,11 @@ from controller.path import Path
 from controller.pose_regulator import to_goal_frame
 from controller.types import Phase, Pose2D, VehicleState
 
-__all__ = [
-    "ACKERMANN", "ACTIVE_PHASES", "DIFF_DRIVE", "LEAD_IN_FACTORS", "SHORT_LEAD_IN_PENALTY",
-    "TRANSITIONS", "VEHICLES", "CarBehaviour", "CommandResult", "DiffDriveBehaviour",
-    "DockingMission", "FinalLaw", "MissionOutput", "MissionParams", "VehicleBehaviour",
-    "ackermann_approach_path", "dock_axis_twist", "straight_path", "_default_approach",
-    "_default_backout", "_default_navigate", "_default_pursuit",
-]  # fmt: skip
-
-ACTIVE_PHASES = frozenset(
-    {Phase.NAVIGATE, Phase.WAIT_DETECTION, Phase.FINAL_APPROACH, Phase.RETRY, Phase.UNDOCK}
-)
-"""Phases in which a fault causes SAFE_STOP (IDLE, DOCKED, ABORTED already hold zero)."""
-
-_P = Phase
-TRANSITIONS: dict[Phase, frozenset[Phase]] = {
-    _P.IDLE: frozenset({_P.NAVIGATE, _P.IDLE}),
-    _P.NAVIGATE: frozenset({_P.WAIT_DETECTION, _P.RETRY, _P.ABORTED, _P.SAFE_STOP, _P.IDLE}),
-    _P.WAIT_DETECTION: frozenset(
-        {_P.FINAL_APPROACH, _P.NAVIGATE, _P.RETRY, _P.ABORTED, _P.SAFE_STOP, _P.IDLE}
-    ),
-    _P.FINAL_APPROACH: frozenset({_P.DOCKED, _P.RETRY, _P.ABORTED, _P.SAFE_STOP, _P.IDLE}),
-    _P.DOCKED: frozenset({_P.UNDOCK, _P.IDLE}),
-    _P.UNDOCK: frozenset({_P.IDLE, _P.NAVIGATE, _P.ABORTED, _P.SAFE_STOP}),
-    _P.RETRY: frozenset({_P.WAIT_DETECTION, _P.RETRY, _P.ABORTED, _P.SAFE_STOP, _P.IDLE}),
-    _P.ABORTED: frozenset({_P.NAVIGATE, _P.IDLE}),
-    _P.SAFE_STOP: frozenset({_P.NAVIGATE, _P.RETRY, _P.UNDOCK, _P.ABORTED, _P.IDLE}),
-}
-"""Allowed phase transitions (from -> to), the only ones DockingMission._enter makes."""
+__all__ = ["ACKERMANN", "ACTIVE_PHASES", "DIFF_DRIVE", "LEAD_IN_FACTORS", "SHORT_LEAD_IN_PENALTY",
+           "TRANSITIONS", "VEHICLES", "CarBehaviour", "CommandResult", "DiffDriveBehaviour",
+           "DockingMission", "FinalLaw", "MissionOutput", "MissionParams", "VehicleBehaviour",
+           "ackermann_approach_path", "dock_axis_twist", "straight_path", "_default_approach",
+           "_default_backout", "_default_navigate", "_default_pursuit"]
 
 BEHAVIOURS: dict[str, Callable[[MissionParams], VehicleBehaviour]] = {
     DIFF_DRIVE: DiffDriveBehaviour,
@@ -253,7 +230,7 @@ class DockingMission:
         measurements are stale or the estimator / link is faulted (the text is reported);
         speed_mps: measured speed [m/s] for the pure-pursuit lookahead (None: last command).
         """
-        self._check_inputs(t_s, pose_dock)
+        check_tick_inputs(t_s, self._last_t, pose_dock)
         self._last_t = t_s
         if self._phase_t0 is None:  # phase entered by a command: its clock starts now
             self._phase_t0 = t_s
@@ -289,19 +266,6 @@ class DockingMission:
             move.regulator,
             move.pursuit,
         )
-
-    def _check_inputs(self, t_s: float, pose_dock: Pose2D | None) -> None:
-        """Refuse a non-finite or backwards time and a non-finite pose (ValueError)."""
-        if not math.isfinite(t_s):
-            raise ValueError(f"t_s={t_s!r}: expected a finite time [s]")
-        if self._last_t is not None and t_s < self._last_t:
-            raise ValueError(f"t_s={t_s!r}: expected >= previous t_s={self._last_t!r}")
-        if pose_dock is not None and not (
-            math.isfinite(pose_dock.x_m)
-            and math.isfinite(pose_dock.y_m)
-            and math.isfinite(pose_dock.yaw_rad)
-        ):
-            raise ValueError(f"pose_dock={pose_dock!r}: expected finite x_m, y_m, yaw_rad")
 
     # ----------------------------------------------------------------------- transitions
     def _enter(self, phase: Phase, why: str, reason: str = "") -> None:
@@ -497,38 +461,22 @@ class DockingMission:
 
     def _docked_by_pose(self, local: Pose2D) -> bool:
         """Count ticks with the pose within the docked tolerances; DOCKED after docked_ticks."""
-        p = self.params
-        if math.hypot(local.x_m, local.y_m) <= p.docked_position_tolerance_m and abs(
-            local.yaw_rad
-        ) <= p.docked_heading_tolerance_rad:
-            self._docked_count += 1
-            if self._docked_count >= p.docked_ticks:
-                self._enter(Phase.DOCKED, f"pose within tolerance for {p.docked_ticks} ticks")
-                return True
-        else:
+        if not within_docked_tolerance(local, self.params):
             self._docked_count = 0
+            return False
+        self._docked_count += 1
+        n = self.params.docked_ticks
+        if self._docked_count >= n:
+            self._enter(Phase.DOCKED, f"pose within tolerance for {n} ticks")
+            return True
         return False
 
     def _approach_failed(self, local: Pose2D) -> bool:
         """Fail the attempt past the dock entry when off in lateral/heading, or on overshoot."""
-        p = self.params
-        if local.x_m >= p.entry_x_m:
-            if abs(local.y_m) > p.entry_max_lateral_m:
-                self._fail(
-                    f"lateral error {local.y_m:+.3f} m past the dock entry "
-                    f"(x >= {p.entry_x_m:g} m) exceeds {p.entry_max_lateral_m:g} m"
-                )
-                return True
-            if abs(local.yaw_rad) > p.entry_max_heading_rad:
-                self._fail(
-                    f"heading error {math.degrees(local.yaw_rad):+.1f} deg past the "
-                    f"dock entry exceeds {math.degrees(p.entry_max_heading_rad):g} deg"
-                )
-                return True
-        if local.x_m > p.overshoot_m:
-            self._fail(f"overshoot: x = {local.x_m:+.3f} m past the dock without contact")
-            return True
-        return False
+        why = approach_failure(local, self.params)
+        if why:
+            self._fail(why)
+        return bool(why)
 
     def _back_out(self, tick: TickInput) -> Move:
         """RETRY / UNDOCK: back out to the staging pose."""

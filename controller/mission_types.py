@@ -19,6 +19,27 @@ from controller.types import Phase, Pose2D, Twist
 
 ZERO_TWIST = Twist(0.0, 0.0)
 
+ACTIVE_PHASES = frozenset(
+    {Phase.NAVIGATE, Phase.WAIT_DETECTION, Phase.FINAL_APPROACH, Phase.RETRY, Phase.UNDOCK}
+)
+"""Phases in which a fault causes SAFE_STOP (IDLE, DOCKED, ABORTED already hold zero)."""
+
+_P = Phase
+TRANSITIONS: dict[Phase, frozenset[Phase]] = {
+    _P.IDLE: frozenset({_P.NAVIGATE, _P.IDLE}),
+    _P.NAVIGATE: frozenset({_P.WAIT_DETECTION, _P.RETRY, _P.ABORTED, _P.SAFE_STOP, _P.IDLE}),
+    _P.WAIT_DETECTION: frozenset(
+        {_P.FINAL_APPROACH, _P.NAVIGATE, _P.RETRY, _P.ABORTED, _P.SAFE_STOP, _P.IDLE}
+    ),
+    _P.FINAL_APPROACH: frozenset({_P.DOCKED, _P.RETRY, _P.ABORTED, _P.SAFE_STOP, _P.IDLE}),
+    _P.DOCKED: frozenset({_P.UNDOCK, _P.IDLE}),
+    _P.UNDOCK: frozenset({_P.IDLE, _P.NAVIGATE, _P.ABORTED, _P.SAFE_STOP}),
+    _P.RETRY: frozenset({_P.WAIT_DETECTION, _P.RETRY, _P.ABORTED, _P.SAFE_STOP, _P.IDLE}),
+    _P.ABORTED: frozenset({_P.NAVIGATE, _P.IDLE}),
+    _P.SAFE_STOP: frozenset({_P.NAVIGATE, _P.RETRY, _P.UNDOCK, _P.ABORTED, _P.IDLE}),
+}
+"""Allowed phase transitions (from -> to), the only ones DockingMission._enter makes."""
+
 
 class SafeStopCause(StrEnum):
     """Why the mission is in SAFE_STOP: a fault (stale data, estimator, link, vehicle state) or

@@ -1,0 +1,49 @@
+"""Pure checks of the docking mission: tick inputs, the docked pose, a failed approach."""
+
+from __future__ import annotations
+
+import math
+
+from controller.mission_params import MissionParams
+from controller.types import Pose2D
+
+
+def check_tick_inputs(t_s: float, last_t_s: float | None, pose_dock: Pose2D | None) -> None:
+    """Refuse a non-finite or backwards time and a non-finite pose (ValueError naming it)."""
+    if not math.isfinite(t_s):
+        raise ValueError(f"t_s={t_s!r}: expected a finite time [s]")
+    if last_t_s is not None and t_s < last_t_s:
+        raise ValueError(f"t_s={t_s!r}: expected >= previous t_s={last_t_s!r}")
+    if pose_dock is not None and not (
+        math.isfinite(pose_dock.x_m)
+        and math.isfinite(pose_dock.y_m)
+        and math.isfinite(pose_dock.yaw_rad)
+    ):
+        raise ValueError(f"pose_dock={pose_dock!r}: expected finite x_m, y_m, yaw_rad")
+
+
+def within_docked_tolerance(local: Pose2D, p: MissionParams) -> bool:
+    """Pose in the docked goal frame within the docked position AND heading tolerances."""
+    return (
+        math.hypot(local.x_m, local.y_m) <= p.docked_position_tolerance_m
+        and abs(local.yaw_rad) <= p.docked_heading_tolerance_rad
+    )
+
+
+def approach_failure(local: Pose2D, p: MissionParams) -> str:
+    """Why the final approach failed ("" if it did not): past the dock entry line with too
+    large a lateral or heading error, or an overshoot past the dock without contact."""
+    if local.x_m >= p.entry_x_m:
+        if abs(local.y_m) > p.entry_max_lateral_m:
+            return (
+                f"lateral error {local.y_m:+.3f} m past the dock entry "
+                f"(x >= {p.entry_x_m:g} m) exceeds {p.entry_max_lateral_m:g} m"
+            )
+        if abs(local.yaw_rad) > p.entry_max_heading_rad:
+            return (
+                f"heading error {math.degrees(local.yaw_rad):+.1f} deg past the "
+                f"dock entry exceeds {math.degrees(p.entry_max_heading_rad):g} deg"
+            )
+    if local.x_m > p.overshoot_m:
+        return f"overshoot: x = {local.x_m:+.3f} m past the dock without contact"
+    return ""
