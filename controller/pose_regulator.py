@@ -385,13 +385,10 @@ class PoseRegulator:
         pose and goal are in the same frame (e.g. the dock frame). Non-finite input -> ValueError.
         """
         p = self.params
-        for name, value in (
-            ("pose.x_m", pose.x_m),
-            ("pose.y_m", pose.y_m),
-            ("pose.yaw_rad", pose.yaw_rad),
-        ):
-            if not math.isfinite(value):
-                raise ValueError(f"{name}={value!r}: expected a finite number")
+        if not (math.isfinite(pose.x_m) and math.isfinite(pose.y_m)
+                and math.isfinite(pose.yaw_rad)):
+            for name, value in zip(("pose.x_m", "pose.y_m", "pose.yaw_rad"), pose, strict=True):
+                _finite(name, value)  # raises naming the first non-finite field
         local = pose if goal is None else to_goal_frame(pose, goal)
         fwd = polar_error(local)
         heading_err = wrap_angle(local.yaw_rad)
@@ -408,55 +405,41 @@ class PoseRegulator:
         )
         if at_goal:
             return Twist(0.0, 0.0), PoseRegulatorStatus(
-                err.rho_m,
-                err.alpha_rad,
-                err.theta_rad,
-                -err.theta_rad,
-                heading_err,
-                d,
-                self._changes,
-                False,
-                1.0,
-                False,
-                True,
-            )
-        gains = p.gains
+                err.rho_m, err.alpha_rad, err.theta_rad, -err.theta_rad, heading_err, d,
+                self._changes, False, 1.0, False, True,
+            )  # fmt: skip
         if p.align_in_place and fwd.rho_m <= p.position_tolerance_m:
             _, omega, scale = saturate_twist(
-                0.0, -gains.k_alpha * heading_err, p.v_max_mps, p.omega_max_radps
+                0.0, -p.gains.k_alpha * heading_err, p.v_max_mps, p.omega_max_radps
             )
             return Twist(0.0, omega), PoseRegulatorStatus(
                 err.rho_m, err.alpha_rad, err.theta_rad, -err.theta_rad, heading_err, d,
                 self._changes, scale < 1.0, scale, False, False, True,
             )  # fmt: skip
-        v_min_active = False
-        if isinstance(gains, LyapunovGains):
-            v, omega = lyapunov_law(err, gains)
-            if (
-                p.v_min_mps > 0.0
-                and err.rho_m > p.position_tolerance_m
-                and abs(err.alpha_rad) < p.v_min_alpha_max_rad
-            ):
-                floor = min(p.v_min_mps, err.rho_m * p.v_min_rate_max_hz)
-                if v < floor:
-                    v, omega = lyapunov_law(err, gains, floor)
-                    v_min_active = True
-        else:
-            v, omega = linear_law(err, gains)
+        v, omega, v_min_active = self._law(err)
         v, omega, scale = saturate_twist(v, omega, p.v_max_mps, p.omega_max_radps)
         if d < 0:
             v = -v
         return Twist(v, omega), PoseRegulatorStatus(
-            err.rho_m,
-            err.alpha_rad,
-            err.theta_rad,
-            -err.theta_rad,
-            heading_err,
-            d,
-            self._changes,
-            scale < 1.0,
-            scale,
-            v_min_active,
-            False,
-            False,
-        )
+            err.rho_m, err.alpha_rad, err.theta_rad, -err.theta_rad, heading_err, d,
+            self._changes, scale < 1.0, scale, v_min_active, False, False,
+        )  # fmt: skip
+
+    def _law(self, err: PolarError) -> tuple[float, float, bool]:
+        """(v [m/s], omega [rad/s], speed floor active) of the configured law, unsaturated."""
+        p = self.params
+        gains = p.gains
+        if not isinstance(gains, LyapunovGains):
+            v, omega = linear_law(err, gains)
+            return v, omega, False
+        v, omega = lyapunov_law(err, gains)
+        if (
+            p.v_min_mps > 0.0
+            and err.rho_m > p.position_tolerance_m
+            and abs(err.alpha_rad) < p.v_min_alpha_max_rad
+        ):
+            floor = min(p.v_min_mps, err.rho_m * p.v_min_rate_max_hz)
+            if v < floor:
+                v, omega = lyapunov_law(err, gains, floor)
+                return v, omega, True
+        return v, omega, False

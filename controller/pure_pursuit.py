@@ -184,47 +184,45 @@ class PurePursuit:
         steer = math.atan(kappa * p.wheelbase_m)
         if reverse:
             steer = -steer
-        saturated = abs(steer) > p.steer_limit_rad
-        if saturated:
-            steer = math.copysign(p.steer_limit_rad, steer)
-        if self._final_hold or (
-            self._target is not None and self._target[1] >= 1.0
-            and self._target[0] == path.n_segments - 1 and dist < 0.5 * p.lookahead_min_m
-        ):
-            # Last half-lookahead to the end point: (5.19) gets stiff as dist -> 0, so the
-            # steering is held at its value when this began.
-            if not self._final_hold:
-                self._final_hold = True
-                self._held_steer_rad = steer
-            steer = self._held_steer_rad
-            saturated = abs(steer) >= p.steer_limit_rad
-
+        steer, saturated = self._limit_steer(steer, dist)
         v_ref = abs(speed_ref_mps)
         if self._at_end:
             v_cmd = 0.0
             steer = self._steer_rad
         else:
-            k_path = path.max_abs_curvature(proj.s_m, proj.s_m + look)
-            v_curv = math.sqrt(p.lat_accel_max_mps2 / k_path) if k_path > 0.0 else math.inf
-            v_end = math.sqrt(2.0 * p.decel_mps2 * max(remaining - 0.5 * p.goal_tolerance_m, 0.0))
-            v_cmd = min(v_ref, max(min(v_curv, v_end), p.speed_min_mps))
+            v_cmd = self._regulated_speed(v_ref, proj.s_m, look, remaining)
         self._steer_rad = steer
-        status = PursuitStatus(
-            cross_track_m=ct,
-            target_index=t_index,
-            lookahead_m=look,
-            saturated=saturated,
-            at_end=self._at_end,
-            target_x_m=tx,
-            target_y_m=ty,
-            alpha_rad=alpha,
-            curvature_1pm=kappa,
-            progress_m=proj.s_m,
-            remaining_m=remaining,
-            speed_limited=v_cmd < v_ref,
-            reverse=reverse,
-        )
+        status = PursuitStatus(ct, t_index, look, saturated, self._at_end, tx, ty, alpha, kappa,
+                               proj.s_m, remaining, v_cmd < v_ref, reverse)
         return AckermannSetpoint(-v_cmd if reverse else v_cmd, steer, is_speed=True), status
+
+    def _limit_steer(self, steer: float, dist_m: float) -> tuple[float, bool]:
+        """Clamp steer [rad] to the limit; hold it over the last half-lookahead to the end
+        point, where (5.19) gets stiff as dist -> 0. Returns (steer, saturated)."""
+        p = self.params
+        saturated = abs(steer) > p.steer_limit_rad
+        if saturated:
+            steer = math.copysign(p.steer_limit_rad, steer)
+        if self._final_hold or (
+            self._target is not None and self._target[1] >= 1.0
+            and self._target[0] == self.path.n_segments - 1 and dist_m < 0.5 * p.lookahead_min_m
+        ):
+            if not self._final_hold:
+                self._final_hold = True
+                self._held_steer_rad = steer
+            steer = self._held_steer_rad
+            saturated = abs(steer) >= p.steer_limit_rad
+        return steer, saturated
+
+    def _regulated_speed(
+        self, v_ref: float, s_m: float, look_m: float, remaining_m: float
+    ) -> float:
+        """|v| [m/s]: v_ref limited by the path curvature ahead and the end-of-path stop."""
+        p = self.params
+        k_path = self.path.max_abs_curvature(s_m, s_m + look_m)
+        v_curv = math.sqrt(p.lat_accel_max_mps2 / k_path) if k_path > 0.0 else math.inf
+        v_end = math.sqrt(2.0 * p.decel_mps2 * max(remaining_m - 0.5 * p.goal_tolerance_m, 0.0))
+        return min(v_ref, max(min(v_curv, v_end), p.speed_min_mps))
 
     # ----------------------------------------------------------------------- internals
     def _project(self, x: float, y: float) -> Projection:
