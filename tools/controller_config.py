@@ -71,9 +71,12 @@ def _pursuit_for(vehicle: Any) -> Any:
 
 
 def controller_config_from_scenario(
-    scenario: Any, *, rate_hz: float | None = None
+    scenario: Any, *, rate_hz: float | None = None, output: str | None = None
 ) -> ControllerConfig:
-    """ControllerConfig for `scenario` (nominal geometry + its [controller] table) [SI units]."""
+    """ControllerConfig for `scenario` (nominal geometry + its [controller] table) [SI units].
+
+    rate_hz / output (e.g. "twist" for a MAVLink wire) override the table when given.
+    """
     table = dict(scenario.controller or {})
     est_table = dict(table.pop("estimator", {}) or {})
     mission_table = dict(table.pop("mission", {}) or {})
@@ -117,6 +120,8 @@ def controller_config_from_scenario(
         kwargs["required_streams"] = tuple(kwargs["required_streams"])
     if rate_hz is not None:
         kwargs["rate_hz"] = rate_hz
+    if output is not None:
+        kwargs["output"] = output
     return _build(ControllerConfig, "controller", **kwargs)
 
 
