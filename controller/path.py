@@ -197,8 +197,19 @@ class Path:
         if along != 0.0:
             signed = cross  # beyond an end: lateral offset from the extended end segment
         else:
+            if cross == 0.0 and dist > 0.0:  # at a vertex, in line with this segment: the side
+                cross = self._neighbour_cross(i, tk, rx, ry)  # is the neighbour segment's
             signed = math.copysign(dist, cross) if cross != 0.0 else 0.0
         return Projection(i, tk, self._s_list[i] + tk * seg_len, cx, cy, dist, signed, along)
+
+    def _neighbour_cross(self, i: int, tk: float, rx: float, ry: float) -> float:
+        """Cross product of the unit direction of the segment next to vertex (i, tk) with the
+        offset (rx, ry) [m]: the side of the path for a point in line with segment i."""
+        j = i + 1 if tk >= 1.0 else i - 1
+        if not 0 <= j < self.n_segments:
+            return 0.0
+        seg_len = self._seg_len_list[j]
+        return (self._dx_list[j] * ry - self._dy_list[j] * rx) / seg_len
 
     def _nearest(self, x_m: float, y_m: float, i0: int, i1: int) -> tuple[int, float]:
         """(segment, t) of the closest point on segments i0..i1, vectorised.
