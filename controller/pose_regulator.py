@@ -46,11 +46,13 @@ heading within tolerance. Units: m, s, rad, m/s, rad/s.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field, fields
+from dataclasses import dataclass, field
+from typing import NamedTuple
 
 import numpy as np
 
 from controller.angles import wrap_angle
+from controller.params import flag, number, validate
 from controller.types import Pose2D, Twist
 
 _PI = math.pi
@@ -89,8 +91,7 @@ def to_goal_frame(pose: Pose2D, goal: Pose2D) -> Pose2D:
     return Pose2D(c * dx + s * dy, -s * dx + c * dy, wrap_angle(pose.yaw_rad - goal.yaw_rad))
 
 
-@dataclass(frozen=True, slots=True)
-class PolarError:
+class PolarError(NamedTuple):
     """Polar error of a robot in the goal frame: rho_m [m], alpha_rad, theta_rad [rad] (5.22-5.24).
 
     beta_rad = -theta_rad is the angle of the linear law; heading_rad = theta - alpha = psi.
@@ -279,51 +280,39 @@ class PoseRegulatorParams:
     """
 
     gains: Gains = field(default_factory=LyapunovGains)
-    v_max_mps: float = 0.5
-    omega_max_radps: float = 1.5
-    position_tolerance_m: float = 1e-3
-    heading_tolerance_rad: float = math.radians(0.1)
-    allow_reverse: bool = False
-    reverse_hysteresis_rad: float = 0.2
-    v_min_mps: float = 0.0
-    v_min_alpha_max_rad: float = 0.3
+    v_max_mps: float = number(0.5, 1e-6, 100.0, "m/s", "speed limit (common-factor saturation)")
+    omega_max_radps: float = number(1.5, 1e-6, 100.0, "rad/s", "yaw rate limit")
+    position_tolerance_m: float = number(1e-3, 1e-9, 100.0, "m", "stop rule: position")
+    heading_tolerance_rad: float = number(math.radians(0.1), 1e-9, _PI, "rad",
+                                          "stop rule: heading")
+    allow_reverse: bool = flag(False, "backwards approach with a latched direction")
+    reverse_hysteresis_rad: float = number(0.2, 0.0, _HALF_PI - 1e-9, "rad",
+                                           "past |alpha| = pi/2 before the direction flips")
+    v_min_mps: float = number(0.0, 0.0, 100.0, "m/s", "speed floor (motor deadband), 0: none")
+    v_min_alpha_max_rad: float = number(0.3, 1e-9, _HALF_PI - 1e-9, "rad",
+                                        "speed floor only while |alpha| is below this")
     v_min_rate_max_hz: float = 10.0
-    align_in_place: bool = False
+    align_in_place: bool = flag(False, "inside the position tolerance: turn on the spot")
 
     def __post_init__(self) -> None:
         """Validate limits and tolerances, naming the field, its value and the expected range."""
         if not isinstance(self.gains, (LinearGains, LyapunovGains)):
             raise ValueError(f"gains={self.gains!r}: expected LinearGains or LyapunovGains")
-        for name in (
-            "v_max_mps",
-            "omega_max_radps",
-            "position_tolerance_m",
-            "heading_tolerance_rad",
-        ):
-            value = _finite(name, getattr(self, name))
-            if not value > 0.0:
-                raise ValueError(f"{name}={value!r}: expected > 0")
-        h = _finite("reverse_hysteresis_rad", self.reverse_hysteresis_rad)
-        if not 0.0 <= h < _HALF_PI:
-            raise ValueError(f"reverse_hysteresis_rad={h!r}: expected in [0, pi/2)")
-        vmin = _finite("v_min_mps", self.v_min_mps)
-        if not 0.0 <= vmin <= self.v_max_mps:
+        validate(self)
+        vmin = self.v_min_mps
+        if not vmin <= self.v_max_mps:
             raise ValueError(f"v_min_mps={vmin!r}: expected in [0, v_max_mps={self.v_max_mps!r}]")
         if vmin > 0.0 and not isinstance(self.gains, LyapunovGains):
             raise ValueError(
                 f"v_min_mps={vmin!r} needs LyapunovGains: the linear law loses stability once "
                 "v/rho exceeds k_alpha - (its damping becomes negative near the goal)"
             )
-        amax = _finite("v_min_alpha_max_rad", self.v_min_alpha_max_rad)
-        if not 0.0 < amax < _HALF_PI:
-            raise ValueError(f"v_min_alpha_max_rad={amax!r}: expected in (0, pi/2)")
         rate = float(self.v_min_rate_max_hz)
         if not rate > 0.0:  # inf allowed: no cap
             raise ValueError(f"v_min_rate_max_hz={rate!r}: expected > 0 (or inf)")
 
 
-@dataclass(frozen=True, slots=True)
-class PoseRegulatorStatus:
+class PoseRegulatorStatus(NamedTuple):
     """What the regulator saw and did on one update.
 
     rho_m [m]; alpha_rad, theta_rad, beta_rad [rad] in the current driving frame (mirrored when
@@ -345,21 +334,6 @@ class PoseRegulatorStatus:
     v_min_active: bool
     at_goal: bool
     aligning_in_place: bool = False
-
-
-_STATUS_SETTERS = tuple(PoseRegulatorStatus.__dict__[f.name].__set__
-                        for f in fields(PoseRegulatorStatus))
-
-
-def _status(*values: object) -> PoseRegulatorStatus:
-    """PoseRegulatorStatus(*values) with all 12 fields, without the frozen __init__ (~3x cheaper).
-
-    Writes the slots directly; tests compare it with the dataclass constructor.
-    """
-    obj = object.__new__(PoseRegulatorStatus)
-    for setter, value in zip(_STATUS_SETTERS, values, strict=True):
-        setter(obj, value)
-    return obj
 
 
 class PoseRegulator:
@@ -411,13 +385,10 @@ class PoseRegulator:
         pose and goal are in the same frame (e.g. the dock frame). Non-finite input -> ValueError.
         """
         p = self.params
-        for name, value in (
-            ("pose.x_m", pose.x_m),
-            ("pose.y_m", pose.y_m),
-            ("pose.yaw_rad", pose.yaw_rad),
-        ):
-            if not math.isfinite(value):
-                raise ValueError(f"{name}={value!r}: expected a finite number")
+        if not (math.isfinite(pose.x_m) and math.isfinite(pose.y_m)
+                and math.isfinite(pose.yaw_rad)):
+            for name, value in zip(("pose.x_m", "pose.y_m", "pose.yaw_rad"), pose, strict=True):
+                _finite(name, value)  # raises naming the first non-finite field
         local = pose if goal is None else to_goal_frame(pose, goal)
         fwd = polar_error(local)
         heading_err = wrap_angle(local.yaw_rad)
@@ -434,55 +405,41 @@ class PoseRegulator:
         )
         if at_goal:
             return Twist(0.0, 0.0), PoseRegulatorStatus(
-                err.rho_m,
-                err.alpha_rad,
-                err.theta_rad,
-                -err.theta_rad,
-                heading_err,
-                d,
-                self._changes,
-                False,
-                1.0,
-                False,
-                True,
-            )
-        gains = p.gains
+                err.rho_m, err.alpha_rad, err.theta_rad, -err.theta_rad, heading_err, d,
+                self._changes, False, 1.0, False, True,
+            )  # fmt: skip
         if p.align_in_place and fwd.rho_m <= p.position_tolerance_m:
             _, omega, scale = saturate_twist(
-                0.0, -gains.k_alpha * heading_err, p.v_max_mps, p.omega_max_radps
+                0.0, -p.gains.k_alpha * heading_err, p.v_max_mps, p.omega_max_radps
             )
             return Twist(0.0, omega), PoseRegulatorStatus(
                 err.rho_m, err.alpha_rad, err.theta_rad, -err.theta_rad, heading_err, d,
                 self._changes, scale < 1.0, scale, False, False, True,
             )  # fmt: skip
-        v_min_active = False
-        if isinstance(gains, LyapunovGains):
-            v, omega = lyapunov_law(err, gains)
-            if (
-                p.v_min_mps > 0.0
-                and err.rho_m > p.position_tolerance_m
-                and abs(err.alpha_rad) < p.v_min_alpha_max_rad
-            ):
-                floor = min(p.v_min_mps, err.rho_m * p.v_min_rate_max_hz)
-                if v < floor:
-                    v, omega = lyapunov_law(err, gains, floor)
-                    v_min_active = True
-        else:
-            v, omega = linear_law(err, gains)
+        v, omega, v_min_active = self._law(err)
         v, omega, scale = saturate_twist(v, omega, p.v_max_mps, p.omega_max_radps)
         if d < 0:
             v = -v
-        return Twist(v, omega), _status(
-            err.rho_m,
-            err.alpha_rad,
-            err.theta_rad,
-            -err.theta_rad,
-            heading_err,
-            d,
-            self._changes,
-            scale < 1.0,
-            scale,
-            v_min_active,
-            False,
-            False,
-        )
+        return Twist(v, omega), PoseRegulatorStatus(
+            err.rho_m, err.alpha_rad, err.theta_rad, -err.theta_rad, heading_err, d,
+            self._changes, scale < 1.0, scale, v_min_active, False, False,
+        )  # fmt: skip
+
+    def _law(self, err: PolarError) -> tuple[float, float, bool]:
+        """(v [m/s], omega [rad/s], speed floor active) of the configured law, unsaturated."""
+        p = self.params
+        gains = p.gains
+        if not isinstance(gains, LyapunovGains):
+            v, omega = linear_law(err, gains)
+            return v, omega, False
+        v, omega = lyapunov_law(err, gains)
+        if (
+            p.v_min_mps > 0.0
+            and err.rho_m > p.position_tolerance_m
+            and abs(err.alpha_rad) < p.v_min_alpha_max_rad
+        ):
+            floor = min(p.v_min_mps, err.rho_m * p.v_min_rate_max_hz)
+            if v < floor:
+                v, omega = lyapunov_law(err, gains, floor)
+                return v, omega, True
+        return v, omega, False
