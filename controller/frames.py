@@ -68,3 +68,33 @@ def ned_velocity_to_body(vn_mps: float, ve_mps: float, yaw_ned_rad: float) -> tu
 def frd_yaw_rate_to_dock(yaw_rate_frd_radps: float) -> float:
     """Body FRD yaw rate (clockwise +, z down) -> dock-frame yaw rate (counter-clockwise +)."""
     return -yaw_rate_frd_radps
+
+
+DOCK_ORIGIN = Pose2D(0.0, 0.0, 0.0)
+"""The dock frame's own origin (the default fiducial pose: the target reported is the dock)."""
+
+
+def quaternion_yaw_frd(w: float, x: float, y: float, z: float) -> float:
+    """Yaw [rad] about the body z-down axis of an FRD quaternion (w, x, y, z); clockwise +."""
+    return math.atan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z))
+
+
+def body_frd_target_to_dock(x_fwd_m: float, y_right_m: float, yaw_frd_rad: float,
+                            fiducial_dock: Pose2D = DOCK_ORIGIN) -> Pose2D:
+    """Vehicle pose in the dock frame from the dock fiducial seen in the body FRD frame.
+
+    (x_fwd_m, y_right_m, yaw_frd_rad) is the fiducial frame's pose in the vehicle's body FRD
+    frame (MAVLink LANDING_TARGET x, y and the yaw of q; origin at the vehicle's reference
+    point); fiducial_dock is that fiducial frame's pose in the dock frame (identity: the target
+    reported is the dock frame itself). Planar: z, roll and pitch are ignored.
+
+        body (z up)       x_fwd                 T_dock_body = T_dock_fid * inverse(T_body_fid)
+                           ^    [fid] at (x, -y_right), yaw -yaw_frd in the z-up body frame
+               y_left <----+
+    """
+    px, py, th = x_fwd_m, -y_right_m, -yaw_frd_rad  # fiducial in the body frame, z up
+    c, s = math.cos(th), math.sin(th)
+    ix, iy = -(c * px + s * py), -(-s * px + c * py)  # body in the fiducial frame
+    fc, fs = math.cos(fiducial_dock.yaw_rad), math.sin(fiducial_dock.yaw_rad)
+    return Pose2D(fiducial_dock.x_m + fc * ix - fs * iy, fiducial_dock.y_m + fs * ix + fc * iy,
+                  wrap_angle(fiducial_dock.yaw_rad - th))
