@@ -3,7 +3,8 @@
     can:virtual:dock0 | can:lockstep:dock0 | can:socketcan:vcan0 |
     can:remote:ws://127.0.0.1:54701/ |
     can:INTERFACE:CHANNEL[?bitrate=500000]   -> bridge.can_link.CanLink
-    mavlink:...                              -> NotImplementedError (not built yet)
+    mavlink:tcp:HOST:PORT | mavlink:tcpin:... | mavlink:udpin:... | mavlink:udpout:... |
+    mavlink:/dev/ttyACM0?baud=115200 | mavlink:pipe  -> bridge.mavlink_link.MavlinkLink
 
 Backends are imported lazily (python-can imports the interface on first use).
 """
@@ -67,9 +68,9 @@ def open_link(link: str, *, clock_now: Callable[[], float], **opts: Any) -> Vehi
             bus.shutdown()
             raise
     if scheme == "mavlink":
-        raise NotImplementedError(
-            f"link = {link!r}: MAVLink links are not implemented yet; use a CAN link "
-            "(can:virtual:dock0, can:socketcan:vcan0, can:remote:ws://127.0.0.1:54701/)")
+        from bridge.mavlink_links import open_mavlink_link
+
+        return open_mavlink_link(link, clock_now=clock_now, **opts)
     raise ValueError(f"link = {link!r}: expected 'can:INTERFACE:CHANNEL' "
                      "(e.g. can:virtual:dock0, can:socketcan:vcan0, "
                      "can:remote:ws://127.0.0.1:54701/) or 'mavlink:...'")
