@@ -19,6 +19,7 @@ SOURCE_NAMES: tuple[str, ...] = (
     "battery",
     "faults_tx",
     "faults_rx",
+    "ahrs",
 )
 """Spawn order of the named random sources (append only)."""
 

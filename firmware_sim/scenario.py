@@ -14,6 +14,7 @@ A scenario file is TOML with the tables
     [[floor.slope]]  slope regions (axis-aligned rectangles in the dock frame)
     [sensors.*]      encoder, imu, dock, steer, status, battery
     [faults]         fault injection (same keys as the CLI --faults SPEC)
+    [autopilot]      the emulated ArduPilot Rover of the MAVLink vehicle (local NED frame)
     [controller]     belongs to the controller side: passed through untouched
 
 Unknown keys and out-of-range values are refused with `ScenarioError` naming the
@@ -47,6 +48,7 @@ __all__ = [
     "StatusParams",
     "BatterySensorParams",
     "SensorParams",
+    "AutopilotParams",
     "Window",
     "FreezeEvent",
     "GlitchEvent",
@@ -274,6 +276,36 @@ class SensorParams:
     battery: BatterySensorParams = _section(BatterySensorParams, "battery voltage")
 
 
+@dataclass(frozen=True, slots=True)
+class AutopilotParams:
+    """[autopilot]: the emulated ArduPilot Rover (`dockpilot emulate --link mavlink:...`)."""
+
+    system_id: int = _int(1, 1, 255, "MAVLink system id of the vehicle (SYSID_THISMAV)")
+    dock_north_m: float = _num(12.0, -1.0e4, 1.0e4, "dock pose in the local NED frame: north [m]")
+    dock_east_m: float = _num(-5.0, -1.0e4, 1.0e4, "dock pose in the local NED frame: east [m]")
+    dock_yaw_deg: float = _num(
+        60.0, -180.0, 180.0, "heading of a vehicle docked on it, clockwise from north [deg]")
+    position_ready_s: float = _num(
+        1.0, 0.0, 600.0, "no position estimate before this (GUIDED and arming refused) [s]")
+    guided_timeout_s: float = _num(
+        3.0, 0.1, 60.0, "GUIDED stops this long after the last target [s]")
+    cruise_speed_mps: float = _num(1.0, 0.05, 10.0, "CRUISE_SPEED: speed at thrust 1 [m/s]")
+    accel_max_mps2: float = _num(2.0, 0.01, 50.0, "ATC_ACCEL_MAX: speed target slew [m/s^2]")
+    turn_accel_max_radps2: float = _num(20.0, 0.01, 500.0, "turn rate target slew [rad/s^2]")
+    speed_kp: float = _num(0.5, 0.0, 20.0, "speed loop P gain [(m/s)/(m/s)]")
+    speed_ki: float = _num(2.0, 0.0, 100.0, "speed loop I gain [(m/s)/m]")
+    rate_kp: float = _num(0.5, 0.0, 20.0, "turn rate loop P gain [(rad/s)/(rad/s)]")
+    rate_ki: float = _num(2.0, 0.0, 100.0, "turn rate loop I gain [(rad/s)/rad]")
+    pos_noise_std_m: float = _num(0.02, 0.0, 10.0, "LOCAL_POSITION_NED white noise std [m]")
+    pos_drift_rw_m_rt_s: float = _num(
+        0.005, 0.0, 1.0, "LOCAL_POSITION_NED drift random walk [m/sqrt(s)]")
+    vel_noise_std_mps: float = _num(0.01, 0.0, 1.0, "LOCAL_POSITION_NED velocity noise std [m/s]")
+    yaw_noise_std_deg: float = _num(0.1, 0.0, 10.0, "ATTITUDE yaw white noise std [deg]")
+    yaw_drift_rw_deg_rt_s: float = _num(
+        0.01, 0.0, 10.0, "ATTITUDE yaw drift random walk [deg/sqrt(s)]")
+    wheel_encoders: int = _int(1, 0, 1, "1: WHEEL_DISTANCE available (wheel encoders fitted)")
+
+
 # --------------------------------------------------------------------------- fault events
 FREEZE_SENSORS = ("imu", "encoder", "dock", "steer", "battery")
 GLITCH_SIDES = ("left", "right", "both")
@@ -410,6 +442,7 @@ class Scenario:
     floor: FloorParams = _section(FloorParams, "floor slopes")
     sensors: SensorParams = _section(SensorParams, "sensors")
     faults: FaultSpec = _section(FaultSpec, "fault injection")
+    autopilot: AutopilotParams = _section(AutopilotParams, "emulated autopilot (MAVLink)")
     controller: Mapping[str, Any] = field(
         default_factory=dict,
         compare=True,
