@@ -1,9 +1,9 @@
 """The connection lifecycle with an autopilot, timed from the control loop's clock (no thread).
 
-    WAIT_HEARTBEAT -> SET_GUIDED -> WAIT_POSITION -> ARMING -> ACTIVE  (commanding allowed)
-         | timeout        | refused / not confirmed  | refused      |
-         v                v                          v              v
-       FAILED           FAILED                     FAILED   LOST (no HEARTBEAT for 3 s)
+    WAIT_HEARTBEAT -> WAIT_POSITION -> SET_GUIDED -> ARMING -> ACTIVE  (commanding allowed)
+         | timeout        | timeout     | refused / not confirmed |
+         v                v             v                v       v
+       FAILED           FAILED        FAILED           FAILED   LOST (no HEARTBEAT for 3 s)
                                                             NOT_GUIDED (mode left GUIDED or
                                                               disarmed: a pilot or failsafe)
     LOST / NOT_GUIDED -> ACTIVE once a fresh HEARTBEAT shows GUIDED and armed (never re-asked:
@@ -142,7 +142,7 @@ class Session:
             self._event(f"vehicle found: system {src_system} component {src_component}, "
                         f"{mode_name(self.custom_mode)}, {'armed' if self.armed else 'disarmed'}")
             self._request_streams()
-            self._enter(State.SET_GUIDED, now)
+            self._enter(State.WAIT_POSITION, now)
         elif self.state is State.LOST:
             self._event("vehicle HEARTBEAT back")
             self._resume_or_hold(now)
@@ -213,13 +213,14 @@ class Session:
             return
         self._pump_commands(now)
         if st is State.SET_GUIDED:
-            self._tick_mode(now, GUIDED, "GUIDED", State.WAIT_POSITION)
+            self._tick_mode(now, GUIDED, "GUIDED", State.ARMING)
         elif st is State.WAIT_POSITION:
             if self.position_seen:
-                self._enter(State.ARMING, now)
+                self._enter(State.SET_GUIDED, now)
             elif now - self._state_t > self.cfg.position_timeout_s:
                 self._fail(f"no position estimate (LOCAL_POSITION_NED) within "
-                           f"{self.cfg.position_timeout_s:g} s: not arming", "refused", now)
+                           f"{self.cfg.position_timeout_s:g} s: not switching to GUIDED, "
+                           "not arming", "refused", now)
         elif st is State.ARMING:
             self._tick_arm(now)
         elif st is State.STOPPING:

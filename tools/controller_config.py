@@ -23,6 +23,7 @@ from dataclasses import dataclass, fields, replace
 from typing import Any
 
 from controller.estimator import EstimatorParams
+from controller.frames import DockNed
 from controller.mission import MissionParams, _default_pursuit
 from controller.step import ControllerConfig
 from controller.types import Pose2D
@@ -71,9 +72,12 @@ def _pursuit_for(vehicle: Any) -> Any:
 
 
 def controller_config_from_scenario(
-    scenario: Any, *, rate_hz: float | None = None
+    scenario: Any, *, rate_hz: float | None = None, output: str | None = None
 ) -> ControllerConfig:
-    """ControllerConfig for `scenario` (nominal geometry + its [controller] table) [SI units]."""
+    """ControllerConfig for `scenario` (nominal geometry + its [controller] table) [SI units].
+
+    output: force the output stage (e.g. "twist" for a MAVLink autopilot vehicle).
+    """
     table = dict(scenario.controller or {})
     est_table = dict(table.pop("estimator", {}) or {})
     mission_table = dict(table.pop("mission", {}) or {})
@@ -117,7 +121,15 @@ def controller_config_from_scenario(
         kwargs["required_streams"] = tuple(kwargs["required_streams"])
     if rate_hz is not None:
         kwargs["rate_hz"] = rate_hz
+    if output is not None:
+        kwargs["output"] = output
     return _build(ControllerConfig, "controller", **kwargs)
+
+
+def dock_ned_from_scenario(scenario: Any) -> DockNed:
+    """The dock's pose in the autopilot's local NED frame from the scenario's [autopilot]."""
+    ap = scenario.autopilot
+    return DockNed(ap.dock_north_m, ap.dock_east_m, math.radians(ap.dock_yaw_deg))
 
 
 def nav_prior_from_scenario(scenario: Any) -> NavPrior:

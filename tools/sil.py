@@ -1,4 +1,4 @@
-"""Lockstep software-in-the-loop run: firmware_sim vehicle + CAN link + controller on a SimClock.
+"""Lockstep software-in-the-loop run: firmware_sim vehicle + link + controller on a SimClock.
 
 One tick at t (period T = 1/rate):
 
@@ -12,6 +12,11 @@ so the same seed gives the same run, and a run is much faster than real time. Th
 bridge.bus.LockstepBus by default (python-can's virtual-bus semantics, without its locks and
 deep copies), or python-can's own virtual bus (bus="virtual"): the two give identical runs.
 Ground truth is read through the emulator's side API, never over the wire.
+
+wire="mavlink" runs the same loop with firmware_sim.mavlink_vehicle.MavlinkVehicle (the rover as
+an ArduPilot Rover) and bridge.mavlink_link.MavlinkLink on the two ends of an in-process
+bridge.byte_pipe.BytePipe, and the controller's twist output stage; `_open_wire` is the one
+place the two wires differ.
 """
 
 from __future__ import annotations
@@ -35,10 +40,16 @@ from controller.step import DockingController
 from controller.types import Phase, Pose2D
 from firmware_sim.scenario import Scenario
 from firmware_sim.vehicle import VehicleSim
-from tools.controller_config import controller_config_from_scenario, nav_prior_from_scenario
+from tools.controller_config import (
+    controller_config_from_scenario,
+    dock_ned_from_scenario,
+    nav_prior_from_scenario,
+)
 
 SIL_BUSES = ("lockstep", "virtual")
 """In-process buses a lockstep run can use (see run_sil)."""
+WIRES = ("can", "mavlink")
+"""Wire protocols between the emulator and the controller (see run_sil)."""
 
 
 @dataclass
@@ -101,6 +112,25 @@ def _record(tel: Any, truth: Any) -> dict[str, Any]:
     return rec
 
 
+def _open_wire(wire: str, scenario: Scenario, seed: int, clock: Any, bus: str,
+               raw_log_path: str | Path | None) -> tuple[Any, Any, Callable[[], None]]:
+    """(vehicle emulator, controller-side link, release()) of a lockstep run on `wire`."""
+    raw = str(raw_log_path) if raw_log_path else None
+    if wire == "mavlink":
+        from bridge.byte_pipe import BytePipe
+        from firmware_sim.mavlink_vehicle import MavlinkVehicle
+
+        pipe = BytePipe()
+        vehicle = MavlinkVehicle(scenario, seed, pipe.a)
+        link = open_link("mavlink:pipe", clock_now=clock.now, pipe=pipe.b, tlog_path=raw,
+                         fiducial_dock=Pose2D(scenario.dock.fiducial_x_m, 0.0, 0.0))
+        return vehicle, link, lambda: None
+    channel = f"dockpilot-sil-{uuid.uuid4().hex[:12]}"
+    vbus = open_bus(f"can:{bus}:{channel}")
+    link = open_link(f"can:{bus}:{channel}", clock_now=clock.now, mode="poll", log_path=raw)
+    return VehicleSim(scenario, vbus, seed), link, vbus.shutdown
+
+
 def run_sil(
     scenario: Scenario,
     *,
@@ -114,25 +144,28 @@ def run_sil(
     on_tick: Callable[[float], None] | None = None,
     realtime: bool = False,
     bus: str = "lockstep",
+    wire: str = "can",
 ) -> SilResult:
     """Run one lockstep docking run of `scenario` [seeded]; stop hold_after_dock_s after docking.
 
     realtime=True paces the same run on the MonotonicClock (SCHED_FIFO requested if permitted).
     bus: "lockstep" (bridge.bus.LockstepBus: python-can's virtual-bus delivery without the
     thread locks and deep copies a single-threaded lockstep run does not need) or "virtual"
-    (python-can's own virtual bus); both give the identical run.
+    (python-can's own virtual bus); both give the identical run. wire: "can" or "mavlink"
+    (then can_log_path is the raw .tlog of the MAVLink traffic).
     """
     if bus not in SIL_BUSES:
         raise ValueError(f"bus={bus!r}: expected one of {SIL_BUSES}")
-    cfg = controller_config_from_scenario(scenario, rate_hz=rate_hz)
-    channel = f"dockpilot-sil-{uuid.uuid4().hex[:12]}"
+    if wire not in WIRES:
+        raise ValueError(f"wire={wire!r}: expected one of {WIRES}")
+    cfg = controller_config_from_scenario(scenario, rate_hz=rate_hz,
+                                          output="twist" if wire == "mavlink" else None)
     wall = MonotonicClock()
     clock = wall if realtime else SimClock()
-    vbus = open_bus(f"can:{bus}:{channel}")
-    link = open_link(f"can:{bus}:{channel}", clock_now=clock.now, mode="poll",
-                     log_path=str(can_log_path) if can_log_path else None)
-    vehicle = VehicleSim(scenario, vbus, seed)
+    vehicle, link, release = _open_wire(wire, scenario, seed, clock, bus, can_log_path)
     ctrl = DockingController(cfg)
+    if wire == "mavlink":
+        ctrl.estimator.set_dock_ned(dock_ned_from_scenario(scenario))
     # the navigation stack's prior: the true start pose with a seeded error of the stated size
     prior = nav_prior_from_scenario(scenario)
     st = scenario.start
@@ -198,7 +231,7 @@ def run_sil(
     finally:
         wall_time = wall.now() - w_start
         link.close()
-        vbus.shutdown()
+        release()
         if writer is not None:
             writer.close()
     p0 = wall.now()
