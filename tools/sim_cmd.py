@@ -33,6 +33,9 @@ def configure(p: argparse.ArgumentParser) -> None:
     p.add_argument("--bus", choices=("lockstep", "virtual"), default="lockstep",
                    help="in-process bus: lockstep (default, fastest) or python-can's virtual "
                         "bus; both give the identical run")
+    p.add_argument("--wire", choices=("can", "mavlink"), default="can",
+                   help="wire between emulator and controller: can (default) or mavlink "
+                        "(the emulator as an ArduPilot Rover; --can-log then writes a .tlog)")
     p.add_argument("--json", action="store_true", help="print one JSON object")
 
 
@@ -91,7 +94,8 @@ def run(args: argparse.Namespace) -> int:
     try:
         scenario = load_run_scenario(args)
         result = run_sil(scenario, seed=args.seed, rate_hz=args.rate, max_time_s=args.max_time,
-                         realtime=args.realtime, bus=args.bus, log_path=_opt_path(args.log),
+                         realtime=args.realtime, bus=args.bus, wire=args.wire,
+                         log_path=_opt_path(args.log),
                          can_log_path=_opt_path(args.can_log))
     except (ScenarioError, ConfigError, ValueError) as exc:
         print(f"dockpilot sim: error: {exc}")

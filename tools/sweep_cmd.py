@@ -38,6 +38,8 @@ def configure(p: argparse.ArgumentParser) -> None:
     p.add_argument("--workers", type=int, default=1, help="parallel processes (default 1)")
     p.add_argument("--max-time", type=float, default=90.0, metavar="S",
                    help="simulated time limit per run [s] (default 90)")
+    p.add_argument("--wire", choices=("can", "mavlink"), default="can",
+                   help="wire between emulator and controller (default can)")
     p.add_argument("--json", action="store_true", help="print one JSON object")
     p.add_argument("--runs-json", metavar="PATH", help="also write every run's summary (JSONL)")
 
@@ -72,13 +74,13 @@ def randomise(base: Any, seed: int, index: int) -> tuple[Any, int, dict[str, flo
     return sc, sim_seed, draws
 
 
-def _one_run(job: tuple[Any, int, int, float]) -> dict[str, Any]:
+def _one_run(job: tuple[Any, int, int, float, str]) -> dict[str, Any]:
     """Run one randomised run (in a worker process); returns its summary row."""
     from tools.sil import run_sil
 
-    base, seed, index, max_time = job
+    base, seed, index, max_time, wire = job
     sc, sim_seed, draws = randomise(base, seed, index)
-    r = run_sil(sc, seed=sim_seed, max_time_s=max_time, record=False).summary()
+    r = run_sil(sc, seed=sim_seed, max_time_s=max_time, record=False, wire=wire).summary()
     row = {k: r[k] for k in SUMMARY_KEYS}
     row.update(index=index, sim_seed=sim_seed, **draws)
     return row
@@ -150,7 +152,7 @@ def run(args: argparse.Namespace) -> int:
     except (ScenarioError, ValueError) as exc:
         print(f"dockpilot sweep: error: {exc}")
         return 2
-    jobs = [(base, args.seed, i, args.max_time) for i in range(args.runs)]
+    jobs = [(base, args.seed, i, args.max_time, args.wire) for i in range(args.runs)]
     bar = tqdm(total=args.runs, desc="sweep", unit="run", file=sys.stderr,
                disable=None if not args.json else True)
     rows: list[dict[str, Any]] = []
