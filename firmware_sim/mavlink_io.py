@@ -1,4 +1,4 @@
-"""Packet plumbing of the MAVLink vehicle: stream framing, packet sink, socket transport.
+"""Packet plumbing of the MAVLink vehicle: stream framing and the encoder's packet sink.
 
 - `PacketFramer` cuts a byte stream into whole MAVLink packets by their length fields
   (v2: 0xFD, 12 + len bytes, + 13 with the signature flag; v1: 0xFE, 8 + len), skipping
@@ -6,14 +6,14 @@
   the CRC and signature are checked later, by the parser and the signing check.
 - `PacketSink` is the `file` of a pymavlink `MAVLink` encoder: it collects the packed
   packets instead of writing them anywhere.
-- `MavutilTransport` wraps a pymavlink mavutil connection (tcpin/tcp/udpin/udpout/serial)
-  into the lockstep transport interface (`write(bytes)`, `read() -> bytes`, never blocking),
-  for `dockpilot emulate --link mavlink:...`.
+
+Real sockets for `dockpilot emulate --link mavlink:...` are bridge.mavlink_transport's
+(the same `write(bytes)` / `read() -> bytes` interface, never blocking).
 """
 
 from __future__ import annotations
 
-from typing import Any, Protocol
+from typing import Protocol
 
 _V2, _V1 = 0xFD, 0xFE
 
@@ -87,39 +87,3 @@ class PacketSink:
         out = self.packets
         self.packets = []
         return out
-
-
-class MavutilTransport:
-    """A pymavlink mavutil connection as a non-blocking byte transport (real-time emulator)."""
-
-    def __init__(self, device: str) -> None:
-        from pymavlink import mavutil
-
-        # the connection's own MAVLink object is never used to parse (we read raw bytes)
-        self.conn: Any = mavutil.mavlink_connection(device, source_system=1, autoreconnect=True)
-        self.device = device
-
-    def write(self, data: bytes) -> int:
-        """Send bytes; a peer that is not connected yet (tcpin) or gone drops them."""
-        try:
-            self.conn.write(data)
-        except OSError:
-            return 0
-        return len(data)
-
-    def read(self) -> bytes:
-        """Whatever arrived (b"" when nothing did)."""
-        chunks = []
-        for _ in range(64):
-            try:
-                data = self.conn.recv(65536)
-            except OSError:
-                break
-            if not data:
-                break
-            chunks.append(bytes(data))
-        return b"".join(chunks)
-
-    def close(self) -> None:
-        """Close the socket/port."""
-        self.conn.close()

@@ -371,3 +371,18 @@ def signing_time_unix_s(sim_t_s: float) -> float:
     """The default signing clock [Unix s] at sim time sim_t_s [s] (for a lockstep peer)."""
     return SIGNING_EPOCH_UNIX_S + sim_t_s
 
+
+
+def status_line(vehicle: MavlinkVehicle, loop: Any) -> str:
+    """One-line real-time status: sim time, mode, armed, pose, speed, dock, packet counters."""
+    t = vehicle.truth
+    ap = vehicle.autopilot
+    s = vehicle.stats()
+    refused = s["unsigned"] + s["bad_signature"] + s["replayed"] + s["stale_stream"]
+    return (
+        f"t={t.t_s:7.1f}s mode={ap.mode.name:<8} armed={int(ap.armed)} x={t.x_m:+7.3f} "
+        f"y={t.y_m:+7.3f} yaw={math.degrees(t.yaw_rad):+7.1f}deg v={t.v_mps:+6.3f}m/s "
+        f"docked={int(t.docked)} charging={int(t.charging)} tx={s['packets_sent']} "
+        f"rx={s['packets_received']} bad={s['bad_packets']} refused={refused} "
+        f"timeouts={s['guided_timeouts']} missed={getattr(loop, 'missed', 0)}"
+    )

@@ -15,6 +15,7 @@ import math
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
+from typing import Any
 
 from firmware_sim.vehicle import VehicleSim
 
@@ -33,7 +34,7 @@ MAX_RATE_HZ = 1000.0
 """Highest real-time loop rate [Hz]."""
 
 
-def loop_period_s(sim: VehicleSim, rate_hz: float) -> float:
+def loop_period_s(sim: Any, rate_hz: float) -> float:
     """The loop period [s] for rate_hz (1 .. MAX_RATE_HZ): 1/rate in whole microseconds."""
     if not (math.isfinite(rate_hz) and 1.0 <= rate_hz <= MAX_RATE_HZ):
         raise ValueError(f"rate = {rate_hz!r} Hz: expected 1 .. {MAX_RATE_HZ:g} Hz "
@@ -55,7 +56,7 @@ def status_line(sim: VehicleSim, stats: RealtimeStats) -> str:
 
 
 def run_realtime(
-    sim: VehicleSim,
+    sim: Any,
     rate_hz: float,
     should_stop: Callable[[], bool],
     *,
@@ -64,8 +65,13 @@ def run_realtime(
     duration_s: float | None = None,
     clock: Callable[[], float] = time.monotonic,
     sleep: Callable[[float], None] = time.sleep,
+    status: Callable[[Any, RealtimeStats], str] = status_line,
 ) -> RealtimeStats:
-    """Step `sim` at rate_hz until should_stop() (or duration_s [s] of sim time); return stats."""
+    """Step `sim` at rate_hz until should_stop() (or duration_s [s] of sim time); return stats.
+
+    `sim` is a VehicleSim or any vehicle with step(dt_s), t_s and h_s (MavlinkVehicle), whose
+    one-line status `status(sim, stats)` is emitted every status_every_s [s] of sim time.
+    """
     period = loop_period_s(sim, rate_hz)
     stats = RealtimeStats(period_s=period)
     next_deadline = clock() + period
@@ -85,7 +91,7 @@ def run_realtime(
         stats.cycles += 1
         next_deadline += k * period
         if sim.t_s >= next_status - 1e-9:
-            emit(status_line(sim, stats))
+            emit(status(sim, stats))
             while next_status <= sim.t_s + 1e-9:
                 next_status += status_every_s
     return stats

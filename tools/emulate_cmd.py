@@ -1,8 +1,13 @@
-"""`dockpilot emulate`: the SIL vehicle emulator as its own real-time process on a CAN link.
+"""`dockpilot emulate`: the SIL vehicle emulator as its own real-time process (CAN or MAVLink).
 
     dockpilot emulate --link can:remote:ws://127.0.0.1:54701/ [--vehicle diffdrive|ackermann]
                       [--scenario FILE] [--faults SPEC] [--seed N] [--rate HZ]
                       [--duration S] [--print-schema]
+    dockpilot emulate --link mavlink:tcpin:127.0.0.1:5760 [--dock-link mavlink:udpout:...]
+                      [--signing-passphrase P | --signing-key-file F] [...]
+
+With a `mavlink:` link the emulator is an ArduPilot Rover (firmware_sim.mavlink_vehicle);
+`--dock-link` puts its dock camera's LANDING_TARGET on a link of its own (a detector process).
 
 Runs at a fixed rate with absolute deadlines until SIGINT or SIGTERM (exit code 0),
 printing a one-line status every second. `--print-schema` lists every scenario key.
@@ -39,6 +44,14 @@ def configure(parser: argparse.ArgumentParser) -> None:
                              "firmware tick)")
     parser.add_argument("--duration", type=float, default=None, metavar="S",
                         help="stop after this much time [s] (default: run until interrupted)")
+    parser.add_argument("--dock-link", default=None, metavar="LINK",
+                        help="MAVLink only: the dock camera's own link for LANDING_TARGET, e.g. "
+                             "mavlink:udpout:127.0.0.1:14600 (default: on --link)")
+    parser.add_argument("--signing-passphrase", default=None, metavar="TEXT",
+                        help="MAVLink only: sign with key sha256(TEXT) and refuse unsigned, "
+                             "wrongly signed or replayed commands")
+    parser.add_argument("--signing-key-file", default=None, metavar="FILE",
+                        help="MAVLink only: the signing key (32 raw bytes or 64 hex characters)")
     parser.add_argument("--print-schema", action="store_true",
                         help="print every scenario key (type, default, range) and exit")
 
@@ -81,6 +94,14 @@ def _run(args: argparse.Namespace, stop: threading.Event) -> int:
             scenario = with_faults(scenario, args.faults)
     except (ScenarioError, OSError) as exc:
         print(f"dockpilot emulate: {exc}", file=sys.stderr)
+        return 2
+    if args.link.startswith("mavlink:"):
+        from tools.emulate_mavlink import run_mavlink
+
+        return run_mavlink(args, scenario, stop)
+    if args.dock_link or args.signing_passphrase or args.signing_key_file:
+        print("dockpilot emulate: --dock-link/--signing-*: need a mavlink: --link, got "
+              f"{args.link!r}", file=sys.stderr)
         return 2
     try:
         bus = open_bus(args.link)
