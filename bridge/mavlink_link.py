@@ -193,8 +193,9 @@ class MavlinkLink:
     def _dock_pose(self, m: Any, now: float, b: dict[str, list[Any]], dock_link: bool) -> None:
         """LANDING_TARGET -> DockPoseSample; a detector on another system keeps its own clock."""
         clock = None  # on the vehicle's system: the autopilot's boot clock
-        if dock_link:  # another process: its own clock (min-offset: latency underestimated)
-            hdr = m.get_header()
+        hdr = m.get_header()
+        if dock_link and hdr.srcSystem != self.session.target_system:
+            # another system: its own clock (min offset: the latency is underestimated)
             clock = self._dock_clocks.setdefault((hdr.srcSystem, hdr.srcComponent),
                                                  VehicleClock())
             if m.time_usec:

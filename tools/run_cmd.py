@@ -5,6 +5,13 @@ real hardware. The scenario file gives the vehicle's nominal geometry and the [c
 settings; its [start] pose is used as the navigation prior (what a robot's localisation would
 report before the dock is in view), unless --start-pose overrides it. Exits 0 once docked,
 1 with the reason on abort or time-out, 2 on bad input.
+
+With `--link mavlink:...` (an ArduPilot Rover, or `dockpilot emulate --link mavlink:...`) the
+controller uses its twist output stage, the dock's local NED pose (tools.run_mavlink) as the
+navigation prior for the autopilot's local position, and the link's session: GUIDED and armed
+before commanding, HOLD and disarm (unless --stay-armed) on exit. The session's events (vehicle
+found, lost, mode changes) go to stderr as they happen. No HEARTBEAT: exit 2; the vehicle
+refusing GUIDED or arming: exit 1 with the MAV_RESULT name.
 """
 
 from __future__ import annotations
@@ -13,14 +20,19 @@ import argparse
 import json
 import math
 import signal
+import sys
 from typing import Any
+
+from tools import run_mavlink
+
+PROG = "dockpilot run"
 
 
 def configure(p: argparse.ArgumentParser) -> None:
     """Add the `dockpilot run` arguments to parser p."""
     p.add_argument("--link", required=True,
-                   help="vehicle link, e.g. can:remote:ws://127.0.0.1:54701/ or "
-                        "can:socketcan:vcan0")
+                   help="vehicle link, e.g. can:remote:ws://127.0.0.1:54701/, "
+                        "can:socketcan:vcan0, mavlink:tcp:127.0.0.1:5760")
     p.add_argument("--scenario", metavar="FILE", help="scenario TOML (default: built-in)")
     p.add_argument("--vehicle", choices=("diffdrive", "ackermann"),
                    help="vehicle type (default: the scenario's)")
@@ -36,6 +48,7 @@ def configure(p: argparse.ArgumentParser) -> None:
     p.add_argument("--log", metavar="PATH", help="MCAP log of every tick")
     p.add_argument("--can-log", metavar="PATH", help="raw bus log (candump .log)")
     p.add_argument("--json", action="store_true", help="print one JSON object")
+    run_mavlink.configure(p)
 
 
 def _parse_pose(text: str) -> tuple[float, float, float]:
@@ -48,6 +61,15 @@ def _parse_pose(text: str) -> tuple[float, float, float]:
     return x, y, math.radians(yaw)
 
 
+def _report_events(link: Any) -> None:
+    """Print the link's new session events (vehicle found, lost, mode changes) on stderr."""
+    events = getattr(link, "events", None)
+    if events:
+        for text in events:
+            print(f"{PROG}: {text}", file=sys.stderr, flush=True)
+        events.clear()
+
+
 def run(args: argparse.Namespace) -> int:
     """Run `dockpilot run`; see the module docstring for exit codes."""
     from bridge.links import open_link
@@ -58,25 +80,33 @@ def run(args: argparse.Namespace) -> int:
     from firmware_sim.scenario import ScenarioError, load_scenario
     from tools.controller_config import ConfigError, controller_config_from_scenario
 
+    mavlink = args.link.startswith("mavlink:")
     try:
         scenario = load_scenario(args.scenario, vehicle_type=args.vehicle)
-        cfg = controller_config_from_scenario(scenario, rate_hz=args.rate)
+        cfg = controller_config_from_scenario(scenario, rate_hz=args.rate,
+                                              output="twist" if mavlink else None)
         if args.start_pose:
             x, y, yaw = _parse_pose(args.start_pose)
         else:
             st = scenario.start
             x, y, yaw = st.x_m, st.y_m, math.radians(st.yaw_deg)
         clock = MonotonicClock()
-        link = open_link(args.link, clock_now=clock.now, mode="notifier",
-                         log_path=args.can_log)
+        if mavlink:
+            opts, dock_ned = run_mavlink.link_options(args, scenario)
+        else:
+            run_mavlink.reject_mavlink_options_on_can(args)
+            opts, dock_ned = {"mode": "notifier", "log_path": args.can_log}, None
+        link = open_link(args.link, clock_now=clock.now, **opts)
     except (ScenarioError, ConfigError, ValueError, NotImplementedError) as exc:
-        print(f"dockpilot run: error: {exc}")
+        print(f"{PROG}: error: {exc}", file=sys.stderr)
         return 2
     except Exception as exc:  # the bus could not be opened (no server, no vcan0, ...)
-        print(f"dockpilot run: error: cannot open link {args.link!r}: {exc}")
+        print(f"{PROG}: error: cannot open link {args.link!r}: {exc}", file=sys.stderr)
         return 2
 
     ctrl = DockingController(cfg)
+    if dock_ned is not None:
+        ctrl.estimator.set_dock_ned(dock_ned)
     ctrl.initialise_pose(Pose2D(x, y, yaw), args.prior_std, math.radians(5.0))
     ctrl.request_dock()
     writer = None
@@ -102,6 +132,9 @@ def run(args: argparse.Namespace) -> int:
             state["done"] = True
         if out.telemetry.phase == Phase.ABORTED:
             state["done"] = True
+        _report_events(link)
+        if getattr(link, "failure", ""):
+            state["done"] = True
 
     runner = FixedRateRunner(clock, cfg.rate_hz, tick, realtime=args.realtime)
     previous = {s: signal.getsignal(s) for s in (signal.SIGINT, signal.SIGTERM)}
@@ -118,6 +151,9 @@ def run(args: argparse.Namespace) -> int:
         # hold the vehicle still for a moment after docking: zero commands, then close
         if state["t_docked"] is not None:
             runner.run(duration_s=0.3)
+        if mavlink:  # zero twist, HOLD, disarm (unless --stay-armed), acknowledged
+            link.shutdown()
+            runner.run(duration_s=6.0, stop_when=lambda: link.shutdown_done)
     finally:
         for s, h in previous.items():
             signal.signal(s, h)
@@ -126,6 +162,12 @@ def run(args: argparse.Namespace) -> int:
             writer.close()
     summary = ctrl.summary()
     loop = stats.summary()
+    failure = getattr(link, "failure", "")
+    if failure and link.session.failure_kind == "connect":
+        print(f"{PROG}: error: {failure} on {args.link}", file=sys.stderr)
+        return 2
+    if failure:
+        summary["reason"] = failure
     result = {
         "docked": summary["docked"],
         "reason": summary["reason"] or ("interrupted by " + interrupted[0] if interrupted
