@@ -1,0 +1,83 @@
+"""Acceptance 2 of issue 9: `dockpilot emulate` (MAVLink) and `dockpilot run` in two processes
+over loopback TCP dock the vehicle: GUIDED confirmed from the HEARTBEAT, armed, docked,
+disarmed on exit; and again with the dock detections on --dock-link through a third process."""
+
+from __future__ import annotations
+
+import json
+import re
+import socket
+import subprocess
+import sys
+
+CLI = [sys.executable, "-m", "tools.cli"]
+
+
+def _free_udp_port() -> int:
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def _emulator(*extra: str) -> tuple[subprocess.Popen[str], int]:
+    emu = subprocess.Popen([*CLI, "emulate", "--link", "mavlink:tcpin:127.0.0.1:0",
+                            "--duration", "150", *extra],
+                           stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    first = emu.stdout.readline()
+    m = re.search(r"link mavlink:tcpin:127\.0\.0\.1:(\d+)", first)
+    assert m, first
+    return emu, int(m.group(1))
+
+
+def _stop(p: subprocess.Popen[str]) -> str:
+    p.terminate()
+    try:
+        out, _ = p.communicate(timeout=10)
+    except subprocess.TimeoutExpired:
+        p.kill()
+        out, _ = p.communicate()
+    return out or ""
+
+
+def _dock_run(port: int, *extra: str) -> tuple[dict, str]:
+    r = subprocess.run([*CLI, "run", "--link", f"mavlink:tcp:127.0.0.1:{port}", "--realtime",
+                        "--json", "--max-time", "100", *extra],
+                       capture_output=True, text=True, timeout=160)
+    assert r.returncode == 0, r.stdout + r.stderr
+    return json.loads(r.stdout.strip().splitlines()[-1]), r.stderr
+
+
+def _check(out: dict, err: str) -> None:
+    link = out["link"]
+    print(f"\ndocked {out['docked']} in {out['time_to_dock_s']:.1f} s; link state "
+          f"{link['state']}, mode {link['mode']}, armed {link['armed']}; rx {link['rx']}")
+    assert out["docked"]
+    assert "GUIDED confirmed by HEARTBEAT, armed" in err
+    assert link["state"] == "STOPPED" and link["mode"] == 4 and link["armed"] is False
+
+
+def test_emulate_and_run_dock_over_tcp() -> None:
+    emu, port = _emulator()
+    try:
+        out, err = _dock_run(port)
+    finally:
+        log = _stop(emu)
+    _check(out, err)
+    assert "armed=0" in log.strip().splitlines()[-1]
+
+
+def test_dock_detections_on_a_dock_link_from_a_third_process() -> None:
+    p_emu, p_run = _free_udp_port(), _free_udp_port()
+    relay = subprocess.Popen([sys.executable, "-m", "tests.tools.mavlink_relay",
+                              f"mavlink:udpin:127.0.0.1:{p_emu}",
+                              f"mavlink:udpout:127.0.0.1:{p_run}", "--seconds", "150"],
+                             stdout=subprocess.PIPE, text=True)
+    assert relay.stdout.readline().strip() == "relaying"
+    emu, port = _emulator("--dock-link", f"mavlink:udpout:127.0.0.1:{p_emu}")
+    try:
+        out, err = _dock_run(port, "--dock-link", f"mavlink:udpin:127.0.0.1:{p_run}")
+    finally:
+        _stop(emu)
+        _stop(relay)
+    _check(out, err)
+    assert out["link"]["dock_rx"]["ok"] > 0
