@@ -166,7 +166,9 @@ def run(args: argparse.Namespace) -> int:
     if failure and link.session.failure_kind == "connect":
         print(f"{PROG}: error: {failure} on {args.link}", file=sys.stderr)
         return 2
-    if failure:
+    if failure:  # a refusal at run time: the reason is the last line on stderr, exit 1
+        _report_events(link)
+        print(f"{PROG}: error: {failure}", file=sys.stderr)
         summary["reason"] = failure
     result = {
         "docked": summary["docked"],
