@@ -1,0 +1,87 @@
+"""Lockstep SIL over MAVLink: the emulator as an ArduPilot Rover and the controller's twist
+output on a byte pipe. Docking accuracy, determinism, and acceptance 6 of issue 9 (the
+vehicle's heartbeat stops -> commanding stops within 3.5 s with the reason; resumes)."""
+
+from __future__ import annotations
+
+import math
+
+import pytest
+
+from bridge.byte_pipe import BytePipe
+from bridge.links import open_link
+from controller.clock import SimClock
+from controller.step import DockingController
+from controller.types import Phase, Pose2D
+from firmware_sim.mavlink_vehicle import MavlinkVehicle
+from firmware_sim.scenario import load_scenario
+from tools.controller_config import controller_config_from_scenario, dock_ned_from_scenario
+from tools.sil import run_sil
+
+
+@pytest.fixture(scope="module")
+def mavlink_run():
+    return run_sil(load_scenario(None), seed=1, wire="mavlink")
+
+
+def test_docks_over_mavlink_within_millimetres(mavlink_run) -> None:
+    r = mavlink_run
+    print(f"\nmavlink: lateral {r.final_lateral_error_m * 1e3:.2f} mm, heading "
+          f"{r.final_heading_error_deg:.3f} deg, time to dock {r.time_to_dock_s} s, "
+          f"speed-up {r.speedup:.0f}x")
+    assert r.docked, r.reason
+    assert r.final_lateral_error_m <= 0.005
+    assert r.final_heading_error_deg <= 0.5
+
+
+def test_mavlink_run_is_deterministic(mavlink_run) -> None:
+    again = run_sil(load_scenario(None), seed=1, wire="mavlink")
+    assert again.final_x_m == mavlink_run.final_x_m
+    assert again.final_lateral_error_m == mavlink_run.final_lateral_error_m
+    assert again.time_to_dock_s == mavlink_run.time_to_dock_s
+
+
+def test_heartbeat_loss_stops_commanding_within_3_5_s_and_resumes() -> None:
+    scenario = load_scenario(None)
+    cfg = controller_config_from_scenario(scenario, output="twist")
+    pipe = BytePipe()
+    clock = SimClock()
+    vehicle = MavlinkVehicle(scenario, 5, pipe.a)
+    link = open_link("mavlink:pipe", clock_now=clock.now, pipe=pipe.b,
+                     fiducial_dock=Pose2D(scenario.dock.fiducial_x_m, 0.0, 0.0))
+    ctrl = DockingController(cfg)
+    ctrl.estimator.set_dock_ned(dock_ned_from_scenario(scenario))
+    st = scenario.start
+    ctrl.initialise_pose(Pose2D(st.x_m, st.y_m, math.radians(st.yaw_deg)), 0.05, 0.03)
+    ctrl.request_dock()
+    period = 1.0 / cfg.rate_hz
+    t_lost = t_stopped = t_back = t_resumed = None
+    docked = False
+    for _ in range(round(80.0 / period)):
+        clock.advance(period)
+        vehicle.step(period)
+        t = clock.now()
+        out = ctrl.step(link.read(), t, period)
+        sent = [link.write(c) for c in out.commands][0]
+        if t_lost is None and out.telemetry.phase == Phase.NAVIGATE and t > 6.0:
+            vehicle.heartbeat_enabled = False
+            t_lost = t
+        if t_lost is not None and t_stopped is None and not sent:
+            t_stopped = t
+        if t_stopped is not None and t_back is None and t - t_stopped > 2.0:
+            vehicle.heartbeat_enabled = True
+            t_back = t
+        if t_back is not None and t_resumed is None and sent:
+            t_resumed = t
+        if out.telemetry.phase == Phase.DOCKED:
+            docked = True
+            break
+    events = " | ".join(link.events)
+    print(f"\nheartbeat stopped at {t_lost:.2f} s, commanding stopped after "
+          f"{t_stopped - t_lost:.2f} s, heartbeat back at {t_back:.2f} s, commanding resumed "
+          f"after {t_resumed - t_back:.2f} s; docked {docked}; events: {events}")
+    assert t_stopped - t_lost <= 3.5
+    assert "vehicle lost: no HEARTBEAT" in events
+    assert any("vehicle lost" in s for s in ctrl.summary()["safe_stops"])
+    assert t_resumed is not None and "resuming" in events
+    assert docked
