@@ -85,3 +85,41 @@ def test_heartbeat_loss_stops_commanding_within_3_5_s_and_resumes() -> None:
     assert any("vehicle lost" in s for s in ctrl.summary()["safe_stops"])
     assert t_resumed is not None and "resuming" in events
     assert docked
+
+
+def test_docks_with_signing_on_both_ends() -> None:
+    """Emulator and controller sign everything and refuse what is not signed with the key."""
+    from bridge.mavlink_signing import Signer, key_from_passphrase
+    from firmware_sim.mavlink_vehicle import SIGNING_EPOCH_UNIX_S
+
+    key = key_from_passphrase("dock-secret")
+    scenario = load_scenario(None)
+    cfg = controller_config_from_scenario(scenario, output="twist")
+    pipe = BytePipe()
+    clock = SimClock()
+    vehicle = MavlinkVehicle(scenario, 2, pipe.a, signing_key=key)
+    signer = Signer(key, unix_time_s=lambda: SIGNING_EPOCH_UNIX_S + clock.now())
+    link = open_link("mavlink:pipe", clock_now=clock.now, pipe=pipe.b, signer=signer,
+                     fiducial_dock=Pose2D(scenario.dock.fiducial_x_m, 0.0, 0.0))
+    ctrl = DockingController(cfg)
+    ctrl.estimator.set_dock_ned(dock_ned_from_scenario(scenario))
+    st = scenario.start
+    ctrl.initialise_pose(Pose2D(st.x_m, st.y_m, math.radians(st.yaw_deg)), 0.05, 0.03)
+    ctrl.request_dock()
+    period = 1.0 / cfg.rate_hz
+    docked = False
+    for _ in range(round(60.0 / period)):
+        clock.advance(period)
+        vehicle.step(period)
+        out = ctrl.step(link.read(), clock.now(), period)
+        for c in out.commands:
+            link.write(c)
+        if out.telemetry.phase == Phase.DOCKED:
+            docked = True
+            break
+    stats = link.stats()
+    print(f"\nsigned run: docked {docked}; signing checks {stats['signing']}; emulator "
+          f"{ {k: v for k, v in vehicle.stats().items() if 'sig' in k or k == 'unsigned'} }")
+    assert docked
+    assert stats["signing"]["ok"] > 100 and stats["signing"]["bad_signature"] == 0
+    assert vehicle.stats()["bad_signature"] == 0 and vehicle.stats()["unsigned"] == 0
