@@ -109,6 +109,8 @@ class MavlinkLink:
         self._tx_ok = 0
         self._tx_errors = 0
         self._closed = False
+        self._detail_key: tuple[Any, ...] | None = None
+        self._detail_text = ""
         self.events: list[str] = []
 
     # ------------------------------------------------------------------ receive
@@ -290,9 +292,17 @@ class MavlinkLink:
     def health(self) -> LinkHealth:
         """up = session ACTIVE; detail: the session's reason and the error counters."""
         c = self.framer.counts
-        rejected = sum(v for k, v in c.items() if k not in ("ok", "garbage_bytes", "seq_lost"))
-        return LinkHealth(self.session.active, c["ok"], rejected, self._tx_ok, self._tx_errors,
-                          self._detail())
+        ok = c["ok"]
+        rejected = sum(c.values()) - ok - c["garbage_bytes"] - c["seq_lost"]
+        s = self.session
+        n = self.counts
+        key = (s.state, s.reason, rejected, c["garbage_bytes"], c["seq_lost"],
+               n["other_system"], n["other_component"], self.decoder.implausible)
+        if key != self._detail_key:  # rebuilt only when the state or an error count changed
+            self._detail_key = key
+            self._detail_text = self._detail()
+        return LinkHealth(s.active, ok, rejected, self._tx_ok, self._tx_errors,
+                          self._detail_text)
 
     def _detail(self) -> str:
         s = self.session

@@ -135,3 +135,25 @@ def test_wrong_command_type_is_a_caller_bug() -> None:
 
     with pytest.raises(ValueError, match="TwistCommand"):
         link.write(DiffDriveCommand(DriveMode.DRIVE, 0.1, 0.1))
+
+
+def test_quiet_streams_are_requested_again() -> None:
+    clock, rover, link = _pair()
+    _run(clock, rover, link, 3.0)
+    rover.streaming = False  # e.g. the autopilot rebooted its telemetry port
+    out = _run(clock, rover, link, 4.0)
+    assert any("streams quiet" in e for e in link.events)
+    assert rover.streaming and out[-1][2].imu
+
+
+def test_signed_link_talks_to_a_signed_rover() -> None:
+    from bridge.mavlink_signing import Signer, key_from_passphrase
+
+    key = key_from_passphrase("k")
+    pipe = BytePipe()
+    clock = SimClock()
+    rover = FakeRover(pipe.a, signer=Signer(key))
+    link = open_link("mavlink:pipe", clock_now=clock.now, pipe=pipe.b, signer=Signer(key))
+    _run(clock, rover, link, 3.0)
+    assert link.session.active and rover.targets > 0
+    assert rover.framer.counts["unsigned"] == 0 and link.framer.counts["unsigned"] == 0
