@@ -3,7 +3,8 @@
 The vehicle may be `dockpilot emulate` in another process (over python-can-remote or vcan0) or
 real hardware. The scenario file gives the vehicle's nominal geometry and the [controller]
 settings; its [start] pose is used as the navigation prior (what a robot's localisation would
-report before the dock is in view), unless --start-pose overrides it. Exits 0 once docked,
+report before the dock is in view), unless --start-pose overrides it (over MAVLink the
+autopilot's local position is that prior, so [start] is not used). Exits 0 once docked,
 1 with the reason on abort or time-out, 2 on bad input.
 
 With `--link mavlink:...` (an ArduPilot Rover, or `dockpilot emulate --link mavlink:...`) the
@@ -37,7 +38,8 @@ def configure(p: argparse.ArgumentParser) -> None:
     p.add_argument("--vehicle", choices=("diffdrive", "ackermann"),
                    help="vehicle type (default: the scenario's)")
     p.add_argument("--start-pose", metavar="X,Y,YAW_DEG",
-                   help="navigation prior in the dock frame [m, m, deg] (default: [start])")
+                   help="navigation prior in the dock frame [m, m, deg] (default: [start]; "
+                        "MAVLink: the autopilot's local position)")
     p.add_argument("--prior-std", type=float, default=0.1, metavar="M",
                    help="1-sigma of the prior position [m] (default 0.1; heading 5 deg)")
     p.add_argument("--rate", type=float, default=None, metavar="HZ", help="control rate [Hz]")
@@ -107,7 +109,8 @@ def run(args: argparse.Namespace) -> int:
     ctrl = DockingController(cfg)
     if dock_ned is not None:
         ctrl.estimator.set_dock_ned(dock_ned)
-    ctrl.initialise_pose(Pose2D(x, y, yaw), args.prior_std, math.radians(5.0))
+    if not mavlink or args.start_pose:  # MAVLink: the autopilot's local pose initialises it
+        ctrl.initialise_pose(Pose2D(x, y, yaw), args.prior_std, math.radians(5.0))
     ctrl.request_dock()
     writer = None
     if args.log:
