@@ -91,7 +91,7 @@ class MavlinkLink:
         self.signer = signer
         self.framer = MavlinkFramer(signer)
         self.dock_framer = MavlinkFramer(signer) if dock_transport is not None else None
-        self._mav = mav.MAVLink(None, srcSystem=source_system or 0,
+        self._mav = mav.MAVLink(None, srcSystem=source_system or target_system or 0,
                                 srcComponent=source_component)
         self._fixed_source = source_system is not None
         self.session = Session(self._send, session or SessionConfig(), target_system=target_system,
@@ -322,7 +322,7 @@ class MavlinkLink:
             "dock_rx": dict(self.dock_framer.counts) if self.dock_framer else None,
             "signing": dict(self.signer.counts) if self.signer else None,
             "tx_ok": self._tx_ok, "tx_errors": self._tx_errors, **self.counts,
-            "implausible": self.decoder.implausible, "stream_denials": list(s.stream_denials),
+            "implausible": self.decoder.implausible, "refusals": list(s.refusals),
             "events": list(self.events), "tlog_packets": self.tlog.packets if self.tlog else 0,
         }
 

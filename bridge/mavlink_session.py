@@ -117,7 +117,7 @@ class Session:
         self._pending_attempt = 0
         self._confirm_since: float | None = None
         self._rounds = 0
-        self.stream_denials: list[str] = []
+        self.refusals: list[str] = []
         self.position_seen = False
         self._last_seen: dict[str, float] = {}
         self._next_rerequest = -math.inf
@@ -172,7 +172,7 @@ class Session:
         if p.fatal and self.state in (State.SET_GUIDED, State.ARMING):
             self._fail(f"vehicle refused {p.label}: {name}", "refused", now)
         else:
-            self.stream_denials.append(f"{p.label}: {name}")
+            self.refusals.append(f"{p.label}: {name}")
             self._event(f"vehicle refused {p.label}: {name}")
 
     def on_message(self, name: str, now: float) -> None:
@@ -286,7 +286,7 @@ class Session:
                     self._fail(f"no COMMAND_ACK for {p.label} after {self.cfg.attempts} "
                                "attempts", "refused", now)
                 else:
-                    self.stream_denials.append(f"{p.label}: no COMMAND_ACK")
+                    self.refusals.append(f"{p.label}: no COMMAND_ACK")
                 return
             self._pending_attempt += 1
         elif self._queue:
@@ -383,8 +383,5 @@ class Session:
         if not self.cfg.stay_armed:
             self._queue.append(_Command(mav.MAV_CMD_COMPONENT_ARM_DISARM,
                                         (0, 0, 0, 0, 0, 0, 0), "disarming", False))
-        failed = self.state is State.FAILED
-        self._enter(State.STOPPING, now)
-        if failed:
-            self.state = State.STOPPING  # keep the failure text; still put the vehicle on HOLD
+        self._enter(State.STOPPING, now)  # after a failure too (self.failure keeps its text)
         self._pump_commands(now)

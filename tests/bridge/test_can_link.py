@@ -281,8 +281,9 @@ def test_notifier_mode_stamps_on_arrival_and_read_until_waits(
 
 
 def test_open_link_errors() -> None:
-    with pytest.raises(NotImplementedError, match="MAVLink links are not implemented yet"):
-        open_link("mavlink:udpin:0.0.0.0:14550", clock_now=time.monotonic)
+    # MAVLink links exist now (issue 9): a malformed one is refused with a clear ValueError
+    with pytest.raises(ValueError, match="unknown MAVLink transport 'udpx'"):
+        open_link("mavlink:udpx:0.0.0.0:14550", clock_now=time.monotonic)
     with pytest.raises(ValueError, match="expected 'can:INTERFACE:CHANNEL'"):
         open_link("tcp:127.0.0.1:5760", clock_now=time.monotonic)
     with pytest.raises(ValueError, match="mode = 'push'"):
