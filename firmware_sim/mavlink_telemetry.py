@@ -17,8 +17,8 @@ SCALED_IMU; EXTENDED_STATUS: SYS_STATUS; POSITION: LOCAL_POSITION_NED; EXTRA1: A
 EXTRA2: VFR_HUD; EXTRA3: BATTERY_STATUS, WHEEL_DISTANCE (when the vehicle has encoders).
 
 Due times are kept in integer microseconds on the autopilot's substep grid: a stream with
-interval P sends at the first grid time >= its due time, then due += P (reset to now when
-it fell a whole interval behind).
+interval P sends at the first grid time >= its due time, then due += P; a stream just set
+sends at the next grid time and is timed from there (as is one a whole interval behind).
 """
 
 from __future__ import annotations
@@ -71,8 +71,9 @@ class StreamScheduler:
         """Earliest due time of any active stream [us] (no stream due before it)."""
 
     def _set(self, name: str, interval_us: int | None, now_us: int) -> None:
+        """New interval: the stream sends at the next grid time and is timed from there."""
         self.interval_us[name] = interval_us
-        self._due_us[name] = now_us
+        self._due_us[name] = -1
         self.next_us = min(self.next_us, now_us)
 
     def set_message_interval(self, msg_id: int, interval_us: float, now_us: int) -> int:
@@ -123,7 +124,7 @@ class StreamScheduler:
             if t_us >= d:
                 out.append(name)
                 d += interval
-                if d <= t_us:
+                if d <= t_us:  # a new stream (due -1) or one a whole interval behind
                     d = t_us + interval
                 self._due_us[name] = d
             if nxt is None or d < nxt:

@@ -1,0 +1,77 @@
+"""Per-packet faults of the MAVLink vehicle (the scenario's FaultSpec) and heartbeat loss."""
+
+from __future__ import annotations
+
+import random
+
+from pymavlink.dialects.v20 import ardupilotmega as mavlink
+
+from firmware_sim.scenario import Scenario, with_faults
+from tests.firmware_sim.mavlink_client import Client, of_type
+
+
+def _streaming(spec: str, seed: int = 1) -> Client:
+    c = Client(with_faults(Scenario(), spec), seed=seed)
+    c.mav.request_data_stream_send(1, 1, 0, 25, 1)
+    return c
+
+
+def test_twenty_percent_tx_loss() -> None:
+    c = _streaming("loss=0.2,apply_to=tx")
+    c.run(0.05)
+    clean = _streaming("")
+    clean.run(0.05)
+    assert clean.vehicle.streams.rate_hz("ATTITUDE") == 25.0
+    n_lossy = len(of_type(c.run(10.0), "ATTITUDE"))
+    n_clean = len(of_type(clean.run(10.0), "ATTITUDE"))
+    s = c.vehicle.stats()
+    lost_frac = s["tx_lost"] / (s["tx_lost"] + s["packets_sent"])
+    assert 0.18 < lost_frac < 0.22
+    assert 0.75 < n_lossy / n_clean < 0.85
+
+
+def test_rx_loss_drops_commands_by_the_rate() -> None:
+    c = Client(with_faults(Scenario(), "loss=0.2,apply_to=rx"), seed=3)
+    c.run(1.1)
+    for _ in range(2000):
+        c.mav.param_request_read_send(1, 1, b"CRUISE_SPEED", -1)
+    c.run(0.05)
+    s = c.vehicle.stats()
+    assert s["rx_lost"] + s["handled"] >= 2000
+    assert 0.17 < s["rx_lost"] / 2000 < 0.23
+
+
+def test_corrupted_packets_are_counted_and_never_raise() -> None:
+    c = _streaming("corrupt=0.3,dup=0.05,apply_to=rx", seed=4)
+    c.run(1.1)
+    rng = random.Random(2)
+    for _ in range(500):
+        c.twist(0.1, 0.0)
+        c.pipe.b.write(bytes(rng.getrandbits(8) for _ in range(rng.randrange(1, 40))))
+    c.run(0.1)
+    s = c.vehicle.stats()
+    assert s["rx_corrupted"] > 100
+    assert s["bad_packets"] > 50
+    assert s["rx_duplicated"] > 0
+
+
+def test_heartbeat_loss_and_resume() -> None:
+    c = Client()
+    c.run(2.5)
+    c.vehicle.heartbeat_enabled = False
+    quiet = [m for _, m in of_type(c.run(5.0), "HEARTBEAT") if m.get_srcComponent() == 1]
+    c.vehicle.heartbeat_enabled = True
+    back = [m for _, m in of_type(c.run(2.0), "HEARTBEAT") if m.get_srcComponent() == 1]
+    assert quiet == [] and len(back) == 2
+
+
+def test_busoff_window_is_a_link_outage_both_ways() -> None:
+    c = Client(with_faults(Scenario(), "busoff=2.0:3.0"))
+    c.run(1.5)
+    outage = c.run(3.0)  # 1.5 .. 4.5 s: the window covers 2.0 .. 5.0
+    assert not [t for t, _ in outage if t >= 2.0]
+    c.command(mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 1.0)
+    c.run(0.1)
+    assert not c.vehicle.autopilot.armed  # the command went nowhere
+    c.run(1.0)
+    assert c.arm() == mavlink.MAV_RESULT_ACCEPTED  # after the window
