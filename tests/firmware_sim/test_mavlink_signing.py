@@ -1,4 +1,4 @@
-"""MavlinkVehicle with signing: 0 of N unsigned / wrong-key / replayed / wrong-system commands act."""
+"""MavlinkVehicle with signing: 0 of N unsigned, wrong-key, replayed, wrong-system commands act."""
 
 from __future__ import annotations
 
