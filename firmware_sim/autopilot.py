@@ -14,7 +14,8 @@ substep, times in integer microseconds of sim time since boot):
   ArduPilot's force arming). Disarmed: the wheel setpoints are zero.
 - GUIDED twist target: forward speed v [m/s, reverse -] and yaw rate [rad/s, CCW + seen from
   above; the MAVLink side converts from FRD]. A target older than `guided_timeout_s` (3 s)
-  is dropped: the vehicle stops (ArduPilot Rover's guided-target timeout).
+  is dropped: the vehicle stops (ArduPilot Rover's guided-target timeout), the speed
+  reference slewing to zero at accel_max like any other target change.
 - Rate loops (differential drive): the speed and turn-rate references slew towards the
   target at accel_max / turn_accel_max; a PI loop each on the speed and turn rate measured
   from the wheel encoders (rim speeds at the nominal radius, nominal track) adds to the

@@ -2,7 +2,8 @@
 
 - `PacketFramer` cuts a byte stream into whole MAVLink packets by their length fields
   (v2: 0xFD, 12 + len bytes, + 13 with the signature flag; v1: 0xFE, 8 + len), skipping
-  bytes that are no packet start, so per-packet faults can be applied before parsing;
+  bytes that are no packet start (nor a v2 header with an undefined incompat flag), so
+  per-packet faults can be applied before parsing;
   the CRC and signature are checked later, by the parser and the signing check.
 - `PacketSink` is the `file` of a pymavlink `MAVLink` encoder: it collects the packed
   packets instead of writing them anywhere.
@@ -52,7 +53,12 @@ class PacketFramer:
             if magic == _V2:
                 if i + 3 > n:
                     break
-                size = 12 + buf[i + 1] + (13 if buf[i + 2] & 1 else 0)
+                flags = buf[i + 2]
+                if flags & 0xFE:  # an incompat flag MAVLink 2 does not define: no packet here
+                    i += 1
+                    self.skipped_bytes += 1
+                    continue
+                size = 12 + buf[i + 1] + (13 if flags & 1 else 0)
             elif magic == _V1:
                 if i + 2 > n:
                     break

@@ -31,7 +31,8 @@ packets (rx faults applied per packet), then at each grid time handles the due p
 what is due. The autopilot's clock (time_boot_ms, time_usec) is sim time + vehicle.clock_offset_s.
 Per-packet faults come from the scenario's FaultSpec (loss, corrupt, dup, delay, jitter,
 reorder, busoff windows = link outages in both directions) through firmware_sim.faults;
-`heartbeat_enabled = False` stops the autopilot's heartbeat only (a heartbeat-loss case).
+faults.heartbeat_loss windows (or `heartbeat_enabled = False`) stop the autopilot's
+HEARTBEAT only, everything else goes on (a heartbeat-loss case).
 LANDING_TARGET: an image at k / sensors.dock.rate_hz, sent latency_s later (first grid time
 after), time_usec = the capture time; images without a detection send nothing.
 """
@@ -122,6 +123,8 @@ class MavlinkVehicle:
         self._rx_direct: list[bytes] = []
         self.heartbeat_enabled = True
         """False: the autopilot sends no HEARTBEAT (a heartbeat-loss fault); all else goes on."""
+        self._hb_loss = tuple((round(w.start_s * 1e6), round((w.start_s + w.duration_s) * 1e6))
+                              for w in f.heartbeat_loss)
         self._sched_imu = _Schedule(sens.imu.rate_hz)
         self._sched_dock = _Schedule(sens.dock.rate_hz)
         self._sched_cam_hb = _Schedule(1.0)
@@ -277,13 +280,19 @@ class MavlinkVehicle:
             self._imu_sample = self.imu.values(t_s, s)
         self.ahrs.update(s)
         for name in self.streams.due(t_us):
-            if name == "HEARTBEAT" and not self.heartbeat_enabled:
+            if name == "HEARTBEAT" and not self._heartbeat_on(t_us):
                 continue
             msg = self._build(name, t_us)
             if msg is not None:
                 self._send(msg, t_us)
         self._camera(t_us, t_s)
         self._flush(t_us)
+
+    def _heartbeat_on(self, t_us: int) -> bool:
+        """False while heartbeat_enabled is off or t_us lies in a faults.heartbeat_loss window."""
+        if not self.heartbeat_enabled:
+            return False
+        return not any(a <= t_us < b for a, b in self._hb_loss)
 
     def _camera(self, t_us: int, t_s: float) -> None:
         """Dock camera: images on its schedule, LANDING_TARGET latency_s later, 1 Hz heartbeat."""

@@ -420,6 +420,9 @@ class FaultSpec:
     dock_blackout: tuple[Window, ...] = _events(
         "window", "START:DURATION", "dock sensor sees nothing"
     )
+    heartbeat_loss: tuple[Window, ...] = _events(
+        "window", "START:DURATION", "MAVLink vehicle sends no autopilot HEARTBEAT"
+    )
 
     def frame_faults_active(self) -> bool:
         """True if any per-frame fault (loss, dup, ...) or a bus-off is configured."""

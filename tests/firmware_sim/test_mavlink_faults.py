@@ -65,6 +65,16 @@ def test_heartbeat_loss_and_resume() -> None:
     assert quiet == [] and len(back) == 2
 
 
+def test_heartbeat_loss_window_from_the_fault_spec() -> None:
+    c = Client(with_faults(Scenario(), "heartbeat_loss=2.5:3.0"))
+    c.mav.request_data_stream_send(1, 1, 10, 4, 1)  # ATTITUDE goes on meanwhile
+    log = c.run(8.0)
+    hb = [t for t, m in of_type(log, "HEARTBEAT") if m.get_srcComponent() == 1]
+    assert not [t for t in hb if 2.5 <= t < 5.5]
+    assert [t for t in hb if t >= 5.5] and [t for t in hb if t < 2.5]
+    assert [t for t, _ in of_type(log, "ATTITUDE") if 2.5 <= t < 5.5]
+
+
 def test_busoff_window_is_a_link_outage_both_ways() -> None:
     c = Client(with_faults(Scenario(), "busoff=2.0:3.0"))
     c.run(1.5)
