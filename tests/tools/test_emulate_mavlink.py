@@ -11,6 +11,7 @@ from __future__ import annotations
 import os
 import re
 import signal
+import socket
 import subprocess
 import sys
 import threading
@@ -104,24 +105,50 @@ def test_mavproxy_switches_the_emulated_rover_to_guided_and_arms_it(tmp_path: Pa
     assert emu.lines[-1].startswith("dockpilot emulate: stopped at")
 
 
-def test_emulator_answers_a_pymavlink_client_and_exits_0_on_sigterm(tmp_path: Path) -> None:
-    emu, port = _emulator(tmp_path, "--signing-passphrase", "dock")
+def _messages(read, until_s: float, want) -> list:
+    """Parse what read() returns until want(messages) or until_s of wall time pass."""
+    parser = mavlink.MAVLink(None)
+    parser.robust_parsing = True
+    got: list = []
+    deadline = time.monotonic() + until_s
+    while not want(got) and time.monotonic() < deadline:
+        got += parser.parse_buffer(read()) or []
+        time.sleep(0.05)
+    return got
+
+
+def test_signed_rover_on_tcp_and_its_camera_on_the_dock_link(tmp_path: Path) -> None:
+    scenario = tmp_path / "in_view.toml"
+    scenario.write_text("[start]\nx_m = -1.5\ny_m = 0.1\nyaw_deg = 3.0\n")
+    cam = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    cam.bind(("127.0.0.1", 0))
+    cam.setblocking(False)
+
+    def cam_read() -> bytes:
+        try:
+            return cam.recv(65536)
+        except BlockingIOError:
+            return b""
+
+    emu, port = _emulator(tmp_path, "--signing-passphrase", "dock", "--scenario", str(scenario),
+                          "--dock-link", f"mavlink:udpout:127.0.0.1:{cam.getsockname()[1]}")
     try:
         link = TcpTransport("127.0.0.1", port)
-        parser = mavlink.MAVLink(None)
-        parser.robust_parsing = True
-        deadline = time.monotonic() + 20.0
-        heartbeat = None
-        while heartbeat is None and time.monotonic() < deadline:
-            for m in parser.parse_buffer(link.read()) or []:
-                if m.get_type() == "HEARTBEAT" and m.get_srcComponent() == 1:
-                    heartbeat = m
-            time.sleep(0.05)
+        main_msgs = _messages(link.read, 20.0, lambda ms: any(
+            m.get_type() == "HEARTBEAT" and m.get_srcComponent() == 1 for m in ms))
+        cam_msgs = _messages(cam_read, 20.0, lambda ms: any(
+            m.get_type() == "LANDING_TARGET" for m in ms))
         link.close()
     finally:
         rc = emu.stop(signal.SIGTERM)
-    assert heartbeat is not None and heartbeat.type == mavlink.MAV_TYPE_GROUND_ROVER
+        cam.close()
+    heartbeat = [m for m in main_msgs if m.get_type() == "HEARTBEAT"][0]
+    assert heartbeat.type == mavlink.MAV_TYPE_GROUND_ROVER
     assert heartbeat._msgbuf[2] & 1  # signed (MAVLink 2 incompat flag)
+    assert not [m for m in main_msgs if m.get_type() == "LANDING_TARGET"]
+    target = [m for m in cam_msgs if m.get_type() == "LANDING_TARGET"][0]
+    assert target.get_srcComponent() == mavlink.MAV_COMP_ID_CAMERA and target._msgbuf[2] & 1
+    assert target.x == pytest.approx(2.0, abs=0.05) and target.y == pytest.approx(0.2, abs=0.05)
     assert rc == 0
     assert any("signing on" in line for line in emu.lines)
 
