@@ -88,37 +88,14 @@ class MavlinkVehicle:
         self._clock_offset_us = round(vp.clock_offset_s * 1e6)
         self.autopilot = Autopilot(scenario.autopilot, vp, self.h_us)  # refuses an Ackermann
         streams = RandomStreams(seed)
-        self.dock = Dock(scenario.dock, vp.contact_offset_m)
-        st = scenario.start
-        self.plant = DiffDrivePlant(vp, self.dock, Floor(scenario.floor.slope), st.x_m, st.y_m,
-                                    math.radians(st.yaw_deg), self.h_s,
-                                    streams.get("slip_left"), streams.get("slip_right"))
-        wire = Wire()
+        self._init_plant_and_sensors(streams)
         f = scenario.faults
         sens = scenario.sensors
-        self.encoders = Encoders(vp, f, sens.encoder.rate_hz)
-        self.imu = Imu(sens.imu, f, streams.get("imu"), wire)
-        self.camera = DockCamera(sens.dock, scenario.dock, vp.camera_offset_m, f,
-                                 streams.get("dock"), wire)
-        self.battery = Battery(scenario.battery, sens.battery, f, streams.get("battery"))
-        self.ahrs = Ahrs(scenario.autopilot, self.h_s, streams.get("ahrs"))
         self.tx_faults = FrameFaults(f, streams.get("faults_tx"), "tx")
         self.rx_faults = FrameFaults(f, streams.get("faults_rx"), "rx")
         self.streams = StreamScheduler(bool(scenario.autopilot.wheel_encoders))
-        sysid = scenario.autopilot.system_id
-        self.system_id = sysid
-        params = {"SYSID_THISMAV": float(sysid), "FRAME_CLASS": 1.0,
-                  "CRUISE_SPEED": scenario.autopilot.cruise_speed_mps,
-                  "ATC_ACCEL_MAX": scenario.autopilot.accel_max_mps2}
-        self.commands = CommandHandler(self.autopilot, self.streams, sysid, params,
-                                       self._request_message)
-        self._sink = PacketSink()
-        self._mav = mavlink.MAVLink(self._sink, srcSystem=sysid, srcComponent=AUTOPILOT_COMPONENT)
-        self._cam_mav = mavlink.MAVLink(self._sink, srcSystem=sysid, srcComponent=CAMERA_COMPONENT)
-        self._parser = mavlink.MAVLink(None, srcSystem=sysid, srcComponent=AUTOPILOT_COMPONENT)
-        self._parser.robust_parsing = True
-        clock = unix_time_s or (lambda: SIGNING_EPOCH_UNIX_S + self._t_us * 1e-6)
-        self.signer = Signer(signing_key, unix_time_s=clock) if signing_key is not None else None
+        self.system_id = scenario.autopilot.system_id
+        self._init_mavlink(signing_key, unix_time_s)
         self._framers = [PacketFramer(), PacketFramer()]
         self._rx_direct: list[bytes] = []
         self.heartbeat_enabled = True
@@ -131,6 +108,7 @@ class MavlinkVehicle:
         self._dock_latency_us = round(sens.dock.latency_s * 1e6)
         self._dock_pending: deque[tuple[int, int, dict[str, float]]] = deque()
         self._imu_sample = (0.0, 0.0, 0.0)
+        st = scenario.start
         self._docked = self.dock.docked(st.x_m, st.y_m, math.radians(st.yaw_deg),
                                         self.plant.s.press_m)
         self._docked_since_us: int | None = 0 if self._docked else None
@@ -144,6 +122,40 @@ class MavlinkVehicle:
         self.counts = {name: 0 for name in (
             "packets_sent", "packets_received", "bad_packets", "unknown_messages", "unsigned",
             "bad_signature", "replayed", "stale_stream")}
+
+    def _init_plant_and_sensors(self, streams: RandomStreams) -> None:
+        """The plant, dock and sensors exactly as VehicleSim builds them (same random sources)."""
+        sc = self.scenario
+        vp, f, sens = sc.vehicle, sc.faults, sc.sensors
+        self.dock = Dock(sc.dock, vp.contact_offset_m)
+        st = sc.start
+        self.plant = DiffDrivePlant(vp, self.dock, Floor(sc.floor.slope), st.x_m, st.y_m,
+                                    math.radians(st.yaw_deg), self.h_s,
+                                    streams.get("slip_left"), streams.get("slip_right"))
+        wire = Wire()
+        self.encoders = Encoders(vp, f, sens.encoder.rate_hz)
+        self.imu = Imu(sens.imu, f, streams.get("imu"), wire)
+        self.camera = DockCamera(sens.dock, sc.dock, vp.camera_offset_m, f,
+                                 streams.get("dock"), wire)
+        self.battery = Battery(sc.battery, sens.battery, f, streams.get("battery"))
+        self.ahrs = Ahrs(sc.autopilot, self.h_s, streams.get("ahrs"))
+
+    def _init_mavlink(self, signing_key: bytes | None,
+                      unix_time_s: Callable[[], float] | None) -> None:
+        """Encoders (autopilot, camera), the parser, the signer and the command handler."""
+        sysid = self.system_id
+        ap = self.scenario.autopilot
+        params = {"SYSID_THISMAV": float(sysid), "FRAME_CLASS": 1.0,
+                  "CRUISE_SPEED": ap.cruise_speed_mps, "ATC_ACCEL_MAX": ap.accel_max_mps2}
+        self.commands = CommandHandler(self.autopilot, self.streams, sysid, params,
+                                       self._request_message)
+        self._sink = PacketSink()
+        self._mav = mavlink.MAVLink(self._sink, srcSystem=sysid, srcComponent=AUTOPILOT_COMPONENT)
+        self._cam_mav = mavlink.MAVLink(self._sink, srcSystem=sysid, srcComponent=CAMERA_COMPONENT)
+        self._parser = mavlink.MAVLink(None, srcSystem=sysid, srcComponent=AUTOPILOT_COMPONENT)
+        self._parser.robust_parsing = True
+        clock = unix_time_s or (lambda: SIGNING_EPOCH_UNIX_S + self._t_us * 1e-6)
+        self.signer = Signer(signing_key, unix_time_s=clock) if signing_key is not None else None
 
     # ------------------------------------------------------------------ side API
     @property
