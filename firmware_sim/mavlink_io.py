@@ -1,10 +1,11 @@
 """Packet plumbing of the MAVLink vehicle: stream framing and the encoder's packet sink.
 
 - `PacketFramer` cuts a byte stream into whole MAVLink packets by their length fields
-  (v2: 0xFD, 12 + len bytes, + 13 with the signature flag; v1: 0xFE, 8 + len), skipping
-  bytes that are no packet start (nor a v2 header with an undefined incompat flag), so
-  per-packet faults can be applied before parsing;
-  the CRC and signature are checked later, by the parser and the signing check.
+  (v2: 0xFD, 12 + len bytes, + 13 with the signature flag; v1: 0xFE, 8 + len). A start byte
+  whose header cannot be a packet (an undefined v2 incompat flag) or whose whole packet fails
+  its CRC is skipped and the scan goes on at the next byte, so line noise never swallows the
+  packets after it. Packets come out whole, so per-packet faults can be applied before the
+  parser (CRC again, after any injected corruption) and the signing check.
 - `PacketSink` is the `file` of a pymavlink `MAVLink` encoder: it collects the packed
   packets instead of writing them anywhere.
 
@@ -16,7 +17,11 @@ from __future__ import annotations
 
 from typing import Protocol
 
+from pymavlink.dialects.v20 import ardupilotmega as _dialect
+
 _V2, _V1 = 0xFD, 0xFE
+_MAP = _dialect.mavlink_map
+_X25 = _dialect.x25crc
 
 
 class Transport(Protocol):
@@ -31,15 +36,33 @@ class Transport(Protocol):
         ...
 
 
+def crc_ok(packet: bytes) -> bool:
+    """True if a whole packet's CRC matches (with its CRC_EXTRA); True for unknown ids."""
+    if packet[0] == _V2:
+        msg_id = packet[7] | packet[8] << 8 | packet[9] << 16
+        end = 10 + packet[1]
+    else:
+        msg_id = packet[5]
+        end = 6 + packet[1]
+    spec = _MAP.get(msg_id)
+    if spec is None:
+        return True  # cannot be checked here; the parser counts it as unknown
+    crc = _X25(packet[1:end])
+    crc.accumulate(bytes((spec.crc_extra,)))
+    return crc.crc == packet[end] | packet[end + 1] << 8
+
+
 class PacketFramer:
     """Splits a byte stream into MAVLink packets (v1 and v2) by their length fields."""
 
-    __slots__ = ("_buf", "skipped_bytes")
+    __slots__ = ("_buf", "skipped_bytes", "crc_errors")
 
     def __init__(self) -> None:
         self._buf = bytearray()
         self.skipped_bytes = 0
         """Bytes dropped because no packet started there (line noise, a lost sync)."""
+        self.crc_errors = 0
+        """Whole candidate packets whose CRC failed (their first byte is skipped)."""
 
     def feed(self, data: bytes) -> list[bytes]:
         """Append data; return every whole packet now available (in order)."""
@@ -69,7 +92,13 @@ class PacketFramer:
                 continue
             if i + size > n:
                 break
-            out.append(bytes(buf[i:i + size]))
+            packet = bytes(buf[i:i + size])
+            if not crc_ok(packet):  # line noise that looked like a header: resync after it
+                i += 1
+                self.skipped_bytes += 1
+                self.crc_errors += 1
+                continue
+            out.append(packet)
             i += size
         if i:
             del buf[:i]

@@ -179,7 +179,8 @@ class MavlinkVehicle:
         ap = self.autopilot
         out.update(targets_accepted=ap.targets_accepted, targets_ignored=ap.targets_ignored,
                    guided_timeouts=ap.guided_timeouts,
-                   framing_skipped_bytes=sum(f.skipped_bytes for f in self._framers))
+                   framing_skipped_bytes=sum(f.skipped_bytes for f in self._framers),
+                   framing_crc_errors=sum(f.crc_errors for f in self._framers))
         for prefix, ff in (("tx", self.tx_faults), ("rx", self.rx_faults)):
             for name in ("lost", "busoff_dropped", "corrupted", "duplicated", "reordered"):
                 out[f"{prefix}_{name}"] = getattr(ff.stats, name)

@@ -85,3 +85,27 @@ def test_busoff_window_is_a_link_outage_both_ways() -> None:
     assert not c.vehicle.autopilot.armed  # the command went nowhere
     c.run(1.0)
     assert c.arm() == mavlink.MAV_RESULT_ACCEPTED  # after the window
+
+
+def test_garbage_and_bit_flipped_commands_never_act_nor_raise() -> None:
+    c = Client()
+    c.run(1.1)  # position estimate: an ARM that got through would arm
+    rng = random.Random(9)
+    arm = mavlink.MAVLink_command_long_message(1, 1, mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 0,
+                                               1, 0, 0, 0, 0, 0, 0).pack(c.mav)
+    for _ in range(20):
+        chunks = []
+        for _ in range(500):
+            chunks.append(bytes(rng.getrandbits(8) for _ in range(rng.randrange(1, 64))))
+            flipped = bytearray(arm)
+            for bit in rng.sample(range(8 * len(arm)), rng.randint(1, 3)):
+                flipped[bit // 8] ^= 1 << (bit % 8)
+            chunks.append(bytes(flipped))
+        c.pipe.b.write(b"".join(chunks))
+        c.run(0.01)
+    c.run(0.5)
+    s = c.vehicle.stats()
+    assert not c.vehicle.autopilot.armed
+    assert s["framing_crc_errors"] > 5000 and s["framing_skipped_bytes"] > 10_000
+    assert s["handled"] == 0
+    assert c.arm() == mavlink.MAV_RESULT_ACCEPTED  # the stream is still in sync afterwards
