@@ -76,7 +76,7 @@ def controller_config_from_scenario(
 ) -> ControllerConfig:
     """ControllerConfig for `scenario` (nominal geometry + its [controller] table) [SI units].
 
-    output: force the output stage (e.g. "twist" for a MAVLink autopilot vehicle).
+    rate_hz / output (e.g. "twist" for a MAVLink wire) override the table when given.
     """
     table = dict(scenario.controller or {})
     est_table = dict(table.pop("estimator", {}) or {})
