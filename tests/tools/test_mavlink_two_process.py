@@ -4,6 +4,7 @@ disarmed on exit; and again with the dock detections on --dock-link through a th
 
 from __future__ import annotations
 
+import hashlib
 import json
 import re
 import socket
@@ -81,3 +82,18 @@ def test_dock_detections_on_a_dock_link_from_a_third_process() -> None:
         _stop(relay)
     _check(out, err)
     assert out["link"]["dock_rx"]["ok"] > 0
+
+
+def test_signed_emulate_and_run(tmp_path) -> None:
+    """Both processes sign with sha256(passphrase); the run's timestamp is persisted."""
+    key = tmp_path / "mavlink.key"
+    key.write_bytes(hashlib.sha256(b"dock-secret").digest())  # the key of the passphrase
+    emu, port = _emulator("--signing-passphrase", "dock-secret")
+    try:
+        out, err = _dock_run(port, "--signing-key-file", str(key))
+    finally:
+        _stop(emu)
+    _check(out, err)
+    signing = out["link"]["signing"]
+    assert signing["ok"] > 100 and signing["unsigned"] == 0 and signing["bad_signature"] == 0
+    assert int((tmp_path / "mavlink.key.timestamp").read_text()) > 0
