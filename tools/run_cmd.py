@@ -154,6 +154,7 @@ def run(args: argparse.Namespace) -> int:
         # hold the vehicle still for a moment after docking: zero commands, then close
         if state["t_docked"] is not None:
             runner.run(duration_s=0.3)
+        summary = ctrl.summary()  # the docking run's, before the exit sequence below
         if mavlink:  # zero twist, HOLD, disarm (unless --stay-armed), acknowledged
             link.shutdown()
             runner.run(duration_s=6.0, stop_when=lambda: link.shutdown_done)
@@ -163,7 +164,6 @@ def run(args: argparse.Namespace) -> int:
         link.close()
         if writer is not None:
             writer.close()
-    summary = ctrl.summary()
     loop = stats.summary()
     failure = getattr(link, "failure", "")
     if failure and link.session.failure_kind == "connect":

@@ -97,3 +97,39 @@ def test_signed_emulate_and_run(tmp_path) -> None:
     signing = out["link"]["signing"]
     assert signing["ok"] > 100 and signing["unsigned"] == 0 and signing["bad_signature"] == 0
     assert int((tmp_path / "mavlink.key.timestamp").read_text()) > 0
+
+
+def _interrupted_run(*extra: str) -> str:
+    """Start a run, SIGINT it once GUIDED is confirmed; the emulator's last status line."""
+    import signal
+    import time
+
+    emu, port = _emulator()
+    try:
+        run = subprocess.Popen([*CLI, "run", "--link", f"mavlink:tcp:127.0.0.1:{port}",
+                                "--json", *extra], stdout=subprocess.PIPE,
+                               stderr=subprocess.PIPE, text=True)
+        for line in run.stderr:
+            if "GUIDED confirmed" in line:
+                break
+        time.sleep(1.0)
+        run.send_signal(signal.SIGINT)
+        out, err = run.communicate(timeout=30)
+        assert run.returncode == 1, out + err
+        assert "interrupted by SIGINT" in json.loads(out.strip().splitlines()[-1])["reason"]
+        time.sleep(2.5)  # two more status lines from the emulator
+    finally:
+        log = _stop(emu)
+    return [ln for ln in log.splitlines() if ln.startswith("t=")][-1]
+
+
+def test_interrupted_run_leaves_the_vehicle_in_hold_disarmed() -> None:
+    last = _interrupted_run()
+    print("\n" + last)
+    assert "mode=HOLD" in last and "armed=0" in last
+
+
+def test_stay_armed_leaves_it_armed_in_hold() -> None:
+    last = _interrupted_run("--stay-armed")
+    print("\n" + last)
+    assert "mode=HOLD" in last and "armed=1" in last
