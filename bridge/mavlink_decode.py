@@ -10,6 +10,9 @@
     SYS_STATUS, BATTERY_STATUS, HEARTBEAT -> VehicleStatus (battery, charging = charge_state
                            CHARGING, also the dock-contact signal), built by the link
 
+The yaw rate comes from ATTITUDE.yawspeed (the autopilot's bias-corrected gyro), not from
+SCALED_IMU/RAW_IMU zgyro (raw, uncorrected): fusing both would count one gyro twice.
+
 Every decoded number is checked finite and in a plausible range; anything else is counted as
 `implausible` and dropped, so a corrupted value cannot reach the estimator.
 
@@ -87,7 +90,6 @@ class MavlinkDecoder:
         self._yaw_t_s = -math.inf
         self.clock = VehicleClock()
         self.implausible = 0
-        self.position_seen = False
 
     def attitude(self, m: Any, t_s: float) -> ImuSample | None:
         """ATTITUDE -> ImuSample(yaw rate CCW +); remembers yaw for LOCAL_POSITION_NED."""
@@ -107,7 +109,6 @@ class MavlinkDecoder:
                 and abs(m.y) <= MAX_POSITION_M and math.hypot(m.vx, m.vy) <= MAX_SPEED_MPS):
             self.implausible += 1
             return None
-        self.position_seen = True
         if t_s - self._yaw_t_s > ATTITUDE_MAX_AGE_S:
             return None
         t_v = m.time_boot_ms * 1e-3
