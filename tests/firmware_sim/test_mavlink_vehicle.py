@@ -127,6 +127,8 @@ def test_guided_timeout_stops_within_3_1_s_of_the_last_target() -> None:
         if stand_us is None and stop_us is not None and abs(c.vehicle.truth.v_mps) < 1e-3:
             stand_us = round(c.vehicle.t_s * 1e6)
     assert stop_us is not None and stand_us is not None
+    print(f"guided timeout: stop commanded {(stop_us - last_us) * 1e-6:.3f} s, standstill "
+          f"{(stand_us - last_us) * 1e-6:.3f} s after the last target (from 0.1 m/s)")
     assert 3_000_000 <= stop_us - last_us <= 3_100_000
     assert stand_us - last_us <= 3_200_000  # 0.1 m/s braked at 2 m/s^2 + motor lag
     assert c.vehicle.truth.state.name == "WATCHDOG"
