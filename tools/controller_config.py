@@ -23,6 +23,7 @@ from dataclasses import dataclass, fields, replace
 from typing import Any
 
 from controller.estimator import EstimatorParams
+from controller.frames import DockNed
 from controller.mission import MissionParams, _default_pursuit
 from controller.step import ControllerConfig
 from controller.types import Pose2D
@@ -123,6 +124,12 @@ def controller_config_from_scenario(
     if output is not None:
         kwargs["output"] = output
     return _build(ControllerConfig, "controller", **kwargs)
+
+
+def dock_ned_from_scenario(scenario: Any) -> DockNed:
+    """The dock's pose in the autopilot's local NED frame from the scenario's [autopilot]."""
+    ap = scenario.autopilot
+    return DockNed(ap.dock_north_m, ap.dock_east_m, math.radians(ap.dock_yaw_deg))
 
 
 def nav_prior_from_scenario(scenario: Any) -> NavPrior:
