@@ -114,7 +114,12 @@ def run_indexed(
     retries: int = 2,
     on_result: Callable[[int, Any], None] | None = None,
 ) -> list[Any]:
-    """[fn(job) for job in jobs] on the path `spec` names, streamed as they finish, in order."""
+    """[fn(job) for job in jobs] on the path `spec` names, streamed as they finish, in order.
+
+    fn is a top-level function (picklable by reference); on_result(index, result) is called in
+    this process as each run arrives; a Dask task that raises is retried `retries` times (a task
+    lost with its worker is recomputed regardless); the first error is raised here.
+    """
     from tqdm import tqdm
 
     spec = spec or ExecutorSpec()

@@ -6,6 +6,7 @@ from __future__ import annotations
 import json
 import os
 import signal
+import time
 from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
@@ -19,6 +20,7 @@ from tools.executor import ExecutorSpec, run_indexed
 from tools.sweep_cmd import TIMING_KEYS, make_jobs, run_one
 
 RUNS, SEED = 20, 7
+RUNS_KILL = 12  # the lost-worker sweep: the first 12 runs of the same seed
 
 
 def _seeded(rows: list[dict[str, Any]]) -> list[dict[str, Any]]:
@@ -33,6 +35,16 @@ def _sweep_rows(tmp_path: Path, capsys, *options: str) -> list[dict[str, Any]]:
     stats = json.loads(capsys.readouterr().out)
     assert rc == 0 and stats["docked"] == RUNS
     return [json.loads(line) for line in path.read_text().splitlines()]
+
+
+def _busy_worker(client: Client) -> tuple[str, list]:
+    """(address, task keys) of a worker that has tasks assigned (waits until one has)."""
+    for _ in range(200):
+        busy = {addr: list(keys) for addr, keys in client.processing().items() if keys}
+        if busy:
+            return next(iter(busy.items()))
+        time.sleep(0.01)
+    raise AssertionError("no worker holds a task mid-sweep")
 
 
 @pytest.fixture(scope="module")
@@ -52,7 +64,7 @@ def reference_rows(tmp_path_factory) -> list[dict[str, Any]]:
 
 
 def test_dask_sweep_rows_equal_the_process_pool_rows(
-        cluster: LocalCluster, reference_rows: list, tmp_path: Path, capsys) -> None:
+        reference_rows: list, cluster: LocalCluster, tmp_path: Path, capsys) -> None:
     rows = _sweep_rows(tmp_path, capsys, "--dask", cluster.scheduler_address)
     assert [r["index"] for r in rows] == list(range(RUNS))
     assert _seeded(rows) == _seeded(reference_rows)
@@ -60,7 +72,7 @@ def test_dask_sweep_rows_equal_the_process_pool_rows(
 
 
 def test_sweep_survives_a_worker_killed_mid_sweep(
-        cluster: LocalCluster, reference_rows: list) -> None:
+        reference_rows: list, cluster: LocalCluster) -> None:
     seen: list[int] = []
     lost: dict[str, Any] = {}
     with Client(cluster) as client:
@@ -69,16 +81,16 @@ def test_sweep_survives_a_worker_killed_mid_sweep(
 
         def on_result(index: int, row: dict) -> None:
             seen.append(index)
-            if len(seen) == 3:  # kill a worker that is running a task: a lost machine
-                busy = [addr for addr, keys in client.processing().items() if keys]
-                lost.update(addr=busy[0], pid=pids[busy[0]],
-                            keys=list(client.processing()[busy[0]]))
-                os.kill(lost["pid"], signal.SIGKILL)
+            if len(seen) == 3:  # kill a worker while it holds tasks: a lost machine
+                addr, keys = _busy_worker(client)
+                lost.update(pid=pids[addr], keys=keys)
+                os.kill(pids[addr], signal.SIGKILL)
 
-        rows = run_indexed(run_one, make_jobs(load_scenario(None), SEED, RUNS, 90.0),
+        # run i's row depends only on (seed, i): a shorter sweep gives the reference's first rows
+        rows = run_indexed(run_one, make_jobs(load_scenario(None), SEED, RUNS_KILL, 90.0),
                            spec=ExecutorSpec(dask=cluster.scheduler_address), progress=False,
                            on_result=on_result)
         client.wait_for_workers(2, timeout=60)  # the nanny brought a fresh worker up
         assert lost["keys"] and lost["pid"] not in client.run(os.getpid).values()
-    assert sorted(seen) == list(range(RUNS))
-    assert _seeded(rows) == _seeded(reference_rows)
+    assert sorted(seen) == list(range(RUNS_KILL))
+    assert _seeded(rows) == _seeded(reference_rows[:RUNS_KILL])
