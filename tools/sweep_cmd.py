@@ -173,7 +173,7 @@ def run(args: argparse.Namespace) -> int:
         return fail(f"--runs={args.runs}: expected an integer >= 1")
     if args.seed < 0:
         return fail(f"--seed={args.seed}: expected an integer >= 0")
-    if not args.max_time > 0:
+    if not (math.isfinite(args.max_time) and args.max_time > 0):
         return fail(f"--max-time={args.max_time}: expected seconds > 0")
     if args.plot and not args.plot.lower().endswith(".png"):
         return fail(f"--plot={args.plot}: expected a file name ending in .png")
