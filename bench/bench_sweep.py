@@ -1,17 +1,19 @@
 """Sweep scaling: runs per second of `dockpilot sweep` with 2 process-pool workers over 1.
 
-Both figures come from the same run on the same jobs (the default diffdrive sweep, seed 1):
-the baseline is `--workers 1` (the in-process loop, no pool overhead), the figure
-`--workers 2` (a process pool of 2 through tools.executor). Target: ratio >= 1.8 on a 2-core
-machine that nothing else is loading (the load average is printed with the result).
+Both figures come from the same run on the same jobs (the default diffdrive sweep, seed 1),
+in alternating rounds (median reported): the baseline is `--workers 1` (the in-process loop,
+no pool overhead), the figure `--workers 2` (a process pool of 2 through tools.executor).
+Wall time, as a user waits for it. Target: ratio >= 1.8 on a 2-core machine that nothing else
+is loading (the load average is printed with the result).
 
-    .venv/bin/python -m bench.bench_sweep [--quick] [--runs N]
+    .venv/bin/python -m bench.bench_sweep [--quick]
 """
 
 from __future__ import annotations
 
 import argparse
 import os
+import statistics
 import time
 from typing import Any
 
@@ -20,46 +22,54 @@ from tools.executor import ExecutorSpec, run_indexed
 from tools.sweep_cmd import make_jobs, run_one
 
 TARGET_RATIO = 1.8
-RUNS_QUICK, RUNS_FULL = 10, 40
+QUICK, FULL = (1, 8), (3, 16)  # (rounds, runs per sweep)
 
 
 def _runs_per_s(jobs: list, workers: int) -> float:
-    """Runs per second [1/s] of the whole sweep of `jobs` with `workers` processes."""
+    """Runs per second [1/s] of the whole sweep of `jobs` with `workers` processes (wall time)."""
     t0 = time.perf_counter()
     run_indexed(run_one, jobs, spec=ExecutorSpec(workers=workers), progress=False)
     return len(jobs) / (time.perf_counter() - t0)
 
 
-def measure(runs: int) -> dict[str, Any]:
-    """The sweep-scaling row for a sweep of `runs` runs (after one untimed warm-up run)."""
+def measure(rounds: int, runs: int) -> dict[str, Any]:
+    """The sweep-scaling row: median over `rounds` alternating 1-worker / 2-worker sweeps.
+
+    The two sweeps of a round run back to back on the same jobs, so a change of the machine's
+    load hits both; each round's ratio is 2-worker runs/s over 1-worker runs/s.
+    """
     jobs = make_jobs(default_scenario("diffdrive"), 1, runs, 90.0)
-    run_one(jobs[0])  # imports and first-call work out of the timed part
-    one = _runs_per_s(jobs, 1)
-    two = _runs_per_s(jobs, 2)
-    ratio = two / one
-    return {"name": "sweep_scaling", "figure": two, "unit": "runs/s", "baseline": one,
-            "ratio": ratio, "target": TARGET_RATIO, "meets": ratio >= TARGET_RATIO}
+    run_one(jobs[0])  # imports and first-call work out of the timed part (forked workers share it)
+    one, two, ratios = [], [], []
+    for _ in range(rounds):
+        one.append(_runs_per_s(jobs, 1))
+        two.append(_runs_per_s(jobs, 2))
+        ratios.append(two[-1] / one[-1])
+    ratio = statistics.median(ratios)
+    return {"name": "sweep runs/s, --workers 2 vs 1", "figure": statistics.median(two),
+            "unit": "runs/s", "baseline": statistics.median(one), "ratio": ratio,
+            "target": f"ratio >= {TARGET_RATIO:g}", "meets": ratio >= TARGET_RATIO}
 
 
 def results(quick: bool) -> list[dict[str, Any]]:
     """Rows for `make bench`: runs/s with 2 workers, baseline 1 worker, ratio vs target."""
-    return [measure(RUNS_QUICK if quick else RUNS_FULL)]
+    return [measure(*(QUICK if quick else FULL))]
 
 
 def main(argv: list[str] | None = None) -> int:
     """Print the sweep-scaling figures; 0 when the ratio meets the target."""
     ap = argparse.ArgumentParser(prog="bench_sweep")
-    ap.add_argument("--quick", action="store_true", help=f"{RUNS_QUICK} runs instead of "
-                    f"{RUNS_FULL}")
-    ap.add_argument("--runs", type=int, help="number of runs (overrides --quick)")
+    ap.add_argument("--quick", action="store_true",
+                    help=f"{QUICK[0]} round of {QUICK[1]} runs instead of {FULL[0]} of {FULL[1]}")
     args = ap.parse_args(argv)
+    rounds, runs = QUICK if args.quick else FULL
     load_before = os.getloadavg()[0]
-    row = measure(args.runs) if args.runs else results(args.quick)[0]
+    row = measure(rounds, runs)
     load_after = os.getloadavg()[0]
-    print(f"sweep scaling, {args.runs or (RUNS_QUICK if args.quick else RUNS_FULL)} runs; "
-          f"load average {load_before:.1f} -> {load_after:.1f} on {os.cpu_count()} CPUs")
+    print(f"sweep scaling, {rounds} rounds of {runs} runs; load average {load_before:.1f} -> "
+          f"{load_after:.1f} on {os.cpu_count()} CPUs")
     print(f"  --workers 1: {row['baseline']:.2f} runs/s (baseline) | --workers 2: "
-          f"{row['figure']:.2f} runs/s | ratio {row['ratio']:.2f} (target >= {TARGET_RATIO:g}) "
+          f"{row['figure']:.2f} runs/s | ratio {row['ratio']:.2f} ({row['target']}) "
           f"| {'meets' if row['meets'] else 'misses'}")
     return 0 if row["meets"] else 1
 
