@@ -4,7 +4,9 @@ Both figures come from the same run on the same jobs (the default diffdrive swee
 in alternating rounds (median reported): the baseline is `--workers 1` (the in-process loop,
 no pool overhead), the figure `--workers 2` (a process pool of 2 through tools.executor).
 Wall time, as a user waits for it. Target: ratio >= 1.8 on a 2-core machine that nothing else
-is loading (the load average is printed with the result).
+is loading (the load average is printed with the result). Under load from other login sessions
+the ratio says little: with Linux's scheduler autogroups (/proc/sys/kernel/sched_autogroup_enabled)
+all processes of one session share one CPU slice, so a second worker gains only idle time.
 
     .venv/bin/python -m bench.bench_sweep [--quick]
 """
