@@ -1,4 +1,4 @@
-"""Lockstep software-in-the-loop run: firmware_sim vehicle + CAN link + controller on a SimClock.
+"""Lockstep software-in-the-loop run: firmware_sim vehicle + link + controller on a SimClock.
 
 One tick at t (period T = 1/rate):
 
@@ -12,6 +12,11 @@ so the same seed gives the same run, and a run is much faster than real time. Th
 bridge.bus.LockstepBus by default (python-can's virtual-bus semantics, without its locks and
 deep copies), or python-can's own virtual bus (bus="virtual"): the two give identical runs.
 Ground truth is read through the emulator's side API, never over the wire.
+
+wire="mavlink" runs the same loop with firmware_sim.mavlink_vehicle.MavlinkVehicle (the rover as
+an ArduPilot Rover) and bridge.mavlink_link.MavlinkLink on the two ends of an in-process
+bridge.byte_pipe.BytePipe, and the controller's twist output stage; `_open_wire` is the one
+place the two wires differ.
 """
 
 from __future__ import annotations
@@ -35,10 +40,16 @@ from controller.step import DockingController
 from controller.types import Phase, Pose2D
 from firmware_sim.scenario import Scenario
 from firmware_sim.vehicle import VehicleSim
-from tools.controller_config import controller_config_from_scenario, nav_prior_from_scenario
+from tools.controller_config import (
+    controller_config_from_scenario,
+    dock_ned_from_scenario,
+    nav_prior_from_scenario,
+)
 
 SIL_BUSES = ("lockstep", "virtual")
 """In-process buses a lockstep run can use (see run_sil)."""
+WIRES = ("can", "mavlink")
+"""Wire protocols between the emulator and the controller (see run_sil)."""
 
 
 @dataclass
@@ -109,6 +120,38 @@ def _record(tel: Any, truth: Any) -> dict[str, Any]:
     return rec
 
 
+def _open_wire(wire: str, scenario: Scenario, seed: int, clock: Any, bus: str,
+               raw_log_path: str | Path | None) -> tuple[Any, Any, Callable[[], None]]:
+    """(vehicle emulator, controller-side link, release()) of a lockstep run on `wire`."""
+    raw = str(raw_log_path) if raw_log_path else None
+    if wire == "mavlink":
+        from bridge.byte_pipe import BytePipe
+        from firmware_sim.mavlink_vehicle import MavlinkVehicle
+
+        pipe = BytePipe()
+        vehicle = MavlinkVehicle(scenario, seed, pipe.a)
+        link = open_link("mavlink:pipe", clock_now=clock.now, pipe=pipe.b, tlog_path=raw,
+                         fiducial_dock=Pose2D(scenario.dock.fiducial_x_m, 0.0, 0.0))
+        return vehicle, link, lambda: None
+    channel = f"dockpilot-sil-{uuid.uuid4().hex[:12]}"
+    vbus = open_bus(f"can:{bus}:{channel}")
+    try:
+        if scenario.faults.busoff:  # the controller's side of a bus-off: sends raise, error frames
+            from bridge.can_link import CanLink
+            from tools.fault_bus import BusOffBus
+
+            link: Any = CanLink(BusOffBus(open_bus(f"can:{bus}:{channel}"),
+                                          scenario.faults.busoff, clock.now),
+                                clock_now=clock.now, mode="poll", log_path=raw)
+        else:
+            link = open_link(f"can:{bus}:{channel}", clock_now=clock.now, mode="poll",
+                             log_path=raw)
+    except BaseException:  # e.g. --can-log not writable: leave no bus open behind
+        vbus.shutdown()
+        raise
+    return VehicleSim(scenario, vbus, seed), link, vbus.shutdown
+
+
 def run_sil(
     scenario: Scenario,
     *,
@@ -122,6 +165,7 @@ def run_sil(
     on_tick: Callable[[float], None] | None = None,
     realtime: bool = False,
     bus: str = "lockstep",
+    wire: str = "can",
     cycles: int = 0,
     probe: Callable[[float, Any, Any, Any], None] | None = None,
     on_open: Callable[[Any, Any], None] | None = None,
@@ -131,40 +175,26 @@ def run_sil(
     realtime=True paces the same run on the MonotonicClock (SCHED_FIFO requested if permitted).
     bus: "lockstep" (bridge.bus.LockstepBus: python-can's virtual-bus delivery without the
     thread locks and deep copies a single-threaded lockstep run does not need) or "virtual"
-    (python-can's own virtual bus); both give the identical run. cycles=N >= 1 runs N
+    (python-can's own virtual bus); both give the identical run. wire: "can" or "mavlink"
+    (then can_log_path is the raw .tlog of the MAVLink traffic). cycles=N >= 1 runs N
     dock/undock cycles (tools.cycles.CycleDriver) instead of one docking. A scenario bus-off
-    (faults.busoff) also makes the controller's sends raise and error frames arrive
+    (faults.busoff) on CAN also makes the controller's sends raise and error frames arrive
     (tools.fault_bus.BusOffBus). probe(t_s, measurements, step_output, truth), if given, sees
     every tick (the fault campaign's observers); on_open(vehicle, link) is called once both
     exist (the soak's queue and counter checks). Mission events are kept only when record.
     """
     if bus not in SIL_BUSES:
         raise ValueError(f"bus={bus!r}: expected one of {SIL_BUSES}")
-    cfg = controller_config_from_scenario(scenario, rate_hz=rate_hz)
-    channel = f"dockpilot-sil-{uuid.uuid4().hex[:12]}"
+    if wire not in WIRES:
+        raise ValueError(f"wire={wire!r}: expected one of {WIRES}")
+    cfg = controller_config_from_scenario(scenario, rate_hz=rate_hz,
+                                          output="twist" if wire == "mavlink" else None)
     wall = MonotonicClock()
     clock = wall if realtime else SimClock()
-    vbus = open_bus(f"can:{bus}:{channel}")
-    log = str(can_log_path) if can_log_path else None
-    busoff_bus = None
-    try:
-        if scenario.faults.busoff:  # the controller's side of a bus-off: sends raise, error frames
-            from bridge.can_link import CanLink
-            from tools.fault_bus import BusOffBus
-
-            busoff_bus = BusOffBus(open_bus(f"can:{bus}:{channel}"), scenario.faults.busoff,
-                                   clock.now)
-            link: Any = CanLink(busoff_bus, clock_now=clock.now, mode="poll", log_path=log)
-        else:
-            link = open_link(f"can:{bus}:{channel}", clock_now=clock.now, mode="poll",
-                             log_path=log)
-    except BaseException:  # e.g. --can-log not writable: leave no bus open behind
-        if busoff_bus is not None:
-            busoff_bus.shutdown()
-        vbus.shutdown()
-        raise
-    vehicle = VehicleSim(scenario, vbus, seed)
+    vehicle, link, release = _open_wire(wire, scenario, seed, clock, bus, can_log_path)
     ctrl = DockingController(cfg)
+    if wire == "mavlink":
+        ctrl.estimator.set_dock_ned(dock_ned_from_scenario(scenario))
     # the navigation stack's prior: the true start pose with a seeded error of the stated size
     prior = nav_prior_from_scenario(scenario)
     st = scenario.start
@@ -242,11 +272,12 @@ def run_sil(
     finally:
         wall_time = wall.now() - w_start
         link_stats = link.stats()
-        if busoff_bus is not None:
+        busoff_bus = getattr(link, "bus", None)
+        if hasattr(busoff_bus, "send_errors"):  # tools.fault_bus.BusOffBus
             link_stats.update(busoff_send_errors=busoff_bus.send_errors,
                               busoff_error_frames=busoff_bus.error_frames)
         link.close()
-        vbus.shutdown()
+        release()
         if writer is not None:
             writer.close()
     p0 = wall.now()

@@ -42,6 +42,7 @@ class SweepJob(NamedTuple):
     seed_seq: np.random.SeedSequence
     index: int
     max_time_s: float
+    wire: str = "can"
 
 
 def configure(p: argparse.ArgumentParser) -> None:
@@ -57,6 +58,8 @@ def configure(p: argparse.ArgumentParser) -> None:
     add_executor_args(p)
     p.add_argument("--max-time", type=float, default=90.0, metavar="S",
                    help="simulated time limit per run [s] (default 90)")
+    p.add_argument("--wire", choices=("can", "mavlink"), default="can",
+                   help="wire between emulator and controller (default can)")
     p.add_argument("--json", action="store_true", help="print one JSON object")
     p.add_argument("--runs-json", metavar="PATH",
                    help="also write one JSON row per run (JSONL, ordered by index)")
@@ -64,10 +67,11 @@ def configure(p: argparse.ArgumentParser) -> None:
                    help="also plot success and final errors against the start conditions")
 
 
-def make_jobs(base: Any, seed: int, runs: int, max_time_s: float) -> list[SweepJob]:
+def make_jobs(base: Any, seed: int, runs: int, max_time_s: float,
+              wire: str = "can") -> list[SweepJob]:
     """The jobs of a sweep: run i seeded from SeedSequence(seed).spawn(runs)[i]."""
     children = np.random.SeedSequence(seed).spawn(runs)
-    return [SweepJob(base, seed, ss, i, max_time_s) for i, ss in enumerate(children)]
+    return [SweepJob(base, seed, ss, i, max_time_s, wire) for i, ss in enumerate(children)]
 
 
 def randomise(base: Any, seed_seq: np.random.SeedSequence) -> tuple[Any, int, dict[str, float]]:
@@ -106,7 +110,8 @@ def run_one(job: SweepJob) -> dict[str, Any]:
     from tools.sil import run_sil
 
     sc, sim_seed, draws = randomise(job.base, job.seed_seq)
-    r = run_sil(sc, seed=sim_seed, max_time_s=job.max_time_s, record=False).summary()
+    r = run_sil(sc, seed=sim_seed, max_time_s=job.max_time_s, record=False,
+                wire=job.wire).summary()
     row: dict[str, Any] = {"index": job.index, "seed": job.root_seed,
                            "spawn_key": list(job.seed_seq.spawn_key), "sim_seed": sim_seed,
                            "vehicle": sc.vehicle.type}
@@ -193,7 +198,7 @@ def run(args: argparse.Namespace) -> int:
         return fail(f"--runs-json={args.runs_json!r}: cannot write ({exc.strerror})")
     except (ExecutorError, ScenarioError, ValueError) as exc:
         return fail(str(exc))
-    jobs = make_jobs(base, args.seed, args.runs, args.max_time)
+    jobs = make_jobs(base, args.seed, args.runs, args.max_time, args.wire)
     try:
         rows = run_indexed(run_one, jobs, spec=spec, progress=not args.json, desc="sweep")
     except ExecutorError as exc:
