@@ -52,6 +52,7 @@ class CaseJob(NamedTuple):
     max_time_s: float
     baseline: Baseline | None = None
     scenario_path: str | None = None
+    wire: str = "can"
 
 
 class TickObs(NamedTuple):
@@ -116,7 +117,8 @@ def run_baseline(job: CaseJob) -> Baseline:
 
     scenario, sim_seed = case_scenario(job.vehicle, job.root_seed, job.index, job.scenario_path)
     obs = Observer()
-    r = run_sil(scenario, seed=sim_seed, max_time_s=job.max_time_s, record=False, probe=obs)
+    r = run_sil(scenario, seed=sim_seed, max_time_s=job.max_time_s, record=False, probe=obs,
+                wire=job.wire)
     t_fa = next((o.t_s for o in obs.ticks if o.phase == Phase.FINAL_APPROACH), None)
     return Baseline(job.index, job.vehicle, sim_seed, r.docked, r.time_to_dock_s, t_fa,
                     r.final_lateral_error_m, r.final_heading_error_deg,
@@ -150,7 +152,7 @@ def faulted_run(job: CaseJob, spec: str, scenario_edit: Any = None,
         scenario = with_faults(scenario, spec)
     obs = Observer()
     r = run_sil(scenario, seed=sim_seed, max_time_s=max_time_s or job.max_time_s, record=False,
-                probe=obs)
+                probe=obs, wire=job.wire)
     return r, obs, scenario
 
 

@@ -316,6 +316,20 @@ def judge_car(job: CaseJob) -> dict[str, Any]:
     return v
 
 
+def judge_mavlink_loss(job: CaseJob) -> dict[str, Any]:
+    """Row 7c: MAVLink, 20 % random packet loss in both directions."""
+    r, obs, _ = faulted_run(job, "loss=0.2")
+    v = base_verdict(job, r)
+    vs = r.vehicle_stats
+    v["happened"] = vs["tx_lost"] > 0 and vs["rx_lost"] > 0
+    v["reacted"] = vs["guided_timeouts"] == 0  # no spurious guided-timeout stop
+    v["ok"] = True
+    v["detail"] = {"tx_lost": vs["tx_lost"], "rx_lost": vs["rx_lost"],
+                   "guided_timeouts": vs["guided_timeouts"],
+                   "safe_stops": len(r.safe_stops)}
+    return v
+
+
 ROWS: dict[str, Row] = {r.key: r for r in (
     Row("1", "20 % frame loss, both directions",
         ">= 99 % dock; time <= 1.5x fault-free; lateral <= 5 mm, heading <= 0.5 deg; "
@@ -341,17 +355,19 @@ ROWS: dict[str, Row] = {r.key: r for r in (
     Row("6d", "ESTOP status (vehicle e-stop pressed)",
         "safe stop naming ESTOP; latched until cleared; vehicle standing", "diffdrive", 20, 2,
         False, judge_estop),
+    Row("7c", "MAVLink: 20 % packet loss, both directions", ">= 99 % dock; no guided timeout",
+        "diffdrive", 100, 2, True, judge_mavlink_loss, wire="mavlink"),
     Row("8", "Ackermann: 20 % frame loss + 2 s dock blackout in the final approach",
         ">= 99 % dock; lateral <= 20 mm, heading <= 1 deg", "ackermann", 100, 2, True,
         judge_car),
 )}
-"""The campaign rows by key (row 7, MAVLink, needs the MAVLink link and emulator)."""
+"""The campaign rows by key."""
 
 PENDING_ROWS: tuple[tuple[str, str, str], ...] = (
-    ("7", "MAVLink: heartbeat loss (vehicle / controller), 20 % packet loss, forged and "
-          "replayed packets with signing",
-     "commanding stops within 3.5 s; emulator stops within the guided timeout; >= 99 of 100 "
-     "dock; no forged/replayed packet acted on"),
+    ("7a", "MAVLink: heartbeat loss of the vehicle", "commanding stops within 3.5 s"),
+    ("7b", "MAVLink: heartbeat loss of the controller",
+     "the emulator stops within the guided timeout"),
+    ("7d", "MAVLink: forged and replayed packets with signing on", "none acted on"),
 )
 """Rows not run yet: (key, fault, criterion); reported as NOT RUN (a failing campaign row)."""
 

@@ -28,7 +28,7 @@ from tools.campaign_rows import PENDING_ROWS, ROWS, Row, finite_or_none, require
 from tools.executor import ExecutorSpec, add_executor_args, run_indexed
 from tools.usage import UsageError
 
-WIRES = ("can", "mavlink")
+WIRES = ("all", "can", "mavlink")
 _NUMBERS = re.compile(r"[-+]?\d+(\.\d+)?")
 
 
@@ -42,7 +42,8 @@ def configure(p: argparse.ArgumentParser) -> None:
                    help=f"comma-separated row keys (default all: {','.join(ROWS)})")
     p.add_argument("--scenario", metavar="FILE",
                    help="base scenario TOML of every case (default: the built-in one per vehicle)")
-    p.add_argument("--wire", default="can", choices=WIRES, help="vehicle wire (default can)")
+    p.add_argument("--wire", default="all", choices=WIRES,
+                   help="only the rows of this vehicle wire (default all)")
     p.add_argument("--seed", type=int, default=DEFAULT_ROOT_SEED,
                    help=f"root seed >= 0 (default {DEFAULT_ROOT_SEED})")
     p.add_argument("--max-time", type=float, default=120.0, metavar="S",
@@ -78,16 +79,18 @@ def run_campaign(rows: list[Row], runs: int | None, reduced: bool, root_seed: in
     """Baselines, then every (row, run) case; returns {"passed", "rows", "seed"}. Rows of
     pending_keys are reported as NOT RUN (a failing row)."""
     n_of = {row.key: runs_of(row, runs, reduced) for row in rows}
-    need: dict[str, int] = {}
+    need: dict[tuple[str, str], int] = {}
     for row in rows:
-        need[row.vehicle] = max(need.get(row.vehicle, 0), n_of[row.key])
-    base_jobs = [CaseJob("baseline", i, veh, root_seed, max_time_s, None, scenario_path)
-                 for veh, n in need.items() for i in range(n)]
+        key = (row.vehicle, row.wire)
+        need[key] = max(need.get(key, 0), n_of[row.key])
+    base_jobs = [CaseJob("baseline", i, veh, root_seed, max_time_s, None, scenario_path, wire)
+                 for (veh, wire), n in need.items() for i in range(n)]
     baselines: list[Baseline] = run_indexed(run_baseline, base_jobs, spec=spec,
                                             progress=progress, desc="faults: baselines")
-    base_of = {(b.vehicle, b.index): b for b in baselines}
+    base_of = {(j.vehicle, j.wire, b.index): b for j, b in zip(base_jobs, baselines,
+                                                                strict=True)}
     jobs = [CaseJob(row.key, i, row.vehicle, root_seed, max_time_s,
-                    base_of[(row.vehicle, i)], scenario_path)
+                    base_of[(row.vehicle, row.wire, i)], scenario_path, row.wire)
             for row in rows for i in range(n_of[row.key])]
     verdicts = run_indexed(run_case, jobs, spec=spec, progress=progress, desc="faults: runs")
     out_rows = []
@@ -98,7 +101,7 @@ def run_campaign(rows: list[Row], runs: int | None, reduced: bool, root_seed: in
         if key in pending_keys:
             out_rows.append({"fault": fault, "key": key, "criterion": criterion, "runs": 0,
                              "docked": 0, "passed": False, "status": "NOT RUN",
-                             "why": "needs the MAVLink link and emulator (issue 9)"})
+                             "why": "the campaign has no judge for it yet"})
     return {"passed": all(r["passed"] for r in out_rows), "seed": root_seed, "rows": out_rows}
 
 
@@ -226,10 +229,10 @@ def run(args: argparse.Namespace) -> int:
         raise UsageError(f"--seed={args.seed}: expected an integer >= 0")
     if not 1.0 <= args.max_time <= 3600.0:
         raise UsageError(f"--max-time={args.max_time}: expected seconds in [1, 3600]")
-    if args.wire == "mavlink":
-        raise UsageError("--wire=mavlink: the MAVLink SIL link and emulator are not built yet "
-                         "(issue 9); expected --wire can")
     rows, pending = select_rows(args.rows)
+    if args.wire != "all":
+        rows = [r for r in rows if r.wire == args.wire]
+        pending = [k for k in pending if k.startswith("7") == (args.wire == "mavlink")]
     spec = ExecutorSpec.from_args(args)
     if args.scenario:
         from firmware_sim.scenario import load_scenario

@@ -16,23 +16,28 @@ MAX_TIME_S = 120.0
 MISSING = {
     "6c": "the controller ignores VEH_STATUS ErrorFlags.LOW_BATTERY: no safe stop names the "
           "battery (controller/step.py has no battery reaction)",
+    "7c": "over MAVLink the IMU stream comes at 25 Hz and the controller's 0.1 s max age turns "
+          "two lost packets into a stale-data stop: 20 % loss never docks (no per-wire ages)",
 }
 """Rows whose reaction the controller lacks (strict xfail: they fail loudly once it exists)."""
 
 
 @pytest.fixture(scope="module")
-def baselines() -> dict[tuple[str, int], object]:
+def baselines() -> dict[tuple[str, str, int], object]:
     """Fault-free baselines of the reduced campaign's seeded cases, shared by the rows."""
-    need: dict[str, int] = {}
+    need: dict[tuple[str, str], int] = {}
     for row in ROWS.values():
-        need[row.vehicle] = max(need.get(row.vehicle, 0), row.reduced_runs)
-    return {(veh, i): run_baseline(CaseJob("baseline", i, veh, DEFAULT_ROOT_SEED, MAX_TIME_S))
-            for veh, n in need.items() for i in range(n)}
+        key = (row.vehicle, row.wire)
+        need[key] = max(need.get(key, 0), row.reduced_runs)
+    return {(veh, wire, i): run_baseline(CaseJob("baseline", i, veh, DEFAULT_ROOT_SEED,
+                                                 MAX_TIME_S, wire=wire))
+            for (veh, wire), n in need.items() for i in range(n)}
 
 
 def _row_result(row: Row, baselines: dict) -> dict:
     verdicts = [run_case(CaseJob(row.key, i, row.vehicle, DEFAULT_ROOT_SEED, MAX_TIME_S,
-                                 baselines[(row.vehicle, i)])) for i in range(row.reduced_runs)]
+                                 baselines[(row.vehicle, row.wire, i)], wire=row.wire))
+                for i in range(row.reduced_runs)]
     return aggregate(row, verdicts, DEFAULT_ROOT_SEED)
 
 
@@ -49,7 +54,7 @@ def test_reduced_campaign_row_passes(key: str, baselines: dict) -> None:
 
 
 def test_every_baseline_docks_within_the_fault_free_bars(baselines: dict) -> None:
-    for (vehicle, i), b in baselines.items():
+    for (vehicle, _wire, i), b in baselines.items():
         lateral, heading = (campaign_rows.CAR_BARS if vehicle == "ackermann"
                             else campaign_rows.LOSS_BARS)
         assert b.docked, (vehicle, i)
@@ -66,7 +71,7 @@ def test_a_fault_that_silently_did_nothing_fails_its_row(monkeypatch, baselines:
     for key in ("1", "2", "5"):
         row = ROWS[key]
         v = run_case(CaseJob(key, 0, row.vehicle, DEFAULT_ROOT_SEED, MAX_TIME_S,
-                             baselines[(row.vehicle, 0)]))
+                             baselines[(row.vehicle, row.wire, 0)]))
         assert v["docked"] and not v["happened"], key
         assert not aggregate(row, [v], DEFAULT_ROOT_SEED)["passed"], key
 
