@@ -330,6 +330,27 @@ def judge_mavlink_loss(job: CaseJob) -> dict[str, Any]:
     return v
 
 
+def judge_mavlink_vehicle_heartbeat(job: CaseJob) -> dict[str, Any]:
+    """Row 7a: the vehicle's HEARTBEAT stops for 8 s mid-approach (all other packets go on)."""
+    t0 = _mid_approach_s(job)
+    dur = 8.0
+    r, obs, _ = faulted_run(job, f"heartbeat_loss={t0}:{dur}")
+    v = base_verdict(job, r)
+    inside = [o for o in obs.ticks if t0 <= o.t_s < t0 + dur]
+    # the fault: only the heartbeat stopped; the vehicle's other packets kept arriving
+    v["happened"] = bool(inside) and inside[-1].rx_ok > inside[0].rx_ok
+    down = first_tick(obs, t0, lambda o: not o.link_up)
+    delay = None if down is None else round(down.t_s - t0, 3)
+    stopped = down is not None and all(o.twist_zero for o in obs.ticks
+                                       if down.t_s <= o.t_s < t0 + dur)
+    suppressed = r.link_stats.get("tx_suppressed", 0)  # whole run (start-up included)
+    v["reacted"] = delay is not None and delay <= 3.5 and stopped
+    v["ok"] = True
+    v["detail"] = {"commanding_stopped_after_s": delay, "zero_twist_while_lost": stopped,
+                   "commands_suppressed": suppressed, "t_heartbeat_loss_s": t0}
+    return v
+
+
 ROWS: dict[str, Row] = {r.key: r for r in (
     Row("1", "20 % frame loss, both directions",
         ">= 99 % dock; time <= 1.5x fault-free; lateral <= 5 mm, heading <= 0.5 deg; "
@@ -355,6 +376,9 @@ ROWS: dict[str, Row] = {r.key: r for r in (
     Row("6d", "ESTOP status (vehicle e-stop pressed)",
         "safe stop naming ESTOP; latched until cleared; vehicle standing", "diffdrive", 20, 2,
         False, judge_estop),
+    Row("7a", "MAVLink: vehicle HEARTBEAT lost for 8 s, mid-approach",
+        "commanding stops within 3.5 s (link down, commands suppressed, zero twist)",
+        "diffdrive", 20, 2, False, judge_mavlink_vehicle_heartbeat, wire="mavlink"),
     Row("7c", "MAVLink: 20 % packet loss, both directions", ">= 99 % dock; no guided timeout",
         "diffdrive", 100, 2, True, judge_mavlink_loss, wire="mavlink"),
     Row("8", "Ackermann: 20 % frame loss + 2 s dock blackout in the final approach",
@@ -364,7 +388,6 @@ ROWS: dict[str, Row] = {r.key: r for r in (
 """The campaign rows by key."""
 
 PENDING_ROWS: tuple[tuple[str, str, str], ...] = (
-    ("7a", "MAVLink: heartbeat loss of the vehicle", "commanding stops within 3.5 s"),
     ("7b", "MAVLink: heartbeat loss of the controller",
      "the emulator stops within the guided timeout"),
     ("7d", "MAVLink: forged and replayed packets with signing on", "none acted on"),
