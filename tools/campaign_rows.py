@@ -351,6 +351,31 @@ def judge_mavlink_vehicle_heartbeat(job: CaseJob) -> dict[str, Any]:
     return v
 
 
+GUIDED_TIMEOUT_S = 3.0
+"""ArduPilot Rover's GUIDED target timeout (firmware_sim.autopilot)."""
+
+
+def judge_mavlink_controller_silent(job: CaseJob) -> dict[str, Any]:
+    """Row 7b: the controller falls silent for 6 s mid-approach (no HEARTBEAT, no targets
+    reach the vehicle: a cut link); the emulated autopilot must stop on its guided timeout."""
+    t0 = _mid_approach_s(job)
+    dur = 6.0
+    r, obs, _ = faulted_run(job, f"outage={t0}:{dur}")
+    v = base_verdict(job, r)
+    vs = r.vehicle_stats
+    inside = [o for o in obs.ticks if t0 + 0.05 <= o.t_s < t0 + dur]
+    v["happened"] = bool(inside) and inside[-1].rx_ok == inside[0].rx_ok  # nothing got through
+    moving = any(abs(o.truth_v_mps) > 0.02 for o in obs.ticks if t0 - 0.1 <= o.t_s <= t0)
+    stop = first_tick(obs, t0 + 0.05, lambda o: abs(o.truth_v_mps) < 0.005)
+    t_stop = None if stop is None else round(stop.t_s - t0, 3)
+    v["reacted"] = (vs["guided_timeouts"] >= 1 and t_stop is not None
+                    and t_stop <= GUIDED_TIMEOUT_S + 0.5)
+    v["ok"] = True
+    v["detail"] = {"guided_timeouts": vs["guided_timeouts"], "moving_at_cut": moving,
+                   "standing_after_s": t_stop, "t_cut_s": t0}
+    return v
+
+
 ROWS: dict[str, Row] = {r.key: r for r in (
     Row("1", "20 % frame loss, both directions",
         ">= 99 % dock; time <= 1.5x fault-free; lateral <= 5 mm, heading <= 0.5 deg; "
@@ -379,6 +404,9 @@ ROWS: dict[str, Row] = {r.key: r for r in (
     Row("7a", "MAVLink: vehicle HEARTBEAT lost for 8 s, mid-approach",
         "commanding stops within 3.5 s (link down, commands suppressed, zero twist)",
         "diffdrive", 20, 2, False, judge_mavlink_vehicle_heartbeat, wire="mavlink"),
+    Row("7b", "MAVLink: controller silent for 6 s (no HEARTBEAT, no targets), mid-approach",
+        "the emulated autopilot's guided timeout (3 s) stops the vehicle (within 3.5 s)",
+        "diffdrive", 20, 2, False, judge_mavlink_controller_silent, wire="mavlink"),
     Row("7c", "MAVLink: 20 % packet loss, both directions", ">= 99 % dock; no guided timeout",
         "diffdrive", 100, 2, True, judge_mavlink_loss, wire="mavlink"),
     Row("8", "Ackermann: 20 % frame loss + 2 s dock blackout in the final approach",
@@ -388,8 +416,6 @@ ROWS: dict[str, Row] = {r.key: r for r in (
 """The campaign rows by key."""
 
 PENDING_ROWS: tuple[tuple[str, str, str], ...] = (
-    ("7b", "MAVLink: heartbeat loss of the controller",
-     "the emulator stops within the guided timeout"),
     ("7d", "MAVLink: forged and replayed packets with signing on", "none acted on"),
 )
 """Rows not run yet: (key, fault, criterion); reported as NOT RUN (a failing campaign row)."""
