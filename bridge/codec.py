@@ -18,7 +18,7 @@ from operator import itemgetter
 from typing import Any
 
 from bridge.e2e import CRC_POLY
-from bridge.wire import VEHICLE_TIME_PERIOD_S, Wire, wrap_vehicle_time_s
+from bridge.wire import VEHICLE_TIME_PERIOD_S, ErrorFlag, Wire, wrap_vehicle_time_s
 from controller.types import (
     AckermannCommand,
     ControllerHeartbeat,
@@ -414,7 +414,9 @@ def _dec_steer(f: Sequence[Any], t_s: float, tv: float | None) -> SteeringFeedba
 def _dec_status(f: Sequence[Any], t_s: float, tv: float | None) -> VehicleStatus:
     state, contact, charging, battery, flags = f
     st = _member(_VEHICLE_STATES, VehicleState, state, "VEH_STATUS.State")
-    return VehicleStatus(t_s, st, bool(contact), bool(charging), float(battery), int(flags))
+    flags = int(flags)
+    return VehicleStatus(t_s, st, bool(contact), bool(charging), float(battery), flags,
+                         bool(flags & ErrorFlag.LOW_BATTERY))
 
 
 _DECODERS = {

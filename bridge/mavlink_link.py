@@ -57,6 +57,9 @@ COMMANDS = ("position_target", "attitude")
 _LINK_STREAMS = ("imu", "dock_pose", "status", "body_velocity", "local_pose",
                  "wheel_distance")
 _CHARGING = mav.MAV_BATTERY_CHARGE_STATE_CHARGING
+_LOW_CHARGE_STATES = frozenset((
+    mav.MAV_BATTERY_CHARGE_STATE_LOW, mav.MAV_BATTERY_CHARGE_STATE_CRITICAL,
+    mav.MAV_BATTERY_CHARGE_STATE_EMERGENCY, mav.MAV_BATTERY_CHARGE_STATE_FAILED))
 _FAULT_STATES = (mav.MAV_STATE_CRITICAL, mav.MAV_STATE_EMERGENCY)
 
 
@@ -105,6 +108,7 @@ class MavlinkLink:
         self._last_t = dict.fromkeys(_LINK_STREAMS, -math.inf)
         self._battery_v = math.nan
         self._charging = False
+        self._battery_low = False
         self.counts = {"other_system": 0, "other_component": 0, "tx_suppressed": 0}
         self._tx_ok = 0
         self._tx_errors = 0
@@ -185,7 +189,9 @@ class MavlinkLink:
                 self._battery_v = m.voltage_battery * 1e-3
             self._status(now, b)
         elif name == "BATTERY_STATUS":
-            self._charging = getattr(m, "charge_state", 0) == _CHARGING
+            charge_state = getattr(m, "charge_state", 0)
+            self._charging = charge_state == _CHARGING
+            self._battery_low = charge_state in _LOW_CHARGE_STATES
             if m.voltages[0] != 0xFFFF:
                 self._battery_v = m.voltages[0] * 1e-3
             self._status(now, b)
@@ -213,7 +219,7 @@ class MavlinkLink:
             return
         state = VehicleState.FAULT if s.system_status in _FAULT_STATES else VehicleState.OK
         b["status"].append(VehicleStatus(now, state, self._charging, self._charging,
-                                         self._battery_v, 0))
+                                         self._battery_v, 0, self._battery_low))
 
     def _adopt_system_id(self) -> None:
         """Share the vehicle's system id once known (unless source_system was given)."""

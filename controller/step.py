@@ -147,7 +147,7 @@ class DockingController:
 
     # ------------------------------------------------------------------ the tick
     def _fault_reason(self, meas: Measurements, est: PoseEstimate) -> tuple[str, FaultKind]:
-        """(fault text, fault kind) from staleness, estimator faults, link health."""
+        """(fault text, fault kind) from staleness, link health, estimator faults, battery."""
         stale = [s for s in est.stale if s in self._stale_watched]
         if self._status_required and meas.ages_s.get("status", math.inf) > (
             self.config.status_max_age_s
@@ -159,6 +159,10 @@ class DockingController:
             return f"link down: {meas.health.detail or 'no detail'}", FaultKind.LINK
         if est.faults:
             return "estimator fault: " + "; ".join(est.faults), FaultKind.ESTIMATOR
+        status = self._status
+        if (self.config.stop_on_battery_low and status is not None and status.battery_low
+                and not status.charging):
+            return f"vehicle battery low ({status.battery_v:.2f} V)", FaultKind.VEHICLE
         return "", FaultKind.NONE
 
     def _start_when_streams_arrived(self, meas: Measurements) -> None:

@@ -16,7 +16,7 @@ from typing import Any
 
 from controller.estimator import EstimatorParams
 from controller.mission_params import ACKERMANN, DIFF_DRIVE, VEHICLES, MissionParams
-from controller.params import choice, integer, number, validate
+from controller.params import choice, flag, integer, number, validate
 from controller.types import STREAMS
 
 OUTPUTS = ("auto", "wheels", "ackermann", "twist")
@@ -61,6 +61,8 @@ class ControllerConfig:
     max_wheel_speed_mps: float = number(1.0, 0.01, 50.0, "m/s", "wheel mixer saturation")
     accel_limit_mps2: float = number(1.0, 0.01, 50.0, "m/s^2", "command slew limit")
     status_max_age_s: float = number(0.5, 0.01, 60.0, "s", "older vehicle status is a fault")
+    stop_on_battery_low: bool = flag(
+        True, "a vehicle reporting a low battery (and not charging) is a fault: safe stop")
     dock_seen_max_age_s: float = number(0.3, 0.01, 60.0, "s", "detection this recent is 'seen'")
     dock_stable_count: int = integer(5, 1, 100000, "accepted dock poses in a row for 'stable'")
     heartbeat_period_s: float = number(0.1, 0.01, 10.0, "s", "controller heartbeat period")

@@ -207,7 +207,9 @@ class WheelDistanceSample(NamedTuple):
 
 
 class VehicleStatus(NamedTuple):
-    """Vehicle firmware status: state, dock contact, charging, battery [V], error bit flags."""
+    """Vehicle firmware status: state, dock contact, charging, battery [V], error bit flags;
+    battery_low: the vehicle says its battery is low (CAN: ErrorFlags.LOW_BATTERY; MAVLink:
+    BATTERY_STATUS charge_state LOW or worse)."""
 
     t_s: float
     state: VehicleState
@@ -215,6 +217,7 @@ class VehicleStatus(NamedTuple):
     charging: bool
     battery_v: float
     error_flags: int
+    battery_low: bool = False
 
 
 class LinkHealth(NamedTuple):

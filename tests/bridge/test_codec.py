@@ -9,7 +9,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from bridge.codec import SPEED_LIMIT_MPS, Codec, VehicleTimeUnwrapper
-from bridge.wire import VEHICLE_TIME_PERIOD_S
+from bridge.wire import VEHICLE_TIME_PERIOD_S, ErrorFlag
 from controller.types import (
     AckermannCommand,
     ControllerHeartbeat,
@@ -48,7 +48,8 @@ VALUES = st.one_of(
               st.integers(0, 7), st.booleans()),
     st.builds(SteeringFeedback, st.just(0.0), fl(-1.5708, 1.5708)),
     st.builds(VehicleStatus, st.just(0.0), st.sampled_from(VehicleState), st.booleans(),
-              st.booleans(), fl(0, 655.35), st.integers(0, 255)),
+              st.booleans(), fl(0, 655.35), st.integers(0, 255)).map(
+        lambda s: s._replace(battery_low=bool(s.error_flags & ErrorFlag.LOW_BATTERY))),
 )
 
 

@@ -23,7 +23,8 @@ from controller.types import (
 DT = 0.01
 
 
-def _meas(t, ticks=(0, 0), status=VehicleState.OK, ages=None, odo=True):
+def _meas(t, ticks=(0, 0), status=VehicleState.OK, ages=None, odo=True, battery_low=False,
+          charging=False):
     """A healthy tick of measurements at t [s] (odometry, IMU, status all fresh)."""
     ages = ages or {"odometry": 0.0, "imu": 0.0, "status": 0.0, "dock_pose": math.inf,
                     "steering": math.inf}
@@ -31,7 +32,7 @@ def _meas(t, ticks=(0, 0), status=VehicleState.OK, ages=None, odo=True):
         t_s=t,
         odometry=(WheelOdometry(t, t, ticks[0], ticks[1]),) if odo else (),
         imu=(ImuSample(t, 0.0, 0.0, 0.0),),
-        status=(VehicleStatus(t, status, False, False, 24.0, 0),),
+        status=(VehicleStatus(t, status, False, charging, 24.0, 0, battery_low),),
         ages_s=ages,
     )
 
@@ -94,6 +95,24 @@ def test_vehicle_fault_states_stop_the_controller(state):
     out = _drive(c, 5, t0=0.5, status=state)[-1]
     assert out.telemetry.phase == Phase.SAFE_STOP
     assert state.name in out.telemetry.mission.reason
+
+
+def test_battery_low_is_a_safe_stop_naming_the_battery_unless_charging_or_disabled():
+    """A low battery while driving stops the vehicle; charging, or the option off, does not."""
+    c = _controller()
+    c.request_dock()
+    _drive(c, 50)
+    out = _drive(c, 5, t0=0.5, battery_low=True)[-1]
+    assert out.telemetry.phase == Phase.SAFE_STOP
+    assert "battery low" in out.telemetry.mission.reason
+    for config in (ControllerConfig(), ControllerConfig(stop_on_battery_low=False)):
+        c = DockingController(config)
+        c.initialise_pose(Pose2D(-3.0, 1.0, 0.3), 0.05, 0.03)
+        c.request_dock()
+        _drive(c, 50)
+        low_but_ok = config.stop_on_battery_low is False
+        out = _drive(c, 5, t0=0.5, battery_low=True, charging=not low_but_ok)[-1]
+        assert out.telemetry.phase == Phase.NAVIGATE
 
 
 def test_watchdog_alone_is_cleared_through_the_heartbeat():
