@@ -14,8 +14,6 @@ from tools.faults_cmd import aggregate
 
 MAX_TIME_S = 120.0
 MISSING = {
-    "6c": "the controller ignores VEH_STATUS ErrorFlags.LOW_BATTERY: no safe stop names the "
-          "battery (controller/step.py has no battery reaction)",
     "7c": "over MAVLink the IMU stream comes at 25 Hz and the controller's 0.1 s max age turns "
           "two lost packets into a stale-data stop: 20 % loss never docks (no per-wire ages)",
 }
