@@ -43,7 +43,7 @@ from can.util import channel2int
 
 from bridge import e2e
 from bridge.bus import FRAME_ERROR, FRAME_REMOTE, FastCopyMessage
-from bridge.codec import MESSAGE_OF_TYPE, STREAM_OF_MESSAGE, Codec, VehicleTimeUnwrapper
+from bridge.codec import MESSAGE_OF_TYPE, Codec, FrameDecoder
 from bridge.e2e import COUNTER_MODULO, E2EStatus
 from bridge.wire import VEHICLE_NODE, Wire
 from controller.types import (
@@ -64,7 +64,6 @@ _OK = E2EStatus.OK
 _OK_SOME_LOST = E2EStatus.OK_SOME_LOST
 _UNKNOWN_ID = E2EStatus.UNKNOWN_ID
 _COMMANDS = ("DD_CMD", "ACK_CMD", "CTRL_HB")
-_STREAM_INDEX = {s: i for i, s in enumerate(STREAMS)}
 
 
 Writable = DiffDriveCommand | AckermannCommand | ControllerHeartbeat
@@ -130,26 +129,15 @@ class CanLink:
         self.codec = Codec(wire, poly)
         self.wire = self.codec.wire
         self._now = clock_now
-        self._rx = self.wire.receiver(VEHICLE_NODE, poly=poly)
-        self._check = self._rx.e2e.check
+        self._decoder = FrameDecoder(self.codec, STREAMS, VEHICLE_NODE, poly)
+        self._rx = self._decoder.receiver
+        self._decode = self._decoder.decode
+        self._unwrap = self._decoder.unwrap
         self._tx_next: dict[int, int] = {}
         self._tx_ids = {name: self.wire.message(name).arb_id for name in _COMMANDS
                         if name in self.wire.messages}
-        self._unwrap = VehicleTimeUnwrapper()
         self._send_timeout_s = float(send_timeout_s)
         self._own_bus = own_bus
-        # receive routes: CAN ID -> (stream index, unpacker, field getter, typed builder,
-        # VehicleTime index or None)
-        self._routes: dict[int, tuple[int, Any, Any, Any, int | None]] = {}
-        for arb_id in self._rx.e2e.known_ids:
-            spec = self.wire.message_by_id(arb_id)
-            stream = STREAM_OF_MESSAGE.get(spec.name)
-            if stream is None:  # an accepted frame we do not turn into a measurement
-                continue
-            vt_index = ([x.name for x in spec.signals].index("VehicleTime")
-                        if spec.name == "ODOM" else None)
-            self._routes[arb_id] = (_STREAM_INDEX[stream], self.wire.unpacker(spec.name),
-                                    *self.codec.decoder(spec.name), vt_index)
         self._last_t = [-math.inf] * len(STREAMS)  # newest accepted frame per stream [s]
         self._detail_key: tuple[Any, ...] | None = None
         self._detail = ""
@@ -234,16 +222,11 @@ class CanLink:
     def _deliver(self, key: int, data: bytes, t_s: float,
                  buckets: tuple[list[Any], ...]) -> None:
         """E2E-check one frame; if OK (or OK_SOME_LOST) decode it into its stream's bucket."""
-        status = self._check(key, data)
-        if status is not _OK and status is not _OK_SOME_LOST:
+        got = self._decode(key, data, t_s)
+        if got is None:
             return
-        route = self._routes.get(key)
-        if route is None:
-            return
-        k, unpack, get, build, vt_index = route
-        values = unpack(data)
-        buckets[k].append(build(get(values), t_s, None if vt_index is None
-                                else self._unwrap.update(values[vt_index])))
+        k, value = got
+        buckets[k].append(value)
         if t_s > self._last_t[k]:
             self._last_t[k] = t_s
 

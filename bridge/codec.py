@@ -17,7 +17,7 @@ from collections.abc import Callable, Mapping, Sequence
 from operator import itemgetter
 from typing import Any
 
-from bridge.e2e import CRC_POLY
+from bridge.e2e import CRC_POLY, E2EStatus
 from bridge.wire import VEHICLE_TIME_PERIOD_S, Wire, wrap_vehicle_time_s
 from controller.types import (
     AckermannCommand,
@@ -33,6 +33,9 @@ from controller.types import (
     VehicleStatus,
     WheelOdometry,
 )
+
+_E2E_OK = E2EStatus.OK
+_E2E_OK_SOME_LOST = E2EStatus.OK_SOME_LOST
 
 SPEED_LIMIT_MPS = 10.0
 """|speed setpoint| allowed in ACK_CMD with LongType SPEED [m/s] (DBC Longitudinal is wider: N)."""
@@ -124,8 +127,8 @@ def _finite(value: float, what: str, allowed: str) -> float:
 class Codec:
     """controller.types <-> (arb_id, data) through a Wire (default: the packaged DBC).
 
-    Hot path: encode() packs a typed value with a compiled packer (bridge.fastpack) straight
-    from its fields, and decode_values() builds a typed value from a compiled unpacker's tuple;
+    Hot path: encode() packs a typed value with the message's packer (bridge.fastpack) straight
+    from its fields, and decode_values() builds a typed value from the unpacker's tuple;
     both fall back to the checked dict path for anything unusual, with the same results.
     """
 
@@ -133,7 +136,7 @@ class Codec:
         """Use `wire` (or a Wire on the packaged DBC); `poly` = CRC-8 polynomial of encode()."""
         self.wire = wire if wire is not None else Wire()
         self.poly = poly
-        # fast encode per type: (arb_id, typed value -> values tuple | None, compiled packer)
+        # fast encode per type: (arb_id, typed value -> values tuple | None, packer)
         self._encoders: dict[type, tuple[int, Callable[[Any], Any], Any]] = {}
         self._value_getters: dict[str, Callable[[Sequence[Any]], Sequence[Any]]] = {}
         for typ, name in MESSAGE_OF_TYPE.items():
@@ -238,6 +241,50 @@ class Codec:
         return self.decode(name, signals, t_s)
 
 
+class FrameDecoder:
+    """One vehicle -> controller frame in, its typed value out: E2E check, unpack, build.
+
+    The receive path of a link, laid out once per CAN ID: `decode(arb_id, data, t_s)` returns
+    (stream index in `streams`, typed value) for an ACCEPTED frame of a measurement message,
+    None for anything else (E2E failure, unknown ID, a message that is no measurement). ODOM's
+    VehicleTime is unwrapped by `unwrap`; `e2e` keeps the per-status counts.
+    """
+
+    def __init__(self, codec: Codec, streams: Sequence[str], sender: str = "VEH",
+                 poly: int = CRC_POLY) -> None:
+        """Accept the frames DBC node `sender` sends; `streams` orders the stream indices."""
+        wire = codec.wire
+        self.receiver = wire.receiver(sender, poly=poly)
+        self.e2e = self.receiver.e2e
+        self.unwrap = VehicleTimeUnwrapper()
+        index = {s: i for i, s in enumerate(streams)}
+        # CAN ID -> (stream index, unpacker, field getter, typed builder, VehicleTime index)
+        self._routes: dict[int, tuple[int, Any, Any, Any, int | None]] = {}
+        for arb_id in self.e2e.known_ids:
+            spec = wire.message_by_id(arb_id)
+            stream = STREAM_OF_MESSAGE.get(spec.name)
+            if stream is None:  # an accepted frame that is no measurement
+                continue
+            vt_index = ([x.name for x in spec.signals].index("VehicleTime")
+                        if spec.name == "ODOM" else None)
+            self._routes[arb_id] = (index[stream], wire.unpacker(spec.name),
+                                    *codec.decoder(spec.name), vt_index)
+
+    def decode(self, arb_id: int, data: bytes | bytearray,
+               t_s: float) -> tuple[int, Any] | None:
+        """(stream index, typed value received at t_s [s]) of an accepted frame, else None."""
+        status = self.e2e.check(arb_id, data)
+        if status is not _E2E_OK and status is not _E2E_OK_SOME_LOST:
+            return None
+        route = self._routes.get(arb_id)
+        if route is None:
+            return None
+        k, unpack, get, build, vt_index = route
+        values = unpack(data)
+        tv = None if vt_index is None else self.unwrap.update(values[vt_index])
+        return k, build(get(values), t_s, tv)
+
+
 def _getter(keys: tuple[Any, ...]) -> Callable[[Any], tuple[Any, ...]]:
     """itemgetter that always returns a tuple (also for a single key)."""
     if len(keys) == 1:
@@ -251,13 +298,16 @@ def _sig_dd(c: DiffDriveCommand) -> dict[str, Any]:
     return {"Mode": int(c.mode), "LeftSpeed": c.left_mps, "RightSpeed": c.right_mps}
 
 
+_SPEED_ALLOWED = f"[{-SPEED_LIMIT_MPS:g}, {SPEED_LIMIT_MPS:g}] m/s"
+"""Allowed range of an ACK_CMD speed setpoint, as error messages print it (built once)."""
+
+
 def _sig_ack(c: AckermannCommand) -> dict[str, Any]:
     if c.is_speed:
-        allowed = f"[{-SPEED_LIMIT_MPS:g}, {SPEED_LIMIT_MPS:g}] m/s"
-        v = _finite(c.longitudinal, "AckermannCommand.longitudinal (speed)", allowed)
+        v = _finite(c.longitudinal, "AckermannCommand.longitudinal (speed)", _SPEED_ALLOWED)
         if abs(v) > SPEED_LIMIT_MPS:
             raise ValueError(f"AckermannCommand.longitudinal = {c.longitudinal!r} m/s "
-                             f"(is_speed=True) is outside the allowed range {allowed}")
+                             f"(is_speed=True) is outside the allowed range {_SPEED_ALLOWED}")
     return {"Mode": int(c.mode), "LongType": 0 if c.is_speed else 1,
             "Longitudinal": c.longitudinal, "SteerAngle": c.steer_rad}
 

@@ -7,9 +7,9 @@ values, no E2E check, choices as ints). `WireReceiver.receive(arb_id, data)` com
 check (bridge.e2e) and decode -> RxResult(status, name, signals or None). Cycle times come from
 the DBC attribute GenMsgCycleTime. No controller import (firmware_sim uses this module).
 
-Hot path: at start-up every message is compiled into a packer and an unpacker (bridge.fastpack)
-from the loaded cantools database, so encode/decode cost one shift/mask per signal instead of a
-cantools call; values the compiled packer declines (unusual types, anything out of range) go
+Hot path: at start-up every message's bit layout is read once from the loaded cantools database
+(bridge.fastpack), so encode/decode cost one shift/mask per signal instead of a cantools call;
+values the packer declines (unusual types, anything out of range) go
 through encode_checked, the range checks + cantools reference path, which accepts or raises
 exactly as before. The CRC is CRC-8H2F by default (bridge.e2e); pass poly=e2e.CRC_POLY_J1850
 to encode/receiver/sender at both ends for SAE J1850.
@@ -57,7 +57,7 @@ typed codec limits it to +-10 m/s) and a force [N] for LongType 1.
 from __future__ import annotations
 
 import math
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 from enum import IntFlag
 from pathlib import Path
@@ -67,7 +67,7 @@ import cantools
 
 from bridge import e2e
 from bridge.e2e import ACCEPTED, E2EReceiver, E2ESender, E2EStatus
-from bridge.fastpack import Packer, Unpacker, compile_packer, compile_unpacker
+from bridge.fastpack import FrameLayout, Packer, Unpacker, frame_layout
 
 DEFAULT_DBC_PATH = Path(__file__).resolve().parent / "dbc" / "dockpilot.dbc"
 """The packaged DBC, the single source of truth for every frame."""
@@ -177,10 +177,12 @@ class Wire:
         self.messages: dict[str, MessageSpec] = specs
         """Message specs by name, in DBC order."""
         self._by_id = {s.arb_id: s for s in specs.values()}
-        # compiled fast paths (bridge.fastpack), checked against cantools in the tests
+        # table-driven fast paths (bridge.fastpack), checked against cantools in the tests
+        self._layouts: dict[str, FrameLayout | None] = {
+            m.name: frame_layout(m) for m in self.db.messages}
         self._packers: dict[tuple[str, tuple[str, ...], int], Packer | None] = {}
-        self._unpackers: dict[str, Unpacker] = {}
-        self._decode_by_id: dict[int, tuple[str, int, tuple[str, ...], Unpacker]] = {}
+        self._unpackers: dict[str, Any] = {}
+        self._decode_by_id: dict[int, tuple[str, int, tuple[str, ...], Any]] = {}
         self._encode_by_name: dict[str, tuple[int, tuple[str, ...], Packer | None]] = {}
         for name, spec in specs.items():
             unpack = self.unpacker(name)
@@ -267,21 +269,19 @@ class Wire:
                 raise ValueError(f"{name}: missing signal {sig.name!r}; expected "
                                  f"{[s.name for s in spec.user_signals]}")
             v = signals[sig.name]
-            rng = f"[{sig.minimum:.10g}, {sig.maximum:.10g}] {sig.unit}".rstrip()
             try:
                 if isinstance(v, str | bytes):
                     raise TypeError
                 fv = float(v)
             except (TypeError, ValueError):
-                raise ValueError(f"{name}.{sig.name} = {v!r}: expected a number in {rng}") \
-                    from None
+                raise _signal_error(name, sig, v, "expected a number in") from None
             if not math.isfinite(fv):
-                raise ValueError(f"{name}.{sig.name} = {v!r}: expected a finite number in {rng}")
+                raise _signal_error(name, sig, v, "expected a finite number in")
             if fv < sig.minimum or fv > sig.maximum:
-                raise ValueError(f"{name}.{sig.name} = {v!r} is outside the allowed range {rng}")
+                raise _signal_error(name, sig, v, "is outside the allowed range", sep=" ")
             if sig.is_integer:
                 if fv != int(fv):
-                    raise ValueError(f"{name}.{sig.name} = {v!r}: expected an integer in {rng}")
+                    raise _signal_error(name, sig, v, "expected an integer in")
                 out[sig.name] = int(fv)
             else:
                 out[sig.name] = fv
@@ -341,29 +341,32 @@ class Wire:
         values = self._cmsg[spec.name].decode(bytes(data), decode_choices=False, scaling=True)
         return spec.name, dict(values)  # type: ignore[arg-type]
 
-    # ------------------------------------------------------------------ compiled fast paths
+    # ------------------------------------------------------------------ table-driven fast paths
     def packer(self, name: str, order: tuple[str, ...] | None = None,
                poly: int = e2e.CRC_POLY) -> Packer | None:
-        """Compiled encoder of `name` (bridge.fastpack): f(counter, *values in `order`).
+        """Encoder of `name` (bridge.fastpack.Packer): f(counter, *values in `order`).
 
         Returns 8 bytes, or None when a value needs encode_checked (which accepts it or
-        raises the ValueError). None instead of a function if the message is not compiled.
+        raises the ValueError). None instead of a packer if the message has no layout.
         """
         order = tuple(order) if order is not None else tuple(
             s.name for s in self.message(name).user_signals)
         key = (name, order, poly)
         if key not in self._packers:
             self.message(name)
-            self._packers[key] = compile_packer(self._cmsg[name], order, poly)
+            layout = self._layouts[name]
+            self._packers[key] = Packer(layout, order, poly) if layout is not None else None
         return self._packers[key]
 
-    def unpacker(self, name: str) -> Unpacker:
+    def unpacker(self, name: str) -> Callable[[bytes | bytearray], tuple[Any, ...]]:
         """Decoder of `name`: f(data) -> physical values of every signal, in DBC order."""
         unpack = self._unpackers.get(name)
         if unpack is None:
             self.message(name)
-            unpack = compile_unpacker(self._cmsg[name])
-            if unpack is None:  # not compilable: cantools, same result
+            layout = self._layouts[name]
+            if layout is not None:
+                unpack = Unpacker(layout)
+            else:  # no layout (e.g. big-endian): cantools, same result
                 cmsg = self._cmsg[name]
                 names = [s.name for s in cmsg.signals]
 
@@ -384,6 +387,13 @@ class Wire:
     def sender(self, poly: int = e2e.CRC_POLY) -> WireSender:
         """Encoder that keeps one alive counter per message."""
         return WireSender(self, poly)
+
+
+def _signal_error(message: str, sig: SignalSpec, value: object, what: str,
+                  sep: str = ": ") -> ValueError:
+    """ValueError `MSG.SIGNAL = value<sep>what [min, max] unit` (built on the error path only)."""
+    rng = f"[{sig.minimum:.10g}, {sig.maximum:.10g}] {sig.unit}".rstrip()
+    return ValueError(f"{message}.{sig.name} = {value!r}{sep}{what} {rng}")
 
 
 class WireReceiver:

@@ -1,7 +1,7 @@
-"""Compiled packers/unpackers (bridge.fastpack) against cantools, the source of truth.
+"""Table-driven packers/unpackers (bridge.fastpack) against cantools, the source of truth.
 
-Properties (hypothesis): for every DBC message, the compiled unpacker returns exactly what
-cantools decodes (same values, same int/float types) for arbitrary 8 bytes; the compiled
+Properties (hypothesis): for every DBC message, the unpacker returns exactly what
+cantools decodes (same values, same int/float types) for arbitrary 8 bytes; the
 encoder produces exactly the bytes of the checked cantools path for arbitrary in-range values
 and counters, for both CRC polynomials; the typed Codec fast path equals its checked path.
 Anything the fast path declines (wrong type, out of range, non-finite, non-integral, bad
@@ -26,7 +26,7 @@ from bridge import e2e
 from bridge.bus import FastCopyMessage, open_bus
 from bridge.can_link import CanLink
 from bridge.codec import STREAM_OF_MESSAGE, Codec, VehicleTimeUnwrapper
-from bridge.fastpack import compile_packer, compile_unpacker
+from bridge.fastpack import Packer, Unpacker, frame_layout
 from bridge.wire import DEFAULT_DBC_PATH, MessageSpec, SignalSpec, Wire
 from tests.bridge.test_codec import VALUES
 
@@ -48,9 +48,10 @@ def _signals(spec: MessageSpec) -> st.SearchStrategy[dict[str, float | int]]:
 
 
 @pytest.mark.parametrize("name", NAMES)
-def test_every_packaged_message_is_compiled(name: str) -> None:
-    assert compile_unpacker(PLAIN.get_message_by_name(name)) is not None
-    assert compile_packer(PLAIN.get_message_by_name(name)) is not None
+def test_every_packaged_message_has_a_layout(name: str) -> None:
+    layout = frame_layout(PLAIN.get_message_by_name(name))
+    assert layout is not None
+    assert isinstance(WIRE.unpacker(name), Unpacker) and isinstance(WIRE.packer(name), Packer)
 
 
 @settings(max_examples=400, deadline=None)
@@ -164,13 +165,13 @@ def test_packer_order_must_name_every_user_signal_once() -> None:
         WIRE.packer("DD_CMD", ("Mode", "LeftSpeed", "LeftSpeed"))
 
 
-def test_a_big_endian_message_is_not_compiled_and_falls_back_to_cantools(tmp_path: Path) -> None:
+def test_a_big_endian_message_has_no_layout_and_falls_back_to_cantools(tmp_path: Path) -> None:
     text = DEFAULT_DBC_PATH.read_text()
     text = text.replace(" SG_ RightTicks : 48|16@1+", " SG_ RightTicks : 55|16@0+")
     dbc = tmp_path / "motorola.dbc"
     dbc.write_text(text)
     wire = Wire(dbc)
-    assert compile_unpacker(wire.db.get_message_by_name("ODOM")) is None
+    assert frame_layout(wire.db.get_message_by_name("ODOM")) is None
     assert wire.packer("ODOM") is None
     signals = {"VehicleTime": 1.5, "LeftTicks": 10, "RightTicks": 0x1234}
     arb_id, data = wire.encode("ODOM", signals, 3)
@@ -230,7 +231,7 @@ VEH_SPECS = [m for m in WIRE.messages.values() if "VEH" in m.senders]
 @settings(max_examples=60, deadline=None)
 @given(st.data())
 def test_link_read_equals_the_checked_reference_pipeline(data: st.DataObject) -> None:
-    """CanLink's compiled receive path == WireReceiver + cantools decode + Codec.decode."""
+    """CanLink's table-driven receive path == WireReceiver + cantools decode + Codec.decode."""
     frames = []
     counters = {m.arb_id: 0 for m in VEH_SPECS}
     for _ in range(data.draw(st.integers(1, 25))):
