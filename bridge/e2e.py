@@ -128,13 +128,16 @@ def crc_start(data_id: int, poly: int = CRC_POLY) -> int:
     return table[table[CRC_INIT ^ (data_id & 0xFF)] ^ ((data_id >> 8) & 0xFF)]
 
 
-def compute_crc(data_id: int, frame: bytes | bytearray, poly: int = CRC_POLY) -> int:
-    """CRC byte of an 8-byte frame: CRC-8 over data ID (low, high byte) + frame[1:]."""
-    table = _table(poly)
-    crc = crc_start(data_id, poly)
+def _crc_over_payload(crc: int, table: tuple[int, ...], frame: bytes | bytearray) -> int:
+    """CRC register after feeding frame[1:] (everything but the CRC byte) from register crc."""
     for b in frame[1:]:
         crc = table[crc ^ b]
-    return crc ^ CRC_XOR_OUT
+    return crc
+
+
+def compute_crc(data_id: int, frame: bytes | bytearray, poly: int = CRC_POLY) -> int:
+    """CRC byte of an 8-byte frame: CRC-8 over data ID (low, high byte) + frame[1:]."""
+    return _crc_over_payload(crc_start(data_id, poly), _table(poly), frame) ^ CRC_XOR_OUT
 
 
 def read_counter(frame: bytes | bytearray) -> int:
@@ -227,15 +230,7 @@ class E2EReceiver:
         if len(frame) != length:
             status = _WRONG_LENGTH
         else:
-            t = self._crc_table
-            if length == 8:  # unrolled: every dockpilot frame
-                c = t[t[t[t[t[t[t[c0 ^ frame[1]] ^ frame[2]] ^ frame[3]] ^ frame[4]]
-                              ^ frame[5]] ^ frame[6]] ^ frame[7]]
-            else:
-                c = c0
-                for b in frame[1:]:
-                    c = t[c ^ b]
-            if frame[0] != c ^ CRC_XOR_OUT:
+            if frame[0] != _crc_over_payload(c0, self._crc_table, frame) ^ CRC_XOR_OUT:
                 status = _CRC_ERROR
             else:
                 counter = frame[1] & 0x0F

@@ -163,7 +163,7 @@ class Packer:
             return None
         word = counter << 8
         for (start, mask, lo, hi, scale, offset, is_integer, raw_lo, raw_hi), value in zip(
-                fields, values):
+                fields, values, strict=False):  # lengths checked above
             cls = value.__class__
             if is_integer:  # an int, or an integral float (inf and nan are not integral)
                 if cls is int:

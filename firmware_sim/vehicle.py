@@ -144,7 +144,7 @@ class VehicleSim:
         self.seed = seed
         self.tap = tap
         self.wire = wire if wire is not None else Wire()
-        # compiled DBC packers (bridge.wire): name -> (arb_id, signal order, pack or None)
+        # DBC packers (bridge.wire.packer): name -> (arb_id, signal order, pack or None)
         self._packers: dict[str, tuple[int, tuple[str, ...], Packer | None]] = {}
         fields = {"ODOM": Encoders.FIELDS, "IMU": Imu.FIELDS, "STEER_FB": SteeringSensor.FIELDS}
         for name in ("ODOM", "IMU", "DOCK_POSE", "STEER_FB", "VEH_STATUS"):
@@ -400,7 +400,7 @@ class VehicleSim:
         """Encoder of message `name`: emit(t_us, values in the packer's signal order).
 
         Packs with the next alive counter and offers the frame to the tx fault injector, or
-        (no tx fault, LockstepBus) sends it at once; a value the compiled packer declines goes
+        (no tx fault, LockstepBus) sends it at once; a value the packer declines goes
         through Wire.encode_checked (which raises the ValueError for a bad one).
         """
         arb_id, order, pack = self._packers[name]
@@ -409,7 +409,7 @@ class VehicleSim:
 
         def encode(c: int, values: tuple[Any, ...]) -> bytes:
             data = pack(c, *values) if pack is not None else None
-            if data is None:  # not compiled, or a value the checked path must judge
+            if data is None:  # no layout, or a value the checked path must judge
                 data = encode_checked(name, dict(zip(order, values, strict=True)), c)[1]
             return data
 
