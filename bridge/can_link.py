@@ -282,8 +282,8 @@ class CanLink:
 
     def _measurements(self, now: float, buckets: tuple[list[Any], ...]) -> Measurements:
         lt = self._last_t  # now - (-inf) = inf: no frame yet
-        # positional (cheaper than keywords for a frozen dataclass); the field order is
-        # pinned by tests/bridge/test_can_link.py::test_seam_field_order_used_positionally
+        # positional; the field order is pinned by
+        # tests/bridge/test_can_link.py::test_seam_field_order_used_positionally
         return Measurements(
             now, tuple(buckets[0]), tuple(buckets[1]), tuple(buckets[2]), tuple(buckets[3]),
             tuple(buckets[4]),
