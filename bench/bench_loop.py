@@ -78,7 +78,7 @@ def _rows(rate_hz: float, realtime: bool, s: dict[str, Any], b: dict[str, Any]) 
 
 def results(quick: bool) -> list[Row]:
     """Lateness and missed-deadline rows at 100 Hz and 1 kHz, realtime on and off."""
-    seconds, chunks = (1.5, 3) if quick else (30.0, 6)
+    seconds, chunks = (1.0, 2) if quick else (30.0, 6)
     rows: list[Row] = []
     for rate_hz in RATES_HZ:
         for realtime in (True, False):
