@@ -226,15 +226,6 @@ class Codec:
                 from None
         return _DECODERS[name](get(values), t_s, t_vehicle_s)
 
-    def decoder(self, name: str) -> tuple[Callable[[Sequence[Any]], Sequence[Any]],
-                                          Callable[[Sequence[Any], float, float | None], Any]]:
-        """(get, build) with build(get(values), t_s, t_vehicle_s) == decode_values(name, ...)."""
-        try:
-            return self._value_getters[name], _DECODERS[name]
-        except KeyError:
-            raise ValueError(f"message = {name!r}: expected one of {sorted(_DECODERS)}") \
-                from None
-
     def decode_frame(self, arb_id: int, data: bytes | bytearray, t_s: float = 0.0) -> Any:
         """Decode one frame without E2E check into its typed value (tests and tools)."""
         name, signals = self.wire.decode(arb_id, data)
@@ -258,17 +249,18 @@ class FrameDecoder:
         self.e2e = self.receiver.e2e
         self.unwrap = VehicleTimeUnwrapper()
         index = {s: i for i, s in enumerate(streams)}
-        # CAN ID -> (stream index, unpacker, field getter, typed builder, VehicleTime index)
-        self._routes: dict[int, tuple[int, Any, Any, Any, int | None]] = {}
+        # CAN ID -> (stream index, unpacker of the builder's fields, typed builder,
+        # index of VehicleTime in those fields or None)
+        self._routes: dict[int, tuple[int, Any, Any, int | None]] = {}
         for arb_id in self.e2e.known_ids:
             spec = wire.message_by_id(arb_id)
             stream = STREAM_OF_MESSAGE.get(spec.name)
             if stream is None:  # an accepted frame that is no measurement
                 continue
-            vt_index = ([x.name for x in spec.signals].index("VehicleTime")
-                        if spec.name == "ODOM" else None)
-            self._routes[arb_id] = (index[stream], wire.unpacker(spec.name),
-                                    *codec.decoder(spec.name), vt_index)
+            fields = _DEC_FIELDS[spec.name]
+            vt_index = fields.index("VehicleTime") if spec.name == "ODOM" else None
+            self._routes[arb_id] = (index[stream], wire.unpacker(spec.name, fields),
+                                    _DECODERS[spec.name], vt_index)
 
     def decode(self, arb_id: int, data: bytes | bytearray,
                t_s: float) -> tuple[int, Any] | None:
@@ -279,10 +271,10 @@ class FrameDecoder:
         route = self._routes.get(arb_id)
         if route is None:
             return None
-        k, unpack, get, build, vt_index = route
+        k, unpack, build, vt_index = route
         values = unpack(data)
         tv = None if vt_index is None else self.unwrap.update(values[vt_index])
-        return k, build(get(values), t_s, tv)
+        return k, build(values, t_s, tv)
 
 
 def _getter(keys: tuple[Any, ...]) -> Callable[[Any], tuple[Any, ...]]:

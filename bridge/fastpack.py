@@ -9,7 +9,8 @@ checks them bit-exact against cantools' own encode/decode with hypothesis:
   Unpacker(data) -> tuple       physical values of every signal in DBC order (CRC and Counter
                                 included), exactly what cantools' decode(scaling=True,
                                 decode_choices=False) returns: raw * scale + offset with the
-                                conversion's own scale and offset (ints for identity signals).
+                                conversion's own scale and offset (ints for identity signals);
+                                or of just the signals a receiver named, in its order.
   Packer(counter, *values) -> bytes | None
                                 the 8 bytes with the alive counter (0..15) and the CRC-8 of
                                 bridge.e2e filled in, for the user signals in the packer's
@@ -110,15 +111,27 @@ def frame_layout(m: cantools.database.Message) -> FrameLayout | None:
 
 
 class Unpacker:
-    """unpack(data) -> physical values of every signal of one message, in DBC order."""
+    """unpack(data) -> physical values of the signals `names` of one message (default: all).
 
-    __slots__ = ("name", "_fields")
+    With no `names`, every signal in DBC order (CRC and Counter first), as cantools decodes
+    them; with `names`, just those signals in that order (a receiver picks what it uses once,
+    at start-up, instead of unpacking everything and picking per frame).
+    """
 
-    def __init__(self, layout: FrameLayout) -> None:
-        """Keep (start, mask, sign bit, scale, offset) of every signal of `layout`."""
+    __slots__ = ("name", "names", "_fields")
+
+    def __init__(self, layout: FrameLayout, names: Sequence[str] | None = None) -> None:
+        """Keep (start, mask, sign bit, scale, offset) of the selected signals of `layout`."""
+        by_name = {s.name: s for s in layout.signals}
+        picked = tuple(names) if names is not None else tuple(by_name)
+        unknown = [n for n in picked if n not in by_name]
+        if unknown:
+            raise ValueError(f"{layout.name}: names = {unknown!r}: expected signals of "
+                             f"{list(by_name)}")
         self.name = layout.name
+        self.names = picked
         self._fields = tuple((s.start, s.mask, s.sign_bit, s.scale, s.offset)
-                             for s in layout.signals)
+                             for s in (by_name[n] for n in picked))
 
     def __call__(self, data: bytes | bytearray) -> tuple[Any, ...]:
         """Physical values of the 8 bytes `data` (no E2E check, no length check)."""

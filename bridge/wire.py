@@ -181,7 +181,7 @@ class Wire:
         self._layouts: dict[str, FrameLayout | None] = {
             m.name: frame_layout(m) for m in self.db.messages}
         self._packers: dict[tuple[str, tuple[str, ...], int], Packer | None] = {}
-        self._unpackers: dict[str, Any] = {}
+        self._unpackers: dict[tuple[str, tuple[str, ...] | None], Any] = {}
         self._decode_by_id: dict[int, tuple[str, int, tuple[str, ...], Any]] = {}
         self._encode_by_name: dict[str, tuple[int, tuple[str, ...], Packer | None]] = {}
         for name, spec in specs.items():
@@ -358,23 +358,26 @@ class Wire:
             self._packers[key] = Packer(layout, order, poly) if layout is not None else None
         return self._packers[key]
 
-    def unpacker(self, name: str) -> Callable[[bytes | bytearray], tuple[Any, ...]]:
-        """Decoder of `name`: f(data) -> physical values of every signal, in DBC order."""
-        unpack = self._unpackers.get(name)
+    def unpacker(self, name: str, names: tuple[str, ...] | None = None
+                 ) -> Callable[[bytes | bytearray], tuple[Any, ...]]:
+        """Decoder of `name`: f(data) -> physical values of the signals `names` (default: all,
+        in DBC order)."""
+        key = (name, names)
+        unpack = self._unpackers.get(key)
         if unpack is None:
             self.message(name)
             layout = self._layouts[name]
             if layout is not None:
-                unpack = Unpacker(layout)
+                unpack = Unpacker(layout, names)
             else:  # no layout (e.g. big-endian): cantools, same result
                 cmsg = self._cmsg[name]
-                names = [s.name for s in cmsg.signals]
+                picked = names if names is not None else tuple(s.name for s in cmsg.signals)
 
                 def unpack(data: bytes | bytearray) -> tuple[Any, ...]:
                     d = cmsg.decode(bytes(data), decode_choices=False, scaling=True)
-                    return tuple(d[n] for n in names)  # type: ignore[index]
+                    return tuple(d[n] for n in picked)  # type: ignore[index]
 
-            self._unpackers[name] = unpack
+            self._unpackers[key] = unpack
         return unpack
 
     # ------------------------------------------------------------------ E2E endpoints

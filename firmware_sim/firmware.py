@@ -34,7 +34,6 @@ from __future__ import annotations
 
 import math
 from enum import IntEnum
-from operator import itemgetter
 from typing import Any
 
 from bridge.e2e import E2EStatus
@@ -78,14 +77,11 @@ class Firmware:
         self.h_s = h_us * 1e-6
         self.receiver = wire.receiver("CTRL")
         self._check = self.receiver.e2e.check
-        # CAN ID -> (message name, unpacker, getter of the signals used, in _USED order)
-        self._routes: dict[int, tuple[str, Any, Any]] = {}
+        # CAN ID -> (message name, unpacker of the signals used, in _USED order)
+        self._routes: dict[int, tuple[str, Any]] = {}
         for i in self.receiver.e2e.known_ids:
-            spec = wire.message_by_id(i)
-            index = [x.name for x in spec.signals]
-            used = _USED.get(spec.name, ())
-            get = itemgetter(*(index.index(n) for n in used)) if len(used) > 1 else None
-            self._routes[i] = (spec.name, wire.unpacker(spec.name), get)
+            name = wire.message_by_id(i).name
+            self._routes[i] = (name, wire.unpacker(name, _USED.get(name, ())))
         self.cmd_name = "ACK_CMD" if self.is_car else "DD_CMD"
         self.timeout_us = round(vp.watchdog_timeout_s * 1e6)
         self.state = FirmwareState.OK
@@ -127,7 +123,7 @@ class Firmware:
         status = self._check(arb_id, data)
         if status is _UNKNOWN_ID:
             return  # not a controller frame (other bus traffic)
-        name, unpack, get = self._routes[arb_id]
+        name, unpack = self._routes[arb_id]
         if status is not _E2E_OK and status is not _E2E_OK_SOME_LOST:
             self._flags |= ErrorFlag.E2E_ERROR
             if name == self.cmd_name:
@@ -135,7 +131,7 @@ class Firmware:
                 self.fresh_count = 0
             return
         if name == "CTRL_HB":
-            phase, fault_code, clear = get(unpack(data))
+            phase, fault_code, clear = unpack(data)
             self.phase = int(phase)
             self.fault_code = int(fault_code)
             if clear and self.state in (
@@ -148,7 +144,7 @@ class Firmware:
             self.other_type_ignored += 1
             return
         self.commands_accepted += 1
-        sig = get(unpack(data))  # the _USED signals of the command, Mode first
+        sig = unpack(data)  # the _USED signals of the command, Mode first
         mode = int(sig[0])
         if self.state is _OK:
             self._apply(t_us, mode, sig)

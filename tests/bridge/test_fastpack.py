@@ -61,6 +61,8 @@ def test_unpacker_equals_cantools_decode_for_any_bytes(name: str, data: bytes) -
     got = WIRE.unpacker(name)(data)
     assert got == tuple(ref.values())
     assert [type(v) for v in got] == [type(v) for v in ref.values()]
+    picked = tuple(reversed(ref))[::2]  # a receiver's own selection and order of signals
+    assert WIRE.unpacker(name, picked)(data) == tuple(ref[n] for n in picked)
     arb_id = WIRE.message(name).arb_id
     assert WIRE.decode(arb_id, data) == WIRE.decode_checked(arb_id, data)
     assert WIRE.decode(arb_id, bytearray(data)) == WIRE.decode_checked(arb_id, data)
