@@ -10,7 +10,6 @@ from __future__ import annotations
 
 import datetime
 import importlib
-import importlib.util
 import json
 import os
 import platform
@@ -25,7 +24,8 @@ from tqdm import tqdm
 from bench.timing import Row
 
 MODULES = ("can", "tick", "loop", "sweep")
-"""Benchmark modules in run order (bench/bench_NAME.py); a missing one is left out."""
+"""Benchmark modules run first, in this order (bench/bench_NAME.py); a missing one is left out.
+Any other bench_NAME.py that exposes results() runs after them, by name."""
 RESULTS_PATH = Path(__file__).resolve().parent / "results.json"
 """Where `python -m bench` writes its report."""
 PACKAGES = ("numpy", "filterpy", "cantools", "python-can", "pymavlink", "bitstruct")
@@ -33,8 +33,12 @@ PACKAGES = ("numpy", "filterpy", "cantools", "python-can", "pymavlink", "bitstru
 
 
 def available() -> list[str]:
-    """The MODULES whose bench/bench_NAME.py exists."""
-    return [m for m in MODULES if importlib.util.find_spec(f"bench.bench_{m}") is not None]
+    """Names of the suite's modules: MODULES that exist, then other bench_NAME.py with results()."""
+    here = Path(__file__).resolve().parent
+    found = sorted(p.stem[len("bench_"):] for p in here.glob("bench_*.py"))
+    others = [n for n in found if n not in MODULES
+              and hasattr(importlib.import_module(f"bench.bench_{n}"), "results")]
+    return [m for m in MODULES if m in found] + others
 
 
 def collect(quick: bool, only: Sequence[str] | None = None) -> list[Row]:
