@@ -18,7 +18,7 @@ from operator import itemgetter
 from typing import Any
 
 from bridge.e2e import CRC_POLY, E2EStatus
-from bridge.wire import VEHICLE_TIME_PERIOD_S, Wire, wrap_vehicle_time_s
+from bridge.wire import VEHICLE_NODE, VEHICLE_TIME_PERIOD_S, Wire, wrap_vehicle_time_s
 from controller.types import (
     AckermannCommand,
     ControllerHeartbeat,
@@ -241,7 +241,7 @@ class FrameDecoder:
     VehicleTime is unwrapped by `unwrap`; `e2e` keeps the per-status counts.
     """
 
-    def __init__(self, codec: Codec, streams: Sequence[str], sender: str = "VEH",
+    def __init__(self, codec: Codec, streams: Sequence[str], sender: str = VEHICLE_NODE,
                  poly: int = CRC_POLY) -> None:
         """Accept the frames DBC node `sender` sends; `streams` orders the stream indices."""
         wire = codec.wire
