@@ -20,12 +20,14 @@ from __future__ import annotations
 import uuid
 
 from bench.baseline import ekf_step
-from bench.rig import SilRig
+from bench.rig import SilRig, fresh_controller
 from bench.timing import Row, cpu_s, mean_call_us, median_of, percentile, ratio_row
 from bridge.bus import open_bus
 from bridge.wire import Wire
 from controller.clock import SimClock
 from controller.runner import FixedRateRunner
+from controller.step import ControllerConfig
+from controller.types import Measurements, Pose2D
 from firmware_sim.scenario import Scenario, default_scenario
 from firmware_sim.vehicle import VehicleSim
 from tools.controller_config import controller_config_from_scenario
@@ -48,6 +50,22 @@ def _lockstep_run(vehicle: str, max_time_s: float, time_steps: bool) -> tuple[fl
         return (cpu_s() - t0) / stats.ticks * 1e6, rig
     finally:
         rig.close()
+
+
+def record_run(vehicle: str | None, rate_hz: float | None = None) -> tuple[
+        list[tuple[Measurements, float, float]], ControllerConfig,
+        tuple[Pose2D, float, float], list[str], SilRig]:
+    """One lockstep run recorded for replay: (step inputs, config, prior, phase names, rig)."""
+    clock = SimClock()
+    rig = SilRig(clock, rate_hz, vehicle=vehicle or "diffdrive", record=True)
+    try:
+        FixedRateRunner(clock, rig.rate_hz, rig.tick).run(duration_s=90.0, stop_when=rig.done)
+    finally:
+        rig.close()
+    return rig.records, rig.config, rig.prior, rig.phases, rig
+
+
+_fresh = fresh_controller  # the name bench_estimator imports
 
 
 def _emulator_step_us(scenario: Scenario, steps: int) -> float:

@@ -15,11 +15,21 @@ from bench.timing import clock_overhead_s, cpu_s
 from bridge.bus import open_bus
 from bridge.links import open_link
 from controller.clock import Clock, MonotonicClock
-from controller.step import DockingController
-from controller.types import Phase, Pose2D
+from controller.step import ControllerConfig, DockingController
+from controller.types import Measurements, Phase, Pose2D
 from firmware_sim.scenario import default_scenario
 from firmware_sim.vehicle import VehicleSim
 from tools.controller_config import controller_config_from_scenario, nav_prior_from_scenario
+
+
+def fresh_controller(cfg: ControllerConfig,
+                     prior: tuple[Pose2D, float, float]) -> DockingController:
+    """A DockingController of `cfg` at the navigation prior (pose, std_xy_m, std_yaw_rad),
+    docking requested: the state a SIL run starts from."""
+    ctrl = DockingController(cfg)
+    ctrl.initialise_pose(*prior)
+    ctrl.request_dock()
+    return ctrl
 
 
 class PausableClock:
@@ -54,11 +64,14 @@ class SilRig:
     """Emulator + CAN link + controller on `clock`: `tick(t_s, dt_s)` is tools.sil's tick.
 
     step_cpu_s collects the CPU time of every controller step [s] (bench.timing.cpu_s, the
-    clock's own reading cost subtracted) when `time_steps` is True.
+    clock's own reading cost subtracted) when `time_steps` is True; with `record`, `records`
+    keeps every step's inputs (Measurements, t_s, dt_s) and `phases` its phase name, for
+    replaying them into a fresh controller (`fresh_controller`).
     """
 
     def __init__(self, clock: Clock, rate_hz: float | None = None,
-                 vehicle: str = "diffdrive", time_steps: bool = False) -> None:
+                 vehicle: str = "diffdrive", time_steps: bool = False,
+                 record: bool = False) -> None:
         """Build the default scenario's vehicle, link and controller (rate None: scenario's)."""
         scenario = default_scenario(vehicle)
         cfg = controller_config_from_scenario(scenario, rate_hz=rate_hz)
@@ -71,12 +84,16 @@ class SilRig:
         self.bus = open_bus(f"can:lockstep:{channel}")
         self.link = open_link(f"can:lockstep:{channel}", clock_now=self.clock.now, mode="poll")
         self.vehicle = VehicleSim(scenario, self.bus, seed=1)
-        self.ctrl = DockingController(cfg)
         prior = nav_prior_from_scenario(scenario)
         st = scenario.start
-        self.ctrl.initialise_pose(Pose2D(st.x_m, st.y_m, math.radians(st.yaw_deg)),
-                                  max(prior.std_m, 1e-3), max(math.radians(prior.std_deg), 1e-3))
-        self.ctrl.request_dock()
+        self.config = cfg
+        self.prior = (Pose2D(st.x_m, st.y_m, math.radians(st.yaw_deg)), max(prior.std_m, 1e-3),
+                      max(math.radians(prior.std_deg), 1e-3))
+        """Navigation prior (pose_dock, std_xy_m, std_yaw_rad) the controller starts from."""
+        self.ctrl = fresh_controller(cfg, self.prior)
+        self.record = record
+        self.records: list[tuple[Measurements, float, float]] = []
+        self.phases: list[str] = []
         self.period_s = 1.0 / cfg.rate_hz
         self.docked_at_s: float | None = None
         """Time of the first DOCKED tick [s] (None until then)."""
@@ -93,6 +110,8 @@ class SilRig:
             self.vehicle.step(self.period_s)
         self._started = True
         meas = self.link.read(t_s)
+        if self.record:
+            self.records.append((meas, t_s, dt_s))
         if self.time_steps:
             t0 = cpu_s()
             out = self.ctrl.step(meas, t_s, dt_s)
@@ -102,6 +121,8 @@ class SilRig:
         for cmd in out.commands:
             self.link.write(cmd)
         self.t_s = t_s
+        if self.record:
+            self.phases.append(out.telemetry.phase.name)
         if self.docked_at_s is None and out.telemetry.phase is Phase.DOCKED:
             self.docked_at_s = t_s
 

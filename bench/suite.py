@@ -36,9 +36,18 @@ def available() -> list[str]:
     """Names of the suite's modules: MODULES that exist, then other bench_NAME.py with results()."""
     here = Path(__file__).resolve().parent
     found = sorted(p.stem[len("bench_"):] for p in here.glob("bench_*.py"))
-    others = [n for n in found if n not in MODULES
-              and hasattr(importlib.import_module(f"bench.bench_{n}"), "results")]
+    others = [n for n in found if n not in MODULES and _has_results(n)]
     return [m for m in MODULES if m in found] + others
+
+
+def _has_results(name: str) -> bool:
+    """True if bench/bench_NAME.py imports and exposes results() (a script-only module: no)."""
+    try:
+        module = importlib.import_module(f"bench.bench_{name}")
+    except ImportError as exc:
+        print(f"python -m bench: bench_{name} left out: {exc}", file=sys.stderr)
+        return False
+    return callable(getattr(module, "results", None))
 
 
 def collect(quick: bool, only: Sequence[str] | None = None) -> list[Row]:

@@ -104,3 +104,15 @@ def test_loop_rows_apply_the_targets_of_the_issue() -> None:
     off = bench_loop._rows(1000.0, False, _summary(2, 4, 200, 3000, 300),
                            _summary(1, 3, 100, 3000, 0))
     assert all(r["meets"] is None for r in off)
+
+
+def test_recorded_rig_run_replays_into_a_fresh_controller() -> None:
+    """bench_tick.record_run (used to replay a run into parts of the controller) is faithful."""
+    from bench.bench_tick import record_run
+    from bench.rig import fresh_controller
+
+    records, cfg, prior, phases, rig = record_run("diffdrive")
+    assert rig.docked_at_s is not None and phases[-1] == "DOCKED"
+    assert len(records) == len(phases)
+    ctrl = fresh_controller(cfg, prior)
+    assert [ctrl.step(m, t_s, dt_s).telemetry.phase.name for m, t_s, dt_s in records] == phases
