@@ -1,0 +1,202 @@
+"""The filter equations of the dock estimator: EKF predict and gated update on numpy arrays.
+
+State indices (controller/estimator.py has the model): x = [x, y, psi, v, omega, bias, c, d].
+
+    predict   x = f(x) (the caller writes it),  P = F P F' + Q dt     (Q diagonal, Q dt kept
+                                                                        until dt changes)
+    update    y = z - h(x),  S = H P H' + R  (R diagonal),  NIS = y' S^-1 y
+              gate: only if NIS <= chi2:  K = P H' S^-1,  x += K y,  P -= K H P
+
+The arrays are held here (x, P, F, Q and the work arrays of each measurement size m = 1..3,
+allocated once); S^-1 of the m x m S is written out in closed form (`inverse_spd`), which for
+m <= 3 is a few multiplications where a general inverse is a library call. P -= K H P equals
+filterpy's Joseph form (I - KH) P (I - KH)' + K R K' for the optimal K up to rounding (a test
+checks it against filterpy's ExtendedKalmanFilter.update).
+
+`joint_update` applies a leading block of rows (odometry, a speed) and one trailing row (the
+gyro) as one update when each passes its own gate, the trailing row's gated conditioned on the
+leading block exactly as a sequential update would gate it (its conditional NIS is the joint
+NIS minus the block's): the same linear update as two sequential ones, for one update's work.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from controller.angles import wrap_angle
+
+IX, IY, IPSI, IV, IW, IB, IC, ID = range(8)
+NX = 8
+"""State dimension."""
+
+Matrix = list[list[float]]
+
+
+def inverse_spd(S: Matrix, r: tuple[float, ...]) -> Matrix | None:
+    """Inverse of the symmetric m x m matrix S + diag(r), m = len(r) = 1..3 (S may be larger:
+    its leading m x m block is used); None if not positive definite."""
+    m = len(r)
+    a = S[0][0] + r[0]
+    if m == 1:
+        return [[1.0 / a]] if a > 0.0 else None
+    b = 0.5 * (S[0][1] + S[1][0])
+    d = S[1][1] + r[1]
+    if m == 2:
+        det = a * d - b * b
+        if not (a > 0.0 and det > 0.0):
+            return None
+        return [[d / det, -b / det], [-b / det, a / det]]
+    c = 0.5 * (S[0][2] + S[2][0])
+    e = 0.5 * (S[1][2] + S[2][1])
+    f = S[2][2] + r[2]
+    c00 = d * f - e * e
+    c01 = c * e - b * f
+    c02 = b * e - c * d
+    c22 = a * d - b * b
+    det = a * c00 + b * c01 + c * c02
+    if not (a > 0.0 and c22 > 0.0 and det > 0.0):  # leading minors: positive definite
+        return None
+    i = 1.0 / det
+    c01 *= i
+    c02 *= i
+    c12 = (b * c - a * e) * i
+    return [[c00 * i, c01, c02], [c01, (a * f - c * c) * i, c12], [c02, c12, c22 * i]]
+
+
+def solve(Si: Matrix, y: tuple[float, ...]) -> tuple[list[float], float]:
+    """(S^-1 y, y' S^-1 y) for S^-1 = Si of size len(y) = 1..3 (list of rows): the gain's
+    right-hand side and the NIS."""
+    if len(y) == 1:
+        w0 = Si[0][0] * y[0]
+        return [w0], y[0] * w0
+    if len(y) == 2:
+        y0, y1 = y
+        (a, b), (c, d) = Si
+        w0, w1 = a * y0 + b * y1, c * y0 + d * y1
+        return [w0, w1], y0 * w0 + y1 * w1
+    y0, y1, y2 = y
+    (a, b, c), (d, e, f), (g, h, i) = Si
+    w0, w1, w2 = a * y0 + b * y1 + c * y2, d * y0 + e * y1 + f * y2, g * y0 + h * y1 + i * y2
+    return [w0, w1, w2], y0 * w0 + y1 * w1 + y2 * w2
+
+
+class _UpdateWork:
+    """Work arrays of an m-row update, allocated once."""
+
+    __slots__ = ("HP", "S", "G", "KtKy", "K", "Ky")
+
+    def __init__(self, m: int) -> None:
+        """Arrays for m measurement rows."""
+        self.HP = np.zeros((m, NX))  # H P  (= (P H')', P symmetric)
+        self.S = np.zeros((m, m))  # H P H' (without R)
+        self.G = np.zeros((m + 1, m))  # [S^-1 ; (S^-1 y)']
+        self.KtKy = np.zeros((m + 1, NX))  # G H P = [K' ; (K y)']
+        self.K = self.KtKy[:m].T  # K (NX x m, a view)
+        self.Ky = self.KtKy[m]  # K y (a view)
+
+
+class GatedEkf:
+    """x (NX,), P (NX, NX), F and Q of an EKF with a chi-square gate on every update."""
+
+    def __init__(self, q_density: np.ndarray) -> None:
+        """q_density: diagonal of the process noise density Q (Q dt is the noise over dt)."""
+        self.x = np.zeros(NX)
+        self.P = np.zeros((NX, NX))
+        self.F = np.eye(NX)
+        self._Ft = self.F.T  # F' (a view)
+        self.Q = np.zeros((NX, NX))
+        self._q_density = np.diag(q_density)
+        self._q_dt = 0.0  # the dt of the Q held (0: none yet)
+        self._P_elements = self.P.reshape(NX * NX)  # a view: read by finite()
+        self._ones = np.ones(NX * NX)
+        self._FP = np.zeros((NX, NX))
+        self._KHP = np.zeros((NX, NX))
+        self._work = {m: _UpdateWork(m) for m in (1, 2, 3)}
+
+    def predict(self, dt: float) -> None:
+        """P = F P F' + Q dt (the caller has written x = f(x) and the Jacobian F)."""
+        F, P = self.F, self.P
+        F.dot(P, out=self._FP)
+        self._FP.dot(self._Ft, out=P)
+        if dt != self._q_dt:
+            np.multiply(self._q_density, dt, out=self.Q)
+            self._q_dt = dt
+        P += self.Q
+
+    def _hph(self, H: np.ndarray) -> Matrix:
+        """H P into the work array of that m; returns H P H' (m x m, without R)."""
+        w = self._work[H.shape[0]]
+        H.dot(self.P, out=w.HP)
+        w.HP.dot(H.T, out=w.S)
+        return w.S.tolist()  # type: ignore[no-any-return]
+
+    def _correct(self, Si: Matrix, Si_y: list[float]) -> None:
+        """x += K y, P -= K H P with K = P H' S^-1 (H P from the preceding _hph of that m).
+
+        [S^-1 ; (S^-1 y)'] H P gives K' and (K y)' in one product.
+        """
+        w = self._work[len(Si_y)]
+        w.G[...] = (*Si, Si_y)
+        w.G.dot(w.HP, out=w.KtKy)
+        x = self.x
+        x += w.Ky
+        x[IPSI] = wrap_angle(x.item(IPSI))
+        w.K.dot(w.HP, out=self._KHP)
+        self.P -= self._KHP
+
+    def gated_update(self, H: np.ndarray, y: tuple[float, ...], r: tuple[float, ...],
+                     chi2: float) -> tuple[bool, float]:
+        """Update with innovation y, Jacobian H (m x NX), R = diag(r) if NIS <= chi2.
+
+        Returns (accepted, nis); a rejected sample, or a non-positive S, changes nothing.
+        """
+        Si = inverse_spd(self._hph(H), r)
+        if Si is None:
+            return False, math.nan
+        Si_y, nis = solve(Si, y)
+        if not nis <= chi2:  # also rejects NaN
+            return False, nis
+        self._correct(Si, Si_y)
+        return True, nis
+
+    def joint_update(self, H: np.ndarray, y: tuple[float, ...], r: tuple[float, ...],
+                     chi2_lead: float, chi2_last: float) -> int:
+        """Rows 0..m-2 (lead) and row m-1 (last) of H as one update if both pass their gates.
+
+        The lead block is gated on its own, the last row conditioned on it, as the sequential
+        update gates it: the conditional NIS of the last row is the joint NIS minus the lead's
+        (the Mahalanobis distance splits so). Returns 2 if applied, 1 if the lead passes but the
+        last row does not, 0 if the lead does not pass (nothing is changed unless 2).
+        """
+        S = self._hph(H)
+        n = len(y) - 1
+        Si_lead = inverse_spd(S, r[:n])  # uses the leading n x n block of S
+        if Si_lead is None:
+            return 0
+        _, nis_lead = solve(Si_lead, y[:n])
+        if not nis_lead <= chi2_lead:
+            return 0
+        Si = inverse_spd(S, r)
+        if Si is None:
+            return 1
+        Si_y, nis = solve(Si, y)
+        if not nis - nis_lead <= chi2_last:
+            return 1
+        self._correct(Si, Si_y)
+        return 2
+
+    def reset_block(self, first: int, last: int, variances: tuple[float, ...]) -> None:
+        """Forget the correlations of states first..last and set their variances."""
+        P = self.P
+        P[first:last + 1, :] = 0.0
+        P[:, first:last + 1] = 0.0
+        for k, var in enumerate(variances):
+            P[first + k, first + k] = var
+
+    def finite(self, x_sum: float) -> bool:
+        """True if every element of x (whose sum is x_sum) and P is finite."""
+        total = float(self._ones.dot(self._P_elements)) + x_sum
+        return math.isfinite(total) or bool(np.isfinite(self.x).all()
+                                             and np.isfinite(self.P).all())  # an overflow
