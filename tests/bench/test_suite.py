@@ -116,3 +116,21 @@ def test_recorded_rig_run_replays_into_a_fresh_controller() -> None:
     assert len(records) == len(phases)
     ctrl = fresh_controller(cfg, prior)
     assert [ctrl.step(m, t_s, dt_s).telemetry.phase.name for m, t_s, dt_s in records] == phases
+
+
+def test_readme_section_is_rewritten_from_the_report_only() -> None:
+    from bench import readme
+
+    doc = {"machine": {"cpu": "CPU X", "cores": 2, "os": "OS Y", "load_average_before": [3.0],
+                       "load_average_after": [0.5], "sched_fifo": "granted"},
+           "versions": {"python": "3.11"}, "run": {"utc": "2026-01-01T00:00:00Z"},
+           "results": [ratio_row("SIL tick x", 4.0, 1.0, "us", 3.5),
+                       ratio_row("can y", 1.0, 1.0, "us", 1.5)]}
+    text = "# t\n\n## Performance\n\nold table\n\n## Design\n\nkept\n"
+    out = readme.update(text, doc)
+    assert out.startswith("# t\n\n## Performance\n") and out.endswith("## Design\n\nkept\n")
+    assert "old table" not in out
+    assert "| SIL tick x | 4 us | 1 us | 4 | ratio <= 3.5 | MISSES |" in out
+    assert "CPU X" in out and "load average 3.0" in out
+    assert "do not meet their target yet: SIL tick x." in out.replace("\n", " ")
+    assert readme.update(out, doc) == out  # idempotent
