@@ -72,13 +72,16 @@ def test_config_first_and_log_times_from_records(tmp_path: Path) -> None:
         log.put("/tick", {"x": 2}, log_time_s=2.25)
     with open(path, "rb") as f:
         reader = make_reader(f)
-        msgs = list(reader.iter_messages(log_time_order=False))
+        own = ["/config", "/tick", "/event"]  # the derived foxglove.* /log message aside
+        msgs = list(reader.iter_messages(topics=own, log_time_order=False))
         summary = reader.get_summary()
     assert [c.topic for _, c, _ in msgs] == ["/config", "/tick", "/event", "/tick"]
     assert [m.log_time for _, _, m in msgs] == [0, 1_500_000_000, 1_500_000_000, 2_250_000_000]
-    assert [m.sequence for _, _, m in msgs] == [0, 0, 0, 1]
+    assert [m.publish_time for _, _, m in msgs] == [m.log_time for _, _, m in msgs]
+    assert [m.sequence for _, _, m in msgs] == [1, 1, 1, 2]  # per channel (the SDK counts from 1)
     assert summary is not None and summary.statistics is not None
-    assert summary.statistics.message_count == 4
+    counts = summary.statistics.channel_message_counts
+    assert sum(counts[cid] for cid, c in summary.channels.items() if c.topic in own) == 4
 
 
 def test_put_never_blocks_when_queue_full_and_counts_drops(
