@@ -15,6 +15,7 @@ COMMANDS: tuple[tuple[str, str, str], ...] = (
     ("emulate", "tools.emulate_cmd", "run the SIL vehicle emulator as its own real-time process"),
     ("track", "tools.track_cmd", "pure-pursuit path-tracking evaluation on a course"),
     ("can-load", "tools.can_load_cmd", "bus load of the DBC frame schedule"),
+    ("analyze", "tools.analyze_cmd", "analyse run logs (MCAP, .tlog, CAN): metrics, plots, report"),
 )
 
 
