@@ -147,8 +147,14 @@ class McapLogWriter:
         self.live_port: int | None = None
         """TCP port of the live Foxglove WebSocket server (None when not serving)."""
         if live_port is not None:
-            self._server = foxglove.start_server(name="dockpilot", host="127.0.0.1",
-                                                 port=live_port, context=self._context)
+            try:
+                self._server = foxglove.start_server(name="dockpilot", host="127.0.0.1",
+                                                     port=live_port, context=self._context)
+            except Exception as exc:  # noqa: BLE001 - e.g. the port is taken
+                if self._mcap is not None:
+                    self._mcap.close()
+                raise ValueError(f"live_port={live_port}: cannot serve Foxglove on 127.0.0.1 "
+                                 f"({exc})") from None
             self.live_port = self._server.port
         self._foxglove = foxglove_channels
         self._queue: queue.Queue[Any] = queue.Queue(maxsize=queue_size)

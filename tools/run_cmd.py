@@ -36,6 +36,9 @@ def configure(p: argparse.ArgumentParser) -> None:
     p.add_argument("--log", metavar="PATH", help="MCAP log of every tick")
     p.add_argument("--can-log", metavar="PATH", help="raw bus log (candump .log)")
     p.add_argument("--json", action="store_true", help="print one JSON object")
+    from tools.foxglove_live import add_foxglove_argument
+
+    add_foxglove_argument(p)
 
 
 def _parse_pose(text: str) -> tuple[float, float, float]:
@@ -80,10 +83,13 @@ def run(args: argparse.Namespace) -> int:
     ctrl.initialise_pose(Pose2D(x, y, yaw), args.prior_std, math.radians(5.0))
     ctrl.request_dock()
     writer = None
-    if args.log:
+    if args.log or args.foxglove is not None:
+        from tools.foxglove_live import announce
         from tools.mcap_log import McapLogWriter
 
-        writer = McapLogWriter(args.log, {"link": args.link, "controller": cfg.to_dict()})
+        writer = McapLogWriter(args.log, {"link": args.link, "controller": cfg.to_dict()},
+                               live_port=args.foxglove)
+        announce(writer.live_port)
     state: dict[str, Any] = {"t_docked": None, "t0": None, "done": False}
 
     def tick(t_s: float, dt_s: float) -> None:

@@ -114,6 +114,7 @@ def run_sil(
     on_tick: Callable[[float], None] | None = None,
     realtime: bool = False,
     bus: str = "lockstep",
+    live_port: int | None = None,
 ) -> SilResult:
     """Run one lockstep docking run of `scenario` [seeded]; stop hold_after_dock_s after docking.
 
@@ -121,6 +122,7 @@ def run_sil(
     bus: "lockstep" (bridge.bus.LockstepBus: python-can's virtual-bus delivery without the
     thread locks and deep copies a single-threaded lockstep run does not need) or "virtual"
     (python-can's own virtual bus); both give the identical run.
+    live_port (realtime only): also serve the log's channels to Foxglove (tools.foxglove_live).
     """
     if bus not in SIL_BUSES:
         raise ValueError(f"bus={bus!r}: expected one of {SIL_BUSES}")
@@ -151,10 +153,12 @@ def run_sil(
     writer = None
     if log_path is not None:
         record = True
-        if realtime:
-            from tools.mcap_log import McapLogWriter
+    if realtime and (log_path is not None or live_port is not None):
+        from tools.foxglove_live import announce
+        from tools.mcap_log import McapLogWriter
 
-            writer = McapLogWriter(log_path, log_config)
+        writer = McapLogWriter(log_path, log_config, live_port=live_port)
+        announce(writer.live_port)
 
     compute = LoopStats(cfg.rate_hz)
     raw: list[tuple[Any, Any]] = []

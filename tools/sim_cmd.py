@@ -3,8 +3,12 @@
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
 import math
+import signal
+import sys
+from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
@@ -34,6 +38,9 @@ def configure(p: argparse.ArgumentParser) -> None:
                    help="in-process bus: lockstep (default, fastest) or python-can's virtual "
                         "bus; both give the identical run")
     p.add_argument("--json", action="store_true", help="print one JSON object")
+    from tools.foxglove_live import add_foxglove_argument
+
+    add_foxglove_argument(p)
 
 
 def load_run_scenario(args: argparse.Namespace) -> Any:
@@ -88,14 +95,23 @@ def run(args: argparse.Namespace) -> int:
     from tools.controller_config import ConfigError
     from tools.sil import run_sil
 
+    if args.foxglove is not None and not args.realtime:
+        print(f"dockpilot sim: error: --foxglove={args.foxglove}: a live view needs --realtime "
+              "(a lockstep run is over before a viewer connects)", file=sys.stderr)
+        return 2
     try:
         scenario = load_run_scenario(args)
-        result = run_sil(scenario, seed=args.seed, rate_hz=args.rate, max_time_s=args.max_time,
-                         realtime=args.realtime, bus=args.bus, log_path=_opt_path(args.log),
-                         can_log_path=_opt_path(args.can_log))
+        with terminate_as_interrupt():
+            result = run_sil(scenario, seed=args.seed, rate_hz=args.rate,
+                             max_time_s=args.max_time, realtime=args.realtime, bus=args.bus,
+                             log_path=_opt_path(args.log), can_log_path=_opt_path(args.can_log),
+                             live_port=args.foxglove)
     except (ScenarioError, ConfigError, ValueError) as exc:
         print(f"dockpilot sim: error: {exc}")
         return 2
+    except KeyboardInterrupt:  # SIGINT or SIGTERM: the log was closed by run_sil's finally
+        print("dockpilot sim: interrupted (the log was closed)", file=sys.stderr)
+        return 130
     summary = result.summary()
     plot = _opt_path(args.plot)
     if plot:
@@ -118,6 +134,23 @@ def run(args: argparse.Namespace) -> int:
             if key in summary:
                 print(f"  wrote {summary[key]}")
     return 0 if summary["docked"] else 1
+
+
+@contextlib.contextmanager
+def terminate_as_interrupt() -> Iterator[None]:
+    """SIGTERM raises KeyboardInterrupt inside the block, so the log is finished either way."""
+    def _raise(_signum: int, _frame: Any) -> None:
+        raise KeyboardInterrupt
+
+    try:
+        previous = signal.signal(signal.SIGTERM, _raise)
+    except ValueError:  # not the main thread: leave signals alone
+        yield
+        return
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGTERM, previous)
 
 
 def scenario_staging(scenario: Any) -> tuple[float, float]:
