@@ -42,7 +42,7 @@ def autopilot_messages(mav: Any, t_s: float, i: int) -> list[Any]:
         out.append(mav.heartbeat_encode(10, 3, 1 | 128 if mode else 1, mode, 4))
     if mode:
         out.append(mav.set_position_target_local_ned_encode(
-            ms, 1, 1, 8, 1479, 0, 0, 0, 0.52, 0.0, 0, 0, 0, 0, 0, 0.0, w + 0.01))
+            ms, 1, 1, 8, 1479, 0, 0, 0, 0.52, 0.0, 0, 0, 0, 0, 0.0, w + 0.01))
     return out
 
 

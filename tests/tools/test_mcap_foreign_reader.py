@@ -63,7 +63,7 @@ def test_every_channel_schema_and_message_is_valid(run_log: Path) -> None:
                 validators[topic] = jsonschema.Draft202012Validator(doc)
         counts: dict[str, int] = {}
         last_tf_child = set()
-        for schema, channel, message, decoded in reader.iter_decoded_messages(
+        for _schema, channel, message, decoded in reader.iter_decoded_messages(
                 log_time_order=False):
             counts[channel.topic] = counts.get(channel.topic, 0) + 1
             assert message.publish_time == message.log_time
