@@ -16,7 +16,7 @@ import numpy as np
 
 from tools.analyze.model import Figures, Panel
 
-MAX_POINTS = 50000
+MAX_POINTS = 20000
 PHASE_COLORS = ("#9ecae1", "#fdae6b", "#a1d99b", "#bcbddc", "#fc9272", "#d9d9d9", "#c7e9c0")
 
 
@@ -54,7 +54,7 @@ def _time_figure(panels: list[Panel], phases: list[tuple[str, float, float]]) ->
     for i, p in enumerate(panels, start=2):
         for s in p.series:
             x, y = _xy(s.x, s.y)
-            fig.add_trace(go.Scattergl(x=x, y=y, mode="lines", name=s.label,
+            fig.add_trace(go.Scatter(x=x, y=y, mode="lines", name=s.label,
                                        line={"dash": "dash" if s.style == "--" else "solid"}),
                           row=i, col=1)
         fig.update_yaxes(title_text=p.ylabel, type="log" if p.log_y else "linear", row=i, col=1)
