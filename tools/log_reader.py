@@ -27,7 +27,8 @@ class TruncatedLog(LogFormatError):
     """The file was cut short (no summary, or a record ends early): `messages` were read."""
 
     def __init__(self, path: str | Path, messages: int, detail: str) -> None:
-        super().__init__(f"{path}: MCAP file is truncated after {messages} messages ({detail})")
+        super().__init__(f"{path}: MCAP file is truncated or corrupt after {messages} messages "
+                         f"({detail}); --partial analyses what was read")
         self.messages = messages
 
 

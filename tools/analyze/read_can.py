@@ -34,7 +34,8 @@ def load_dbc(path: str | Path | None) -> object:
     try:
         return cantools.database.load_file(str(dbc), database_format="dbc", strict=False)
     except Exception as exc:  # noqa: BLE001 - cantools raises parser-specific errors
-        first = str(exc).strip().splitlines()[0][:160] if str(exc).strip() else type(exc).__name__
+        first = str(exc).strip().splitlines()[0][:120] if str(exc).strip() else type(exc).__name__
+        first = "".join(ch if ch.isprintable() and ch.isascii() else "?" for ch in first)
         raise AnalyzeError(f"--dbc={str(dbc)!r}: not a valid DBC file ({first})") from None
 
 
