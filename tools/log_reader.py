@@ -9,12 +9,14 @@ and with allow_truncated=True returns what was read.
 from __future__ import annotations
 
 import json
+import struct
 from collections.abc import Callable, Iterable, Iterator
 from pathlib import Path
 from typing import Any
 
+from mcap.data_stream import ReadDataStream
 from mcap.reader import NonSeekingReader, make_reader
-from mcap.records import Channel, Message
+from mcap.records import Channel, Chunk, Message
 
 MCAP_MAGIC = b"\x89MCAP0\r\n"
 
@@ -93,6 +95,84 @@ def iter_messages(
             raise TruncatedLog(path, n, "no summary section: the writer did not finish")
         if on_truncated is not None:
             on_truncated(n, "no summary section")
+
+
+_MESSAGE_OPCODE = 0x05
+_RECORD_HEAD = struct.Struct("<BQ")  # opcode, record length
+_MESSAGE_HEAD = struct.Struct("<HIQQ")  # channel id, sequence, log_time, publish_time
+
+
+def _decompress(chunk: Chunk) -> bytes:
+    """A chunk's records, uncompressed (zstd, lz4 or none, as the mcap package reads them)."""
+    if chunk.compression == "zstd":
+        import zstandard
+
+        return zstandard.decompress(chunk.data, chunk.uncompressed_size)
+    if chunk.compression == "lz4":
+        import lz4.frame
+
+        return lz4.frame.decompress(chunk.data)
+    if chunk.compression:
+        raise LogFormatError(f"unsupported chunk compression {chunk.compression!r}")
+    return chunk.data
+
+
+def _chunk_payloads(data: bytes, wanted: dict[int, str]) -> Iterator[tuple[str, int, bytes]]:
+    """(topic, log_time_ns, payload) of the wanted channels' messages in one chunk's records."""
+    pos, end = 0, len(data)
+    head, msg = _RECORD_HEAD.unpack_from, _MESSAGE_HEAD.unpack_from
+    while pos < end:
+        opcode, length = head(data, pos)
+        body = pos + 9
+        pos = body + length
+        if opcode == _MESSAGE_OPCODE:
+            channel_id, _seq, log_time, _pub = msg(data, body)
+            topic = wanted.get(channel_id)
+            if topic is not None:
+                yield topic, log_time, data[body + 22:pos]
+    if pos != end:
+        raise LogFormatError(f"a chunk record overruns its chunk by {pos - end} bytes")
+
+
+def iter_payloads(
+    path: str | Path, topics: Iterable[str], *, allow_truncated: bool = False,
+    on_truncated: Callable[[int, str], None] | None = None,
+) -> Iterator[tuple[str, int, bytes]]:
+    """(topic, log_time_ns, payload) of the topics in write order: the fast path for analysis.
+
+    A finished file is read through its chunk index, each chunk decompressed once and only
+    the wanted messages sliced out (no record objects); a file without a summary falls back to
+    iter_messages (same errors and allow_truncated behaviour).
+    """
+    wanted_topics = set(topics)
+    check_magic(path)
+    try:
+        with open(path, "rb") as f:
+            summary = make_reader(f).get_summary()
+    except Exception:  # noqa: BLE001 - no readable footer: cut short
+        summary = None
+    if summary is None or not summary.chunk_indexes:
+        for channel, message in iter_messages(path, wanted_topics, allow_truncated=allow_truncated,
+                                              on_truncated=on_truncated):
+            yield channel.topic, message.log_time, message.data
+        return
+    wanted = {cid: c.topic for cid, c in summary.channels.items() if c.topic in wanted_topics}
+    n = 0
+    with open(path, "rb") as f:
+        try:
+            for ci in sorted(summary.chunk_indexes, key=lambda c: c.chunk_start_offset):
+                if not wanted.keys() & ci.message_index_offsets.keys():
+                    continue
+                f.seek(ci.chunk_start_offset + 1 + 8)
+                for item in _chunk_payloads(_decompress(Chunk.read(ReadDataStream(f))), wanted):
+                    n += 1
+                    yield item
+        except Exception as exc:  # noqa: BLE001 - any parse error means a damaged file
+            detail = f"{type(exc).__name__}: {exc}".strip().splitlines()[0][:160]
+            if not allow_truncated:
+                raise TruncatedLog(path, n, detail) from None
+            if on_truncated is not None:
+                on_truncated(n, detail)
 
 
 def read_log(

@@ -8,7 +8,7 @@ from typing import Any
 import numpy as np
 
 from tools.analyze.model import AnalyzeError, LogData
-from tools.log_reader import LogFormatError, iter_messages, message_counts
+from tools.log_reader import LogFormatError, iter_payloads, message_counts
 
 OWN_TOPICS = ("/config", "/tick", "/event")
 PROGRESS_EVERY = 8192
@@ -66,12 +66,12 @@ def read_mcap(path: str, *, progress: bool = False, allow_truncated: bool = Fals
     bar = tqdm(total=total, unit="msg", unit_scale=True, desc=path, disable=not progress,
                leave=False)
     try:
-        for channel, message in iter_messages(path, OWN_TOPICS, allow_truncated=allow_truncated,
-                                              on_truncated=truncated):
-            if channel.topic == "/tick":
-                ticks.append(loads(message.data))
+        for topic, _log_time, payload in iter_payloads(
+                path, OWN_TOPICS, allow_truncated=allow_truncated, on_truncated=truncated):
+            if topic == "/tick":
+                ticks.append(loads(payload))
             else:
-                others.setdefault(channel.topic, []).append(loads(message.data))
+                others.setdefault(topic, []).append(loads(payload))
             n += 1
             if n % PROGRESS_EVERY == 0:
                 bar.update(PROGRESS_EVERY)
