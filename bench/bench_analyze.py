@@ -1,4 +1,5 @@
-"""`dockpilot analyze` speed on a 1-hour 100 Hz SIL-like log (360,000 ticks; target >= 0.5x).
+"""`dockpilot analyze` speed on a 1-hour 100 Hz SIL-like log (360,000 ticks; target >= 0.5x),
+and the logging cost that chose the writer (Foxglove SDK vs the `mcap` package).
 
 The log is generated synthetically through the real writer (tools.log_writer: /tick records
 shaped like the SIL's, events, config, and the derived foxglove.* channels), then read twice
@@ -95,6 +96,53 @@ def analyse(path: Path) -> tuple[int, float, dict[str, Any]]:
     return data.messages, time.perf_counter() - t0, metrics
 
 
+def write_cost_us(path: Path, ticks: int, sdk: bool) -> float:
+    """Per-tick cost [us] of logging a /tick record and its foxglove.* messages, in one thread.
+
+    sdk=True: the Foxglove SDK's MCAP sink (what tools.log_writer uses); False: the `mcap`
+    package's Writer with the same schemas (the SDK's protobuf descriptors and encode()).
+    """
+    import foxglove
+    from foxglove import channels as fox_channels
+    from mcap.writer import CompressionType, Writer
+
+    from tools import log_schemas
+
+    records = [_tick(i, ticks) for i in range(ticks)]
+    t0 = time.perf_counter()
+    if sdk:
+        ctx = foxglove.Context()
+        sink = foxglove.open_mcap(path, allow_overwrite=True, context=ctx)
+        tick_ch = foxglove.Channel("/tick", schema={"type": "object"}, context=ctx)
+        chans = {t: getattr(fox_channels, c.__name__ + "Channel")(t, context=ctx)
+                 for t, c in log_schemas.FOXGLOVE_TOPICS.items()}
+        for rec in records:
+            ns = int(rec["t_s"] * 1e9)
+            tick_ch.log(json.dumps(rec, separators=(",", ":")).encode(), log_time=ns)
+            for topic, msg in log_schemas.tick_messages(rec, rec["t_s"]):
+                chans[topic].log(msg, log_time=ns)
+        sink.close()
+    else:
+        with open(path, "wb") as f:
+            w = Writer(f, compression=CompressionType.ZSTD)
+            w.start(profile="", library="bench")
+            ids = {}
+            for topic, cls in log_schemas.FOXGLOVE_TOPICS.items():
+                sc = cls.get_schema()
+                sid = w.register_schema(sc.name, sc.encoding, bytes(sc.data))
+                ids[topic] = w.register_channel(topic, "protobuf", sid)
+            sid = w.register_schema("dockpilot.tick", "jsonschema", b"{}")
+            ids["/tick"] = w.register_channel("/tick", "json", sid)
+            for i, rec in enumerate(records):
+                ns = int(rec["t_s"] * 1e9)
+                w.add_message(ids["/tick"], ns, json.dumps(rec, separators=(",", ":")).encode(),
+                              ns, i)
+                for topic, msg in log_schemas.tick_messages(rec, rec["t_s"]):
+                    w.add_message(ids[topic], ns, msg.encode(), ns, i)
+            w.finish()
+    return (time.perf_counter() - t0) / ticks * 1e6
+
+
 def results(quick: bool) -> list[dict[str, Any]]:
     """Benchmark rows for `make bench`: analysis message rate vs the bare mcap reader's."""
     ticks = 36_000 if quick else 360_000
@@ -112,9 +160,19 @@ def results(quick: bool) -> list[dict[str, Any]]:
     label = f"analyze {ticks} ticks ({ticks / RATE_HZ / 3600:.2f} h at 100 Hz, {size_mb:.0f} MB)"
     print(f"  generated the log in {gen_s:.1f} s; bare mcap read+decode {t_bare:.2f} s, "
           f"analyze {t_an:.2f} s")
-    return [{"name": label, "figure": round(rate_an), "unit": "msg/s",
+    rows = [{"name": label, "figure": round(rate_an), "unit": "msg/s",
              "baseline": round(rate_bare), "ratio": round(ratio, 3), "target": TARGET_RATIO,
              "meets": ratio >= TARGET_RATIO}]
+    with tempfile.TemporaryDirectory() as tmp:
+        n = 5_000 if quick else 20_000
+        costs = {sdk: min(write_cost_us(Path(tmp) / f"w{sdk}{k}.mcap", n, sdk) for k in range(2))
+                 for sdk in (True, False)}
+    speedup = costs[False] / costs[True]
+    rows.append({"name": "log writing per tick: Foxglove SDK (figure) vs mcap package "
+                 "(baseline), same schemas", "figure": round(costs[True], 1), "unit": "us/tick",
+                 "baseline": round(costs[False], 1), "ratio": round(speedup, 2), "target": 1.0,
+                 "meets": speedup >= 1.0})
+    return rows
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -124,7 +182,7 @@ def main(argv: list[str] | None = None) -> int:
     args = ap.parse_args(argv)
     rows = results(args.quick)
     for r in rows:
-        print(f"  {r['name']}: {r['figure']} {r['unit']} vs bare mcap reader {r['baseline']} "
+        print(f"  {r['name']}: {r['figure']} {r['unit']} vs {r['baseline']} "
               f"{r['unit']}: ratio {r['ratio']} (target >= {r['target']}: "
               f"{'meets' if r['meets'] else 'MISSES'})")
     return 0 if all(r["meets"] for r in rows) else 1
