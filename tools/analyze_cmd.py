@@ -36,8 +36,10 @@ def flatten(d: Any, prefix: str = "") -> dict[str, Any]:
         return {prefix: d}
     out: dict[str, Any] = {}
     for k, v in d.items():
-        out.update(flatten(v, f"{prefix}{k}." if isinstance(v, dict) else f"{prefix}{k}")
-                   if isinstance(v, dict) else {f"{prefix}{k}": v})
+        if isinstance(v, dict):
+            out.update(flatten(v, f"{prefix}{k}."))
+        else:
+            out[f"{prefix}{k}"] = v
     return out
 
 
@@ -59,6 +61,14 @@ def metrics_for(data: Any) -> dict[str, Any]:
     if data.kind == "tlog":
         return tlog_metrics(data)
     return can_metrics(data)
+
+
+def _parquet_dir(out_dir: str | None, log_path: str, n_logs: int) -> Path:
+    """Where --convert writes a log's tables: --out-dir (per log if several), else beside it."""
+    stem = Path(log_path).stem
+    if out_dir is None:
+        return Path(log_path).with_name(stem + "_parquet")
+    return Path(out_dir) / stem if n_logs > 1 else Path(out_dir)
 
 
 def _fail(text: str) -> int:
@@ -122,8 +132,6 @@ def _write_outputs(args: argparse.Namespace, logs: list[Any], rows: list[dict[st
         from tools.analyze.parquet import write_parquet
 
         for d in logs:
-            out = Path(args.out_dir) / Path(d.path).stem if args.out_dir and len(logs) > 1 \
-                else Path(args.out_dir) if args.out_dir \
-                else Path(d.path).with_name(Path(d.path).stem + "_parquet")
-            written += [str(p) for p in write_parquet(d, out)]
+            written += [str(p) for p in write_parquet(d, _parquet_dir(args.out_dir, d.path,
+                                                                      len(logs)))]
     return written

@@ -192,12 +192,11 @@ def fault_metrics(data: LogData) -> dict[str, Any]:
         for i in onset:
             key = _NUMBER.sub("#", faults[i].split(":")[0]).strip()
             classes[key] = classes.get(key, 0) + 1
-    events = [{k: v for k, v in e.items()} for e in data.events]
     return {
         "fault_onsets_by_class": classes,
         "safe_stops": [e.get("reason") or e.get("event", "") for e in data.events
                        if e.get("phase") == "SAFE_STOP"],
-        "events": events,
+        "events": [dict(e) for e in data.events],
     }
 
 

@@ -50,6 +50,7 @@ def read_tlog(path: str, *, progress: bool = False, allow_truncated: bool = Fals
     rows: dict[str, list[dict[str, float]]] = {}
     modes: list[str] = []
     bad = 0
+    n = 0
     size = os.path.getsize(path)
     bar = tqdm(total=size, unit="B", unit_scale=True, desc=path, disable=not progress,
                leave=False)
@@ -67,9 +68,10 @@ def read_tlog(path: str, *, progress: bool = False, allow_truncated: bool = Fals
             rec["sysid"] = float(msg.get_srcSystem())
             rec["compid"] = float(msg.get_srcComponent())
             rows.setdefault(kind, []).append(rec)
+            n += 1
             if kind == "HEARTBEAT":
                 modes.append(mavutil.mode_string_v10(msg))
-            if progress and sum(len(v) for v in rows.values()) % 4096 == 0:
+            if progress and n % 4096 == 0:
                 bar.n = conn.f.tell()
                 bar.refresh()
     except Exception as exc:  # noqa: BLE001 - pymavlink raises many kinds on damaged input
@@ -79,7 +81,6 @@ def read_tlog(path: str, *, progress: bool = False, allow_truncated: bool = Fals
         bar.close()
     leftover = conn.mav.buf_len() if hasattr(conn.mav, "buf_len") else 0
     conn.close()
-    n = sum(len(v) for v in rows.values())
     if n == 0:
         raise AnalyzeError(f"{path}: no MAVLink message could be decoded ({bad} bad packets)")
     data = LogData(path=path, kind="tlog", messages=n)
@@ -93,8 +94,7 @@ def read_tlog(path: str, *, progress: bool = False, allow_truncated: bool = Fals
         keys = list(recs[0])
         cols = {k: np.array([r.get(k, math.nan) for r in recs], dtype=float) for k in keys}
         cols["t_s"] = cols["t_s"] - t0
-        rows_t = cols
-        data.channels[kind] = rows_t
+        data.channels[kind] = cols
     if modes:
         data.channels["HEARTBEAT"]["mode"] = np.array(modes, dtype=object)
     data.config = {"bad_packets": bad, "start_time_unix_s": t0}
