@@ -10,6 +10,7 @@ from tools.analyze.metrics_run import period_s
 from tools.analyze.model import Figures, LogData, Panel, Series, spans
 
 MAX_CAN_PANELS = 12
+E2E_SIGNALS = ("CRC", "Counter", "Checksum", "AliveCounter")
 
 
 def run_figures(data: LogData) -> Figures:
@@ -74,18 +75,23 @@ def tlog_figures(data: LogData) -> Figures:
                         "interval [s]", [Series(k, ch[k]["t_s"][1:], np.diff(ch[k]["t_s"]))
                                          for k in busiest if len(ch[k]["t_s"]) > 1]))
     hb = ch.get("HEARTBEAT")
-    phases = spans(hb["t_s"], hb["mode"]) if hb is not None else []
+    t_end = max(float(c["t_s"][-1]) for c in ch.values())
+    phases = spans(hb["t_s"], hb["mode"], t_end) if hb is not None else []
     return Figures(panels, phases, [])
 
 
 def can_figures(data: LogData) -> Figures:
     """Decoded CAN signals over time, one panel per DBC message."""
     panels = []
+    units = data.config.get("units", {})
     for name, cols in sorted(data.channels.items(), key=lambda kv: -len(kv[1]["t_s"])):
-        series = [Series(k, cols["t_s"], v) for k, v in cols.items()
-                  if k != "t_s" and np.isfinite(v).any()]
+        unit = units.get(name, {})
+        keys = [k for k in cols if k != "t_s" and np.isfinite(cols[k]).any()]
+        keys.sort(key=lambda k: k in E2E_SIGNALS)  # payload first, CRC/counter last
+        series = [Series(f"{k} [{unit[k]}]" if unit.get(k) else k, cols["t_s"], cols[k])
+                  for k in keys]
         panels.append(Panel(f"can_{name}", f"CAN {name}: decoded signals", "t [s]", "value",
-                            series))
+                            series, "stack"))
     return Figures(panels[:MAX_CAN_PANELS], [], [])
 
 

@@ -66,7 +66,7 @@ def tlog_metrics(data: LogData) -> dict[str, Any]:
     hb = ch.get("HEARTBEAT")
     if hb is not None:
         out["modes"] = [{"mode": m, "t_start_s": a, "t_end_s": b}
-                        for m, a, b in spans(hb["t_s"], hb["mode"])]
+                        for m, a, b in spans(hb["t_s"], hb["mode"], t_end)]
     lp = ch.get("LOCAL_POSITION_NED")
     if lp is not None:
         step = np.hypot(np.diff(lp["x"]), np.diff(lp["y"]))

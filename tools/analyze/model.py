@@ -40,7 +40,11 @@ class Series(NamedTuple):
 
 
 class Panel(NamedTuple):
-    """One plot: name (file stem), title, axis labels, series; kind "time", "xy" or "hist"."""
+    """One plot: name (file stem), title, axis labels, series.
+
+    kind: "time" (series over t, phases shaded), "stack" (one time axis per series, for
+    signals of different scales), "xy" (trajectory, equal axes) or "hist".
+    """
 
     name: str
     title: str
@@ -60,11 +64,13 @@ class Figures(NamedTuple):
     """Points drawn on every xy panel: (label, x_m, y_m), e.g. the dock and staging pose."""
 
 
-def spans(t: np.ndarray, labels: np.ndarray) -> list[tuple[str, float, float]]:
-    """Runs of equal labels as (label, t_start, t_end); t_end is the next run's start."""
+def spans(t: np.ndarray, labels: np.ndarray,
+          t_end: float | None = None) -> list[tuple[str, float, float]]:
+    """Runs of equal labels as (label, t_start, t_end); a run ends where the next one starts,
+    the last at t_end (default: the last sample)."""
     if len(t) == 0:
         return []
     change = np.flatnonzero(labels[1:] != labels[:-1]) + 1
     starts = np.concatenate(([0], change))
-    ends = np.concatenate((change, [len(t) - 1]))
-    return [(str(labels[s]), float(t[s]), float(t[e])) for s, e in zip(starts, ends, strict=True)]
+    ends = [float(t[i]) for i in change] + [float(t[-1]) if t_end is None else t_end]
+    return [(str(labels[s]), float(t[s]), e) for s, e in zip(starts, ends, strict=True)]

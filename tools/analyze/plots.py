@@ -49,6 +49,19 @@ def _draw(ax: object, panel: Panel, figs: Figures) -> None:
     ax.legend(loc="best", fontsize=7)
 
 
+def _draw_stack(plt: object, panel: Panel) -> object:
+    """One axis per series, shared time axis (signals of different scales and units)."""
+    n = max(len(panel.series), 1)
+    fig, axes = plt.subplots(n, 1, sharex=True, figsize=(9, 1.2 + 1.5 * n), squeeze=False)
+    for ax, s in zip(axes[:, 0], panel.series, strict=False):
+        ax.plot(*_thin(s.x, s.y), s.style, lw=1.0)
+        ax.set_ylabel(s.label, fontsize=8)
+        ax.grid(True, alpha=0.3)
+    axes[0, 0].set_title(panel.title)
+    axes[-1, 0].set_xlabel(panel.xlabel)
+    return fig
+
+
 def write_pngs(figs: Figures, out_dir: str | Path) -> list[Path]:
     """One PNG per panel in out_dir (created); returns the paths written."""
     import matplotlib
@@ -60,8 +73,11 @@ def write_pngs(figs: Figures, out_dir: str | Path) -> list[Path]:
     out.mkdir(parents=True, exist_ok=True)
     written = []
     for panel in figs.panels:
-        fig, ax = plt.subplots(figsize=(9, 6 if panel.kind == "xy" else 4.5))
-        _draw(ax, panel, figs)
+        if panel.kind == "stack":
+            fig = _draw_stack(plt, panel)
+        else:
+            fig, ax = plt.subplots(figsize=(9, 6 if panel.kind == "xy" else 4.5))
+            _draw(ax, panel, figs)
         fig.tight_layout()
         path = out / f"{panel.name}.png"
         fig.savefig(path, dpi=100)

@@ -90,5 +90,8 @@ def read_can(path: str, *, dbc: str | None = None, progress: bool = False,
         cols = {k: np.array([r.get(k, math.nan) for r in recs], dtype=float) for k in recs[0]}
         cols["t_s"] = cols["t_s"] - t0
         data.channels[name] = cols
-    data.config = {"frames": n, "unknown_ids": unknown, "decode_errors": errors}
+    units = {m.name: {sg.name: sg.unit or "" for sg in m.signals} for m in db.messages
+             if m.name in rows}
+    data.config = {"frames": n, "unknown_ids": unknown, "decode_errors": errors,
+                   "units": units}
     return data

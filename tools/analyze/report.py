@@ -46,16 +46,20 @@ def _time_figure(panels: list[Panel], phases: list[tuple[str, float, float]]) ->
     import plotly.graph_objects as go
     from plotly.subplots import make_subplots
 
-    rows = len(panels) + 1
-    fig = make_subplots(rows=rows, cols=1, shared_xaxes=True, vertical_spacing=0.04,
-                        row_heights=[0.4] + [1.0] * len(panels),
-                        subplot_titles=["phase timeline"] + [p.title for p in panels])
-    _timeline(fig, phases, 1)
-    for i, p in enumerate(panels, start=2):
+    top = 1 if phases else 0  # the phase timeline row, when the log has phases or modes
+    rows = len(panels) + top
+    fig = make_subplots(rows=rows, cols=1, shared_xaxes=True,
+                        vertical_spacing=min(0.04, 60.0 / (260.0 * rows)),
+                        row_heights=[0.4] * top + [1.0] * len(panels),
+                        subplot_titles=["phase timeline"] * top + [p.title for p in panels])
+    if phases:
+        _timeline(fig, phases, 1)
+    for i, p in enumerate(panels, start=1 + top):
         for s in p.series:
             x, y = _xy(s.x, s.y)
             fig.add_trace(go.Scatter(x=x, y=y, mode="lines", name=s.label,
-                                       line={"dash": "dash" if s.style == "--" else "solid"}),
+                                     showlegend=len(p.series) > 1,
+                                     line={"dash": "dash" if s.style == "--" else "solid"}),
                           row=i, col=1)
         fig.update_yaxes(title_text=p.ylabel, type="log" if p.log_y else "linear", row=i, col=1)
     fig.update_xaxes(title_text="t [s]", row=rows, col=1)
@@ -118,6 +122,9 @@ def write_report(path: str | Path, figs: Figures, rows: list[dict[str, Any]],
     parts = []
     xy = [p for p in figs.panels if p.kind == "xy"]
     time_panels = [p for p in figs.panels if p.kind == "time"]
+    for p in (p for p in figs.panels if p.kind == "stack"):  # one row per signal
+        time_panels += [p._replace(title=f"{p.title.split(':')[0]}.{s.label}", ylabel=s.label,
+                                   series=[s]) for s in p.series]
     hists = [p for p in figs.panels if p.kind == "hist"]
     plot_figs = [_xy_figure(p, figs) for p in xy]
     if time_panels:
