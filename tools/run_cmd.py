@@ -13,6 +13,7 @@ import argparse
 import json
 import math
 import signal
+import sys
 from typing import Any
 
 
@@ -87,8 +88,13 @@ def run(args: argparse.Namespace) -> int:
         from tools.foxglove_live import announce
         from tools.mcap_log import McapLogWriter
 
-        writer = McapLogWriter(args.log, {"link": args.link, "controller": cfg.to_dict()},
-                               live_port=args.foxglove)
+        try:
+            writer = McapLogWriter(args.log, {"link": args.link, "controller": cfg.to_dict()},
+                                   live_port=args.foxglove)
+        except ValueError as exc:  # e.g. the --foxglove port is taken
+            link.close()
+            print(f"dockpilot run: error: {exc}", file=sys.stderr)
+            return 2
         announce(writer.live_port)
     state: dict[str, Any] = {"t_docked": None, "t0": None, "done": False}
 
