@@ -98,3 +98,24 @@ def test_can_sil_candump_decoded_and_plotted(tmp_path: Path) -> None:
     assert len(pngs) == len(msgs) and all(p.stat().st_size > 10_000 for p in pngs)
     text = analyze(str(run["can_log"])).stdout
     assert "frames" in text and "Hz" in text
+
+
+@pytest.mark.parametrize("suffix", [".asc", ".blf"])
+def test_can_log_formats_python_can_reads(tmp_path: Path, suffix: str) -> None:
+    import can
+
+    run = sim_run(tmp_path, seed=7, extra=("--max-time", "4"))
+    other = tmp_path / f"bus{suffix}"
+    with can.Logger(str(other)) as out:  # the same frames in Vector's ASCII / binary format
+        frames = 0
+        for msg in can.LogReader(str(run["can_log"])):
+            msg.channel = 0  # BLF numbers its channels; candump names them
+            out.on_message_received(msg)
+            frames += 1
+    ref = json.loads(analyze(str(run["can_log"]), "--json").stdout)
+    proc = analyze(str(other), "--json")
+    assert proc.returncode == 0, proc.stderr
+    doc = json.loads(proc.stdout)
+    assert doc["frames"] == frames == ref["frames"] and doc["decode_errors"] == 0
+    assert {k: v["count"] for k, v in doc["messages"].items()} == {
+        k: v["count"] for k, v in ref["messages"].items()}
