@@ -5,6 +5,8 @@ the emulator alone also knows the true deviations). The [controller] table may s
 
     rate_hz, accel_limit_mps2, status_max_age_s, dock_seen_max_age_s, dock_stable_count,
     heartbeat_period_s, max_wheel_speed_mps     (any scalar field of ControllerConfig)
+    output                                      "auto" | "wheels" | "ackermann" | "twist"
+    required_streams                            list of stream names (default: by output)
     staging_distance_m                          staging pose (-d, 0, 0) [m]
     nav_prior_std_m, nav_prior_std_deg          SIL: error of the navigation prior pose
     [controller.estimator]                      any field of controller.estimator.EstimatorParams
@@ -21,6 +23,7 @@ from dataclasses import dataclass, fields, replace
 from typing import Any
 
 from controller.estimator import EstimatorParams
+from controller.frames import DockNed
 from controller.mission import MissionParams, _default_pursuit
 from controller.step import ControllerConfig
 from controller.types import Pose2D
@@ -69,9 +72,12 @@ def _pursuit_for(vehicle: Any) -> Any:
 
 
 def controller_config_from_scenario(
-    scenario: Any, *, rate_hz: float | None = None
+    scenario: Any, *, rate_hz: float | None = None, output: str | None = None
 ) -> ControllerConfig:
-    """ControllerConfig for `scenario` (nominal geometry + its [controller] table) [SI units]."""
+    """ControllerConfig for `scenario` (nominal geometry + its [controller] table) [SI units].
+
+    rate_hz / output (e.g. "twist" for a MAVLink wire) override the table when given.
+    """
     table = dict(scenario.controller or {})
     est_table = dict(table.pop("estimator", {}) or {})
     mission_table = dict(table.pop("mission", {}) or {})
@@ -111,9 +117,19 @@ def controller_config_from_scenario(
         "mission": mission,
     }
     kwargs.update(table)
+    if isinstance(kwargs.get("required_streams"), list):  # TOML arrays are lists
+        kwargs["required_streams"] = tuple(kwargs["required_streams"])
     if rate_hz is not None:
         kwargs["rate_hz"] = rate_hz
+    if output is not None:
+        kwargs["output"] = output
     return _build(ControllerConfig, "controller", **kwargs)
+
+
+def dock_ned_from_scenario(scenario: Any) -> DockNed:
+    """The dock's pose in the autopilot's local NED frame from the scenario's [autopilot]."""
+    ap = scenario.autopilot
+    return DockNed(ap.dock_north_m, ap.dock_east_m, math.radians(ap.dock_yaw_deg))
 
 
 def nav_prior_from_scenario(scenario: Any) -> NavPrior:
