@@ -6,6 +6,8 @@ from __future__ import annotations
 import json
 import math
 import socket
+import subprocess
+import sys
 import time
 from pathlib import Path
 
@@ -119,3 +121,25 @@ def test_can_log_formats_python_can_reads(tmp_path: Path, suffix: str) -> None:
     assert doc["frames"] == frames == ref["frames"] and doc["decode_errors"] == 0
     assert {k: v["count"] for k, v in doc["messages"].items()} == {
         k: v["count"] for k, v in ref["messages"].items()}
+
+
+def test_mavlink_sil_tlog_and_its_run_log(tmp_path: Path) -> None:
+    tlog, log = tmp_path / "sil.tlog", tmp_path / "sil.mcap"
+    proc = subprocess.run([sys.executable, "-m", "tools.cli", "sim", "--wire", "mavlink",
+                           "--json", "--can-log", str(tlog), "--log", str(log), "--plot", "none"],
+                          capture_output=True, text=True, timeout=300, check=False)
+    assert proc.returncode in (0, 1), proc.stderr
+    sim = json.loads(proc.stdout)
+    out = analyze(str(tlog), "--json", "--plots", str(tmp_path / "png"))
+    assert out.returncode == 0, out.stderr
+    doc = json.loads(out.stdout)
+    modes = [m["mode"] for m in doc["modes"]]  # the autopilot's only, not the companion's
+    assert "GUIDED" in modes and not any(m.startswith("Mode(") for m in modes)
+    assert {"HEARTBEAT", "LOCAL_POSITION_NED", "ATTITUDE",
+            "SET_POSITION_TARGET_LOCAL_NED"} <= set(doc["message_rates"])
+    assert doc["speed_tracking_rms_mps"] is not None
+    assert (tmp_path / "png" / "speed.png").stat().st_size > 10_000
+    run = json.loads(analyze(str(log), "--json").stdout)  # the same run's MCAP log
+    for key in ("final_position_error_m", "final_lateral_error_m", "final_heading_error_deg",
+                "time_to_dock_s"):
+        assert run[key] == pytest.approx(sim[key], abs=1e-6), key

@@ -7,7 +7,7 @@ from pathlib import Path
 import numpy as np
 
 from tools.analyze.metrics_run import period_s
-from tools.analyze.model import Figures, LogData, Panel, Series, spans
+from tools.analyze.model import Figures, LogData, Panel, Series, autopilot_modes, spans
 
 MAX_CAN_PANELS = 12
 E2E_SIGNALS = ("CRC", "Counter", "Checksum", "AliveCounter")
@@ -74,9 +74,8 @@ def tlog_figures(data: LogData) -> Figures:
     panels.append(Panel("message_intervals", "message intervals (gaps show as spikes)", "t [s]",
                         "interval [s]", [Series(k, ch[k]["t_s"][1:], np.diff(ch[k]["t_s"]))
                                          for k in busiest if len(ch[k]["t_s"]) > 1]))
-    hb = ch.get("HEARTBEAT")
     t_end = max(float(c["t_s"][-1]) for c in ch.values())
-    phases = spans(hb["t_s"], hb["mode"], t_end) if hb is not None else []
+    phases = autopilot_modes(ch, t_end)
     return Figures(panels, phases, [])
 
 

@@ -7,7 +7,7 @@ from typing import Any
 
 import numpy as np
 
-from tools.analyze.model import LogData, spans
+from tools.analyze.model import LogData, autopilot_modes
 
 GAP_FACTOR = 3.0
 """An interval longer than GAP_FACTOR x the median interval of a stream counts as a gap."""
@@ -63,10 +63,9 @@ def tlog_metrics(data: LogData) -> dict[str, Any]:
     t_end = max(float(c["t_s"][-1]) for c in ch.values())
     out: dict[str, Any] = {"log": data.path, "format": "tlog", "messages": data.messages,
                            "duration_s": _f(t_end), "bad_packets": data.config.get("bad_packets")}
-    hb = ch.get("HEARTBEAT")
-    if hb is not None:
+    if "HEARTBEAT" in ch:
         out["modes"] = [{"mode": m, "t_start_s": a, "t_end_s": b}
-                        for m, a, b in spans(hb["t_s"], hb["mode"], t_end)]
+                        for m, a, b in autopilot_modes(ch, t_end)]
     lp = ch.get("LOCAL_POSITION_NED")
     if lp is not None:
         step = np.hypot(np.diff(lp["x"]), np.diff(lp["y"]))

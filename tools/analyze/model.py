@@ -30,6 +30,16 @@ class LogData:
     messages: int = 0
 
 
+def autopilot_modes(ch: dict[str, dict[str, np.ndarray]],
+                    t_end: float) -> list[tuple[str, float, float]]:
+    """Spans of the autopilot's mode from a .tlog's HEARTBEAT channel (others' heartbeats out)."""
+    hb = ch.get("HEARTBEAT")
+    if hb is None or "mode" not in hb:
+        return []
+    sel = hb["mode"] != ""
+    return spans(hb["t_s"][sel], hb["mode"][sel], t_end)
+
+
 class Series(NamedTuple):
     """One line of a panel: label, x values, y values, matplotlib-style line style."""
 

@@ -2,7 +2,9 @@
 
 A .tlog is a stream of (8-byte big-endian time [us since the epoch], MAVLink packet) pairs, as
 pymavlink, MAVProxy and ground stations write it. Every message type becomes a channel of its
-numeric fields; HEARTBEAT also gets a "mode" column (the autopilot's mode name).
+numeric fields; HEARTBEAT also gets a "mode" column: the autopilot's mode name, "" for the
+heartbeats of components that are not an autopilot (GCS, companion computer, camera: autopilot
+MAV_AUTOPILOT_INVALID), whose custom_mode means nothing.
 """
 
 from __future__ import annotations
@@ -15,6 +17,8 @@ import numpy as np
 
 from tools.analyze.model import AnalyzeError, LogData
 
+MAV_AUTOPILOT_INVALID = 8
+"""HEARTBEAT.autopilot of a component that is not a flight controller."""
 MAVLINK_STX = (0xFE, 0xFD)
 """First byte of a MAVLink 1 / MAVLink 2 packet (the byte after the first timestamp)."""
 
@@ -70,7 +74,8 @@ def read_tlog(path: str, *, progress: bool = False, allow_truncated: bool = Fals
             rows.setdefault(kind, []).append(rec)
             n += 1
             if kind == "HEARTBEAT":
-                modes.append(mavutil.mode_string_v10(msg))
+                modes.append(mavutil.mode_string_v10(msg) if msg.autopilot != MAV_AUTOPILOT_INVALID
+                             else "")
             if progress and n % 4096 == 0:
                 bar.n = conn.f.tell()
                 bar.refresh()
