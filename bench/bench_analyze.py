@@ -143,9 +143,8 @@ def write_cost_us(path: Path, ticks: int, sdk: bool) -> float:
     return (time.perf_counter() - t0) / ticks * 1e6
 
 
-def results(quick: bool) -> list[dict[str, Any]]:
-    """Benchmark rows for `make bench`: analysis message rate vs the bare mcap reader's."""
-    ticks = 36_000 if quick else 360_000
+def measure(ticks: int, write_ticks: int, verbose: bool = True) -> list[dict[str, Any]]:
+    """The two rows: analysis vs bare mcap reader on a `ticks` log; SDK vs mcap writer."""
     with tempfile.TemporaryDirectory() as tmp:
         path = Path(tmp) / "hour.mcap"
         gen_s = make_log(path, ticks)
@@ -153,26 +152,31 @@ def results(quick: bool) -> list[dict[str, Any]]:
         n_bare, t_bare = bare_read(path)
         n_an, t_an, metrics = analyse(path)
         n_bare2, t_bare2 = bare_read(path)  # again after: neither side gets the warm cache only
-    assert metrics["ticks"] == ticks and n_an == n_bare == n_bare2
+        assert metrics["ticks"] == ticks and n_an == n_bare == n_bare2
+        costs = {sdk: min(write_cost_us(Path(tmp) / f"w{sdk}{k}.mcap", write_ticks, sdk)
+                          for k in range(2)) for sdk in (True, False)}
     t_bare = min(t_bare, t_bare2)
     rate_an, rate_bare = n_an / t_an, n_bare / t_bare
-    ratio = rate_an / rate_bare
-    label = f"analyze {ticks} ticks ({ticks / RATE_HZ / 3600:.2f} h at 100 Hz, {size_mb:.0f} MB)"
-    print(f"  generated the log in {gen_s:.1f} s; bare mcap read+decode {t_bare:.2f} s, "
-          f"analyze {t_an:.2f} s")
-    rows = [{"name": label, "figure": round(rate_an), "unit": "msg/s",
-             "baseline": round(rate_bare), "ratio": round(ratio, 3), "target": TARGET_RATIO,
-             "meets": ratio >= TARGET_RATIO}]
-    with tempfile.TemporaryDirectory() as tmp:
-        n = 5_000 if quick else 20_000
-        costs = {sdk: min(write_cost_us(Path(tmp) / f"w{sdk}{k}.mcap", n, sdk) for k in range(2))
-                 for sdk in (True, False)}
-    speedup = costs[False] / costs[True]
-    rows.append({"name": "log writing per tick: Foxglove SDK (figure) vs mcap package "
-                 "(baseline), same schemas", "figure": round(costs[True], 1), "unit": "us/tick",
-                 "baseline": round(costs[False], 1), "ratio": round(speedup, 2), "target": 1.0,
-                 "meets": speedup >= 1.0})
-    return rows
+    if verbose:
+        print(f"  generated the log in {gen_s:.1f} s; bare mcap read+decode {t_bare:.2f} s, "
+              f"analyze {t_an:.2f} s; log write {costs[True]:.0f} us/tick (SDK) vs "
+              f"{costs[False]:.0f} us/tick (mcap package)")
+    hours = ticks / RATE_HZ / 3600
+    write_sdk, write_mcap = 1e6 / costs[True], 1e6 / costs[False]
+    return [
+        {"name": f"analyze a {hours:.2f} h 100 Hz log ({ticks} ticks, {size_mb:.0f} MB) vs the "
+                 "bare mcap reader", "figure": rate_an, "unit": "msg/s", "baseline": rate_bare,
+         "ratio": rate_an / rate_bare, "target": f"ratio >= {TARGET_RATIO}",
+         "meets": rate_an / rate_bare >= TARGET_RATIO},
+        {"name": "log writing: Foxglove SDK vs mcap package, same schemas", "figure": write_sdk,
+         "unit": "ticks/s", "baseline": write_mcap, "ratio": write_sdk / write_mcap,
+         "target": "ratio >= 1.0", "meets": write_sdk >= write_mcap},
+    ]
+
+
+def results(quick: bool) -> list[dict[str, Any]]:
+    """Benchmark rows for `make bench`: analysis rate vs the bare reader's; writer cost."""
+    return measure(36_000, 5_000) if quick else measure(360_000, 20_000)
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -182,8 +186,8 @@ def main(argv: list[str] | None = None) -> int:
     args = ap.parse_args(argv)
     rows = results(args.quick)
     for r in rows:
-        print(f"  {r['name']}: {r['figure']} {r['unit']} vs {r['baseline']} "
-              f"{r['unit']}: ratio {r['ratio']} (target >= {r['target']}: "
+        print(f"  {r['name']}: {r['figure']:.0f} {r['unit']} vs {r['baseline']:.0f} "
+              f"{r['unit']}: ratio {r['ratio']:.3f} ({r['target']}: "
               f"{'meets' if r['meets'] else 'MISSES'})")
     return 0 if all(r["meets"] for r in rows) else 1
 
