@@ -5,8 +5,13 @@ SimClock and a LockstepBus, from the start until 1 s after docking, as `dockpilo
 
 - SIL tick: CPU time of the whole run / ticks -- emulator step, CAN both ways, controller
   step, runner; target <= 3.5x the baseline.
-- controller step p99: the p99 of DockingController.step's CPU time over a run (a second
-  run, so timing every step does not add to the tick figure); target <= 2.5x the baseline.
+- controller step p99: one run is recorded (every tick's Measurements, t, dt) and replayed
+  into fresh controllers `replays` times with the collector held out of the tick as the
+  real-time loop holds it (controller.realtime.GcGuard: young collections between ticks);
+  each tick's cost is its minimum over the replays (the same inputs do the same work, so the
+  minimum strips what the machine's other load added), and the figure is the p99 of those
+  per-tick costs: the dearest ticks of a docking run (dock-pose updates, phase changes),
+  not the scheduler's noise, which the real-time loop rows measure. Target <= 2.5x.
 - emulator step (informative): VehicleSim.step of one period alone, with a command frame
   queued before every step as the controller would.
 
@@ -21,7 +26,15 @@ import uuid
 
 from bench.baseline import ekf_step
 from bench.rig import SilRig, fresh_controller
-from bench.timing import Row, cpu_s, mean_call_us, median_of, percentile, ratio_row
+from bench.timing import (
+    Row,
+    clock_overhead_s,
+    cpu_s,
+    mean_call_us,
+    median_of,
+    percentile,
+    ratio_row,
+)
 from bridge.bus import open_bus
 from bridge.wire import Wire
 from controller.clock import SimClock
@@ -39,10 +52,10 @@ MAX_STEP_P99_RATIO = 2.5
 VEHICLES = ("diffdrive", "ackermann")
 
 
-def _lockstep_run(vehicle: str, max_time_s: float, time_steps: bool) -> tuple[float, SilRig]:
+def _lockstep_run(vehicle: str, max_time_s: float) -> tuple[float, SilRig]:
     """(CPU time per tick [us], the rig) of one lockstep run until 1 s after docking."""
     clock = SimClock()
-    rig = SilRig(clock, vehicle=vehicle, time_steps=time_steps)
+    rig = SilRig(clock, vehicle=vehicle)
     runner = FixedRateRunner(clock, rig.rate_hz, rig.tick)
     try:
         t0 = cpu_s()
@@ -66,6 +79,26 @@ def record_run(vehicle: str | None, rate_hz: float | None = None) -> tuple[
 
 
 _fresh = fresh_controller  # the name bench_estimator imports
+
+
+def replayed_step_p99_us(vehicle: str, replays: int) -> float:
+    """p99 over the ticks of a recorded docking run of each tick's minimum step CPU time [us]
+    across `replays` replays, the collector held out of the tick (see the module docstring)."""
+    from controller.realtime import GcGuard
+
+    records, cfg, prior, _phases, _rig = record_run(vehicle)
+    overhead_s = clock_overhead_s()
+    best = [float("inf")] * len(records)
+    guard = GcGuard()
+    for _ in range(replays):
+        ctrl = fresh_controller(cfg, prior)
+        with guard:
+            for i, (meas, t_s, dt_s) in enumerate(records):
+                t0 = cpu_s()
+                ctrl.step(meas, t_s, dt_s)
+                best[i] = min(best[i], cpu_s() - t0 - overhead_s)
+                guard.collect_if_idle(1.0)
+    return percentile(best, 99.0) * 1e6
 
 
 def _emulator_step_us(scenario: Scenario, steps: int) -> float:
@@ -110,10 +143,9 @@ def results(quick: bool) -> list[Row]:
         tick_us, p99_us, emu_us = figures[vehicle] = ([], [], [])
         for _ in range(repeats):
             base.append(mean_call_us(ekf, 300))
-            tick_us.append(_lockstep_run(vehicle, max_time_s, time_steps=False)[0])
+            tick_us.append(_lockstep_run(vehicle, max_time_s)[0])
             base.append(mean_call_us(ekf, 300))
-            rig = _lockstep_run(vehicle, max_time_s, time_steps=True)[1]
-            p99_us.append(percentile(rig.step_cpu_s, 99.0) * 1e6)
+            p99_us.append(replayed_step_p99_us(vehicle, replays=3 if quick else 5))
             base.append(mean_call_us(ekf, 300))
             emu_us.append(_emulator_step_us(scenario, emu_steps // repeats))
     b = median_of(base)

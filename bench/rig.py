@@ -11,7 +11,6 @@ from __future__ import annotations
 import math
 import uuid
 
-from bench.timing import clock_overhead_s, cpu_s
 from bridge.bus import open_bus
 from bridge.links import open_link
 from controller.clock import Clock, MonotonicClock
@@ -63,24 +62,18 @@ class PausableClock:
 class SilRig:
     """Emulator + CAN link + controller on `clock`: `tick(t_s, dt_s)` is tools.sil's tick.
 
-    step_cpu_s collects the CPU time of every controller step [s] (bench.timing.cpu_s, the
-    clock's own reading cost subtracted) when `time_steps` is True; with `record`, `records`
-    keeps every step's inputs (Measurements, t_s, dt_s) and `phases` its phase name, for
-    replaying them into a fresh controller (`fresh_controller`).
+    With `record`, `records` keeps every step's inputs (Measurements, t_s, dt_s) and `phases`
+    its phase name, for replaying them into a fresh controller (`fresh_controller`).
     """
 
     def __init__(self, clock: Clock, rate_hz: float | None = None,
-                 vehicle: str = "diffdrive", time_steps: bool = False,
-                 record: bool = False) -> None:
+                 vehicle: str = "diffdrive", record: bool = False) -> None:
         """Build the default scenario's vehicle, link and controller (rate None: scenario's)."""
         scenario = default_scenario(vehicle)
         cfg = controller_config_from_scenario(scenario, rate_hz=rate_hz)
         channel = f"bench-rig-{uuid.uuid4().hex[:10]}"
         self.clock = clock
         self.rate_hz = cfg.rate_hz
-        self.time_steps = time_steps
-        self.step_cpu_s: list[float] = []
-        self._overhead_s = clock_overhead_s() if time_steps else 0.0
         self.bus = open_bus(f"can:lockstep:{channel}")
         self.link = open_link(f"can:lockstep:{channel}", clock_now=self.clock.now, mode="poll")
         self.vehicle = VehicleSim(scenario, self.bus, seed=1)
@@ -112,12 +105,7 @@ class SilRig:
         meas = self.link.read(t_s)
         if self.record:
             self.records.append((meas, t_s, dt_s))
-        if self.time_steps:
-            t0 = cpu_s()
-            out = self.ctrl.step(meas, t_s, dt_s)
-            self.step_cpu_s.append(cpu_s() - t0 - self._overhead_s)
-        else:
-            out = self.ctrl.step(meas, t_s, dt_s)
+        out = self.ctrl.step(meas, t_s, dt_s)
         for cmd in out.commands:
             self.link.write(cmd)
         self.t_s = t_s

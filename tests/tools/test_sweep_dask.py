@@ -12,7 +12,7 @@ from pathlib import Path
 from typing import Any
 
 import pytest
-from distributed import Client, LocalCluster
+from distributed import LocalCluster
 
 from firmware_sim.scenario import load_scenario
 from tools.cli import main
@@ -37,14 +37,32 @@ def _sweep_rows(tmp_path: Path, capsys, *options: str) -> list[dict[str, Any]]:
     return [json.loads(line) for line in path.read_text().splitlines()]
 
 
-def _busy_worker(client: Client) -> tuple[str, list]:
-    """(address, task keys) of a worker that has tasks assigned (waits until one has)."""
+def _worker_pids(cluster: LocalCluster) -> dict[str, int]:
+    """Address -> process id of every worker the (in-process) scheduler knows."""
+    return {addr: ws.pid for addr, ws in dict(cluster.scheduler.workers).items()}
+
+
+def _busy_worker(cluster: LocalCluster) -> tuple[str, list]:
+    """(address, task keys) of a worker that has tasks assigned (waits until one has).
+
+    Read from the LocalCluster's in-process scheduler, not through a second Client: two
+    Clients in one process share distributed's event loop badly while a worker is lost.
+    """
     for _ in range(200):
-        busy = {addr: list(keys) for addr, keys in client.processing().items() if keys}
+        busy = {addr: [ts.key for ts in ws.processing]
+                for addr, ws in dict(cluster.scheduler.workers).items() if ws.processing}
         if busy:
             return next(iter(busy.items()))
         time.sleep(0.01)
     raise AssertionError("no worker holds a task mid-sweep")
+
+
+def _wait_for_workers(cluster: LocalCluster, n: int, timeout_s: float) -> None:
+    """Wait until the scheduler knows n workers (the nanny restarts a killed one)."""
+    deadline = time.monotonic() + timeout_s
+    while len(cluster.scheduler.workers) < n:
+        assert time.monotonic() < deadline, "the nanny did not bring a fresh worker up"
+        time.sleep(0.1)
 
 
 @pytest.fixture(scope="module")
@@ -75,22 +93,21 @@ def test_sweep_survives_a_worker_killed_mid_sweep(
         reference_rows: list, cluster: LocalCluster) -> None:
     seen: list[int] = []
     lost: dict[str, Any] = {}
-    with Client(cluster) as client:
-        pids = client.run(os.getpid)
-        assert len(pids) == 2
+    pids = _worker_pids(cluster)
+    assert len(pids) == 2
 
-        def on_result(index: int, row: dict) -> None:
-            seen.append(index)
-            if len(seen) == 3:  # kill a worker while it holds tasks: a lost machine
-                addr, keys = _busy_worker(client)
-                lost.update(pid=pids[addr], keys=keys)
-                os.kill(pids[addr], signal.SIGKILL)
+    def on_result(index: int, row: dict) -> None:
+        seen.append(index)
+        if len(seen) == 3:  # kill a worker while it holds tasks: a lost machine
+            addr, keys = _busy_worker(cluster)
+            lost.update(pid=pids[addr], keys=keys)
+            os.kill(pids[addr], signal.SIGKILL)
 
-        # run i's row depends only on (seed, i): a shorter sweep gives the reference's first rows
-        rows = run_indexed(run_one, make_jobs(load_scenario(None), SEED, RUNS_KILL, 90.0),
-                           spec=ExecutorSpec(dask=cluster.scheduler_address), progress=False,
-                           on_result=on_result)
-        client.wait_for_workers(2, timeout=60)  # the nanny brought a fresh worker up
-        assert lost["keys"] and lost["pid"] not in client.run(os.getpid).values()
+    # run i's row depends only on (seed, i): a shorter sweep gives the reference's first rows
+    rows = run_indexed(run_one, make_jobs(load_scenario(None), SEED, RUNS_KILL, 90.0),
+                       spec=ExecutorSpec(dask=cluster.scheduler_address), progress=False,
+                       on_result=on_result)
+    _wait_for_workers(cluster, 2, timeout_s=60)
+    assert lost["keys"] and lost["pid"] not in _worker_pids(cluster).values()
     assert sorted(seen) == list(range(RUNS_KILL))
     assert _seeded(rows) == _seeded(reference_rows[:RUNS_KILL])
