@@ -19,6 +19,7 @@ COMMANDS: tuple[tuple[str, str, str], ...] = (
     ("can-load", "tools.can_load_cmd", "bus load of the DBC frame schedule"),
     ("faults", "tools.faults_cmd", "closed-loop fault campaign: one pass/fail row per fault"),
     ("soak", "tools.soak_cmd", "dock/undock cycles for a simulated hour with random faults"),
+    ("analyze", "tools.analyze_cmd", "analyse run logs (MCAP, .tlog, CAN): metrics, plots, report"),
 )
 
 

@@ -56,6 +56,9 @@ def configure(p: argparse.ArgumentParser) -> None:
     p.add_argument("--can-log", metavar="PATH", help="raw bus log (candump .log)")
     p.add_argument("--json", action="store_true", help="print one JSON object")
     run_mavlink.configure(p)
+    from tools.foxglove_live import add_foxglove_argument
+
+    add_foxglove_argument(p)
 
 
 def _parse_pose(text: str) -> tuple[float, float, float]:
@@ -158,10 +161,18 @@ def run(args: argparse.Namespace) -> int:
     if not args.undock:
         ctrl.request_dock()
     writer = None
-    if args.log:
+    if args.log or args.foxglove is not None:
+        from tools.foxglove_live import announce
         from tools.mcap_log import McapLogWriter
 
-        writer = McapLogWriter(args.log, {"link": args.link, "controller": cfg.to_dict()})
+        try:
+            writer = McapLogWriter(args.log, {"link": args.link, "controller": cfg.to_dict()},
+                                   live_port=args.foxglove)
+        except ValueError as exc:  # e.g. the --foxglove port is taken
+            link.close()
+            print(f"dockpilot run: error: {exc}", file=sys.stderr)
+            return 2
+        announce(writer.live_port)
     state: dict[str, Any] = {"t_docked": None, "t0": None, "done": False, "silent": "",
                              "undock": "", "undocked": False}
     required = tuple(cfg.streams_required)

@@ -166,6 +166,7 @@ def run_sil(
     realtime: bool = False,
     bus: str = "lockstep",
     wire: str = "can",
+    live_port: int | None = None,
     cycles: int = 0,
     probe: Callable[[float, Any, Any, Any], None] | None = None,
     on_open: Callable[[Any, Any], None] | None = None,
@@ -182,6 +183,7 @@ def run_sil(
     (tools.fault_bus.BusOffBus). probe(t_s, measurements, step_output, truth), if given, sees
     every tick (the fault campaign's observers); on_open(vehicle, link) is called once both
     exist (the soak's queue and counter checks). Mission events are kept only when record.
+    live_port (realtime only): also serve the log's channels to Foxglove (tools.foxglove_live).
     """
     if bus not in SIL_BUSES:
         raise ValueError(f"bus={bus!r}: expected one of {SIL_BUSES}")
@@ -220,10 +222,12 @@ def run_sil(
     writer = None
     if log_path is not None:
         record = True
-        if realtime:
-            from tools.mcap_log import McapLogWriter
+    if realtime and (log_path is not None or live_port is not None):
+        from tools.foxglove_live import announce
+        from tools.mcap_log import McapLogWriter
 
-            writer = McapLogWriter(log_path, log_config)
+        writer = McapLogWriter(log_path, log_config, live_port=live_port)
+        announce(writer.live_port)
 
     compute = LoopStats(cfg.rate_hz)
     raw: list[tuple[Any, Any]] = []

@@ -3,9 +3,12 @@
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
 import math
+import signal
 import sys
+from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
@@ -40,6 +43,9 @@ def configure(p: argparse.ArgumentParser) -> None:
     p.add_argument("--cycles", type=int, default=0, metavar="N",
                    help="run N dock/undock cycles in one lockstep run (default: one docking)")
     p.add_argument("--json", action="store_true", help="print one JSON object")
+    from tools.foxglove_live import add_foxglove_argument
+
+    add_foxglove_argument(p)
 
 
 def load_run_scenario(args: argparse.Namespace) -> Any:
@@ -100,18 +106,27 @@ def run(args: argparse.Namespace) -> int:
     if not (math.isfinite(args.max_time) and args.max_time > 0):
         raise UsageError(f"--max-time={args.max_time}: expected a finite time > 0 [s]")
     max_time = args.max_time if not args.cycles else max(args.max_time, 90.0 * args.cycles)
+    if args.foxglove is not None and not args.realtime:
+        print(f"dockpilot sim: error: --foxglove={args.foxglove}: a live view needs --realtime "
+              "(a lockstep run is over before a viewer connects)", file=sys.stderr)
+        return 2
     try:
         scenario = load_run_scenario(args)
-        result = run_sil(scenario, seed=args.seed, rate_hz=args.rate, max_time_s=max_time,
-                         realtime=args.realtime, bus=args.bus, wire=args.wire,
-                         log_path=_opt_path(args.log),
-                         can_log_path=_opt_path(args.can_log), cycles=args.cycles)
+        with terminate_as_interrupt():
+            result = run_sil(scenario, seed=args.seed, rate_hz=args.rate,
+                             max_time_s=max_time, realtime=args.realtime, bus=args.bus,
+                             wire=args.wire, log_path=_opt_path(args.log),
+                             can_log_path=_opt_path(args.can_log), live_port=args.foxglove,
+                             cycles=args.cycles)
     except (ScenarioError, ConfigError, ValueError) as exc:
         print(f"dockpilot sim: error: {exc}", file=sys.stderr)
         return 2
     except OSError as exc:  # --log / --can-log not writable
         raise UsageError(f"cannot write {exc.filename!r}: {exc.strerror}; expected a writable "
                          "--log / --can-log path") from None
+    except KeyboardInterrupt:  # SIGINT or SIGTERM: the log was closed by run_sil's finally
+        print("dockpilot sim: interrupted (the log was closed)", file=sys.stderr)
+        return 130
     summary = result.summary()
     plot = _opt_path(args.plot)
     if plot:
@@ -144,6 +159,23 @@ def run(args: argparse.Namespace) -> int:
             if key in summary:
                 print(f"  wrote {summary[key]}")
     return 0 if summary["docked"] else 1
+
+
+@contextlib.contextmanager
+def terminate_as_interrupt() -> Iterator[None]:
+    """SIGTERM raises KeyboardInterrupt inside the block, so the log is finished either way."""
+    def _raise(_signum: int, _frame: Any) -> None:
+        raise KeyboardInterrupt
+
+    try:
+        previous = signal.signal(signal.SIGTERM, _raise)
+    except ValueError:  # not the main thread: leave signals alone
+        yield
+        return
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGTERM, previous)
 
 
 def scenario_staging(scenario: Any) -> tuple[float, float]:

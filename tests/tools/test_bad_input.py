@@ -167,6 +167,11 @@ CASES: dict[str, Case] = {
     "track speed NaN": Case(("track", "--course", "scurve", "--speed", "nan"), "--speed"),
     "track speed 0": Case(("track", "--course", "scurve", "--speed", "0"), "--speed"),
     "track dt 0": Case(("track", "--course", "scurve", "--speed", "1", "--dt", "0"), "dt"),
+    # ---- log files given to analyze
+    "analyze missing log": Case(("analyze", "{tmp}/none.mcap"), "no such file"),
+    "analyze log is a directory": Case(("analyze", "{tmp}"), "not a file"),
+    "analyze unknown log format": Case(("analyze", "{tmp}/s.toml"), "unknown log format",
+                                       "garbage\n"),
     # ---- DBC path
     "can-load missing dbc": Case(("can-load", "--dbc", "{tmp}/none.dbc"), "--dbc"),
     "can-load dbc is garbage": Case(("can-load", "--dbc", "{tmp}/s.toml"), "--dbc",
