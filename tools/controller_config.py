@@ -71,6 +71,15 @@ def _pursuit_for(vehicle: Any) -> Any:
                    steer_limit_rad=math.radians(vehicle.steer_limit_deg))
 
 
+AUTOPILOT_STREAM_AGES_S = {"max_age_imu_s": 0.5, "max_age_body_velocity_s": 0.5,
+                           "max_age_wheel_distance_s": 0.5}
+"""Stream ages of an autopilot (MAVLink) vehicle [s]: its ATTITUDE and LOCAL_POSITION_NED come
+at 25 Hz at most (CAN: 100 Hz), so 0.5 s is 12 periods, a gap that 20 % packet loss does not
+reach by chance; the scenario's [controller.estimator] table still overrides them."""
+AUTOPILOT_STATUS_MAX_AGE_S = 1.5
+"""Vehicle status age of an autopilot [s]: SYS_STATUS at 5 Hz, BATTERY_STATUS at 2 Hz."""
+
+
 def controller_config_from_scenario(
     scenario: Any, *, rate_hz: float | None = None, output: str | None = None
 ) -> ControllerConfig:
@@ -91,10 +100,12 @@ def controller_config_from_scenario(
     staging_d = float(scenario.controller.get("staging_distance_m", 0.7))
     if not (math.isfinite(staging_d) and 0.2 <= staging_d <= 5.0):
         raise ConfigError(f"controller.staging_distance_m={staging_d!r}: expected 0.2..5.0 m")
+    autopilot = output == "twist"
     est = _build(EstimatorParams, "controller.estimator",
                  **{"wheel_radius_m": v.wheel_radius_m, "track_width_m": v.track_width_m,
                     "ticks_per_rev": v.ticks_per_rev,
                     "wheelbase_m": v.wheelbase_m if vehicle_type == "ackermann" else 0.0,
+                    **(AUTOPILOT_STREAM_AGES_S if autopilot else {}),
                     **est_table})
     # final approach keeps |v| above the wheel-motor deadband (with margin)
     approach = MissionParams().approach
@@ -116,6 +127,8 @@ def controller_config_from_scenario(
         "estimator": est,
         "mission": mission,
     }
+    if autopilot:
+        kwargs["status_max_age_s"] = AUTOPILOT_STATUS_MAX_AGE_S
     kwargs.update(table)
     if isinstance(kwargs.get("required_streams"), list):  # TOML arrays are lists
         kwargs["required_streams"] = tuple(kwargs["required_streams"])

@@ -13,11 +13,6 @@ from tools.cli import main
 from tools.faults_cmd import aggregate
 
 MAX_TIME_S = 120.0
-MISSING = {
-    "7c": "over MAVLink the IMU stream comes at 25 Hz and the controller's 0.1 s max age turns "
-          "two lost packets into a stale-data stop: 20 % loss never docks (no per-wire ages)",
-}
-"""Rows whose reaction the controller lacks (strict xfail: they fail loudly once it exists)."""
 
 
 @pytest.fixture(scope="module")
@@ -39,9 +34,7 @@ def _row_result(row: Row, baselines: dict) -> dict:
     return aggregate(row, verdicts, DEFAULT_ROOT_SEED)
 
 
-@pytest.mark.parametrize("key", [
-    pytest.param(k, marks=pytest.mark.xfail(strict=True, reason=MISSING[k])) if k in MISSING
-    else k for k in ROWS])
+@pytest.mark.parametrize("key", list(ROWS))
 def test_reduced_campaign_row_passes(key: str, baselines: dict) -> None:
     result = _row_result(ROWS[key], baselines)
     print(f"\nrow {key}: {result['docked']}/{result['runs']} docked, fault seen "
