@@ -10,13 +10,52 @@ import pytest
 
 from bridge.byte_pipe import BytePipe
 from bridge.links import open_link
+from bridge.mavlink_signing import Signer, key_from_passphrase
 from controller.clock import SimClock
 from controller.step import DockingController
 from controller.types import Phase, Pose2D
-from firmware_sim.mavlink_vehicle import MavlinkVehicle
+from firmware_sim.mavlink_vehicle import SIGNING_EPOCH_UNIX_S, MavlinkVehicle
 from firmware_sim.scenario import load_scenario
 from tools.controller_config import controller_config_from_scenario, dock_ned_from_scenario
 from tools.sil import run_sil
+
+
+class _Loop:
+    """Emulator + MAVLink link + twist controller in lockstep, one tick per step()."""
+
+    def __init__(self, seed: int, signing_key: bytes | None = None, **link_kw) -> None:
+        scenario = load_scenario(None)
+        self.cfg = controller_config_from_scenario(scenario, output="twist")
+        pipe = BytePipe()
+        self.clock = SimClock()
+        self.vehicle = MavlinkVehicle(scenario, seed, pipe.a, signing_key=signing_key)
+        if signing_key is not None:  # our signing clock follows the emulator's (sim time)
+            link_kw["signer"] = Signer(signing_key, unix_time_s=lambda: SIGNING_EPOCH_UNIX_S
+                                       + self.clock.now())
+        self.link = open_link("mavlink:pipe", clock_now=self.clock.now, pipe=pipe.b,
+                              fiducial_dock=Pose2D(scenario.dock.fiducial_x_m, 0.0, 0.0),
+                              **link_kw)
+        self.ctrl = DockingController(self.cfg)
+        self.ctrl.estimator.set_dock_ned(dock_ned_from_scenario(scenario))
+        st = scenario.start
+        self.ctrl.initialise_pose(Pose2D(st.x_m, st.y_m, math.radians(st.yaw_deg)), 0.05, 0.03)
+        self.ctrl.request_dock()
+        self.period = 1.0 / self.cfg.rate_hz
+
+    def step(self) -> tuple[object, bool]:
+        """One tick: (controller output, whether the twist command went out)."""
+        self.clock.advance(self.period)
+        self.vehicle.step(self.period)
+        out = self.ctrl.step(self.link.read(), self.clock.now(), self.period)
+        sent = [self.link.write(c) for c in out.commands]
+        return out, sent[0]
+
+    def run_to_dock(self, max_s: float) -> bool:
+        """Tick until DOCKED (True) or max_s [s] of sim time (False)."""
+        for _ in range(round(max_s / self.period)):
+            if self.step()[0].telemetry.phase == Phase.DOCKED:
+                return True
+        return False
 
 
 @pytest.fixture(scope="module")
@@ -42,27 +81,13 @@ def test_mavlink_run_is_deterministic(mavlink_run) -> None:
 
 
 def test_heartbeat_loss_stops_commanding_within_3_5_s_and_resumes() -> None:
-    scenario = load_scenario(None)
-    cfg = controller_config_from_scenario(scenario, output="twist")
-    pipe = BytePipe()
-    clock = SimClock()
-    vehicle = MavlinkVehicle(scenario, 5, pipe.a)
-    link = open_link("mavlink:pipe", clock_now=clock.now, pipe=pipe.b,
-                     fiducial_dock=Pose2D(scenario.dock.fiducial_x_m, 0.0, 0.0))
-    ctrl = DockingController(cfg)
-    ctrl.estimator.set_dock_ned(dock_ned_from_scenario(scenario))
-    st = scenario.start
-    ctrl.initialise_pose(Pose2D(st.x_m, st.y_m, math.radians(st.yaw_deg)), 0.05, 0.03)
-    ctrl.request_dock()
-    period = 1.0 / cfg.rate_hz
+    loop = _Loop(5)
+    vehicle, link, clock = loop.vehicle, loop.link, loop.clock
     t_lost = t_stopped = t_back = t_resumed = None
     docked = False
-    for _ in range(round(80.0 / period)):
-        clock.advance(period)
-        vehicle.step(period)
+    for _ in range(round(80.0 / loop.period)):
+        out, sent = loop.step()
         t = clock.now()
-        out = ctrl.step(link.read(), t, period)
-        sent = [link.write(c) for c in out.commands][0]
         if t_lost is None and out.telemetry.phase == Phase.NAVIGATE and t > 6.0:
             vehicle.heartbeat_enabled = False
             t_lost = t
@@ -82,44 +107,32 @@ def test_heartbeat_loss_stops_commanding_within_3_5_s_and_resumes() -> None:
           f"after {t_resumed - t_back:.2f} s; docked {docked}; events: {events}")
     assert t_stopped - t_lost <= 3.5
     assert "vehicle lost: no HEARTBEAT" in events
-    assert any("vehicle lost" in s for s in ctrl.summary()["safe_stops"])
+    assert any("vehicle lost" in s for s in loop.ctrl.summary()["safe_stops"])
     assert t_resumed is not None and "resuming" in events
     assert docked
 
 
 def test_docks_with_signing_on_both_ends() -> None:
     """Emulator and controller sign everything and refuse what is not signed with the key."""
-    from bridge.mavlink_signing import Signer, key_from_passphrase
-    from firmware_sim.mavlink_vehicle import SIGNING_EPOCH_UNIX_S
-
-    key = key_from_passphrase("dock-secret")
-    scenario = load_scenario(None)
-    cfg = controller_config_from_scenario(scenario, output="twist")
-    pipe = BytePipe()
-    clock = SimClock()
-    vehicle = MavlinkVehicle(scenario, 2, pipe.a, signing_key=key)
-    signer = Signer(key, unix_time_s=lambda: SIGNING_EPOCH_UNIX_S + clock.now())
-    link = open_link("mavlink:pipe", clock_now=clock.now, pipe=pipe.b, signer=signer,
-                     fiducial_dock=Pose2D(scenario.dock.fiducial_x_m, 0.0, 0.0))
-    ctrl = DockingController(cfg)
-    ctrl.estimator.set_dock_ned(dock_ned_from_scenario(scenario))
-    st = scenario.start
-    ctrl.initialise_pose(Pose2D(st.x_m, st.y_m, math.radians(st.yaw_deg)), 0.05, 0.03)
-    ctrl.request_dock()
-    period = 1.0 / cfg.rate_hz
-    docked = False
-    for _ in range(round(60.0 / period)):
-        clock.advance(period)
-        vehicle.step(period)
-        out = ctrl.step(link.read(), clock.now(), period)
-        for c in out.commands:
-            link.write(c)
-        if out.telemetry.phase == Phase.DOCKED:
-            docked = True
-            break
+    loop = _Loop(2, signing_key=key_from_passphrase("dock-secret"))
+    docked = loop.run_to_dock(60.0)
+    link, vehicle = loop.link, loop.vehicle
     stats = link.stats()
     print(f"\nsigned run: docked {docked}; signing checks {stats['signing']}; emulator "
           f"{ {k: v for k, v in vehicle.stats().items() if 'sig' in k or k == 'unsigned'} }")
     assert docked
     assert stats["signing"]["ok"] > 100 and stats["signing"]["bad_signature"] == 0
     assert vehicle.stats()["bad_signature"] == 0 and vehicle.stats()["unsigned"] == 0
+
+
+def test_docks_with_set_attitude_target() -> None:
+    """The SET_ATTITUDE_TARGET option (thrust x CRUISE_SPEED, body yaw rate) docks too."""
+    scenario = load_scenario(None)
+    loop = _Loop(3, command="attitude", cruise_speed_mps=scenario.autopilot.cruise_speed_mps)
+    docked = loop.run_to_dock(60.0)
+    truth = loop.vehicle.truth
+    print(f"\nattitude target: docked {docked}, lateral {abs(truth.y_m) * 1e3:.2f} mm, "
+          f"heading {abs(math.degrees(truth.yaw_rad)):.3f} deg, targets accepted "
+          f"{loop.vehicle.stats()['targets_accepted']}")
+    assert docked and abs(truth.y_m) <= 0.005
+    assert loop.vehicle.stats()["targets_accepted"] > 100
