@@ -17,7 +17,10 @@ while reconnecting); the serial port is pymavlink's.
 from __future__ import annotations
 
 import errno
+import os
+import select
 import socket
+import time
 from typing import Any, NamedTuple, Protocol
 from urllib.parse import parse_qsl
 
@@ -109,28 +112,52 @@ class _SocketErrors:
 
 
 class TcpTransport(_SocketErrors):
-    """TCP client; a lost connection is reported in last_error and retried on write."""
+    """TCP client. The first connection blocks (bounded); a lost one is re-opened in the
+    background (non-blocking connect, at most once per second), so the loop never waits."""
+
+    RECONNECT_EVERY_S = 1.0
 
     def __init__(self, host: str, port: int, connect_timeout_s: float = 3.0) -> None:
         """Connect to host:port (OSError naming the address if it cannot be reached)."""
         super().__init__()
         self.address = (host, port)
-        self._timeout_s = connect_timeout_s
-        self._sock: socket.socket | None = None
-        self._connect()
+        self._sock: socket.socket | None = socket.create_connection(self.address,
+                                                                    timeout=connect_timeout_s)
+        self._sock.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
+        self._sock.setblocking(False)
+        self._connecting = False
+        self._next_attempt_s = 0.0
 
-    def _connect(self) -> None:
-        sock = socket.create_connection(self.address, timeout=self._timeout_s)
-        sock.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
-        sock.setblocking(False)
-        self._sock = sock
+    def _ready(self) -> bool:
+        """Connected now; starts or completes a background reconnect when not."""
+        if self._sock is not None and not self._connecting:
+            return True
+        if self._sock is None:
+            now = time.monotonic()
+            if now < self._next_attempt_s:
+                return False
+            self._next_attempt_s = now + self.RECONNECT_EVERY_S
+            sock = socket.socket(socket.AF_INET, socket.SOCK_STREAM)
+            sock.setblocking(False)
+            sock.connect_ex(self.address)
+            self._sock, self._connecting = sock, True
+        _, writable, _ = select.select([], [self._sock], [], 0)
+        if not writable:
+            return False
+        err = self._sock.getsockopt(socket.SOL_SOCKET, socket.SO_ERROR)
+        if err:
+            self._drop(OSError(err, os.strerror(err)))
+            return False
+        self._sock.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
+        self._connecting = False
+        return True
 
     def read(self) -> bytes:
         """Bytes available now (b"" if none or disconnected)."""
-        if self._sock is None:
+        if not self._ready():
             return b""
         chunks = []
-        while True:
+        while self._sock is not None:
             try:
                 data = self._sock.recv(_READ_SIZE)
             except (BlockingIOError, InterruptedError):
@@ -145,17 +172,16 @@ class TcpTransport(_SocketErrors):
         return b"".join(chunks)
 
     def write(self, data: bytes) -> bool:
-        """Send data; reconnect once if the connection was lost."""
-        if self._sock is None:
-            try:
-                self._connect()
-            except OSError as exc:
-                self._fail(exc)
-                return False
+        """Send data (False while disconnected or when the send buffer is full)."""
+        if not self._ready():
+            return False
         assert self._sock is not None
         try:
             self._sock.sendall(data)
             return True
+        except (BlockingIOError, InterruptedError) as exc:  # buffer full: the peer resyncs
+            self._fail(exc)
+            return False
         except OSError as exc:
             self._drop(exc)
             return False
@@ -165,6 +191,7 @@ class TcpTransport(_SocketErrors):
         if self._sock is not None:
             self._sock.close()
             self._sock = None
+        self._connecting = False
 
     def close(self) -> None:
         """Close the socket."""
@@ -221,6 +248,9 @@ class TcpInTransport(_SocketErrors):
         try:
             self._sock.sendall(data)
             return True
+        except (BlockingIOError, InterruptedError) as exc:  # buffer full: the peer resyncs
+            self._fail(exc)
+            return False
         except OSError as exc:
             self._drop(exc)
             return False

@@ -88,3 +88,30 @@ def test_serial_device_through_a_pty() -> None:
     finally:
         os.close(master)
         os.close(slave)
+
+
+def test_tcp_client_reconnects_in_the_background() -> None:
+    """The server goes away and comes back on the same port: the client recovers, never blocks."""
+    server = open_transport(parse_mavlink_link("mavlink:tcpin:127.0.0.1:0"))
+    port = server.port
+    client = open_transport(parse_mavlink_link(f"mavlink:tcp:127.0.0.1:{port}"))
+    client.RECONNECT_EVERY_S = 0.05
+    try:
+        assert client.write(b"one") and _drain(server, b"one") == b"one"
+        server.close()
+        end = time.monotonic() + 5.0
+        while client.last_error == "" and time.monotonic() < end:
+            client.read()
+            time.sleep(0.01)
+        assert client.last_error  # the loss is reported
+        server = open_transport(parse_mavlink_link(f"mavlink:tcpin:127.0.0.1:{port}"))
+        got = b""
+        while b"two" not in got and time.monotonic() < end + 5.0:
+            client.write(b"two")
+            client.read()
+            got += server.read()
+            time.sleep(0.01)
+        assert b"two" in got
+    finally:
+        client.close()
+        server.close()
