@@ -69,7 +69,7 @@ class MavlinkLink:
                  signer: Signer | None = None, session: SessionConfig | None = None,
                  dock_transport: Any = None, fiducial_dock: Pose2D | None = None,
                  command: str = "position_target", cruise_speed_mps: float = 1.0,
-                 tlog_path: str | None = None,
+                 tlog_path: str | None = None, fiducial_id: int | None = None,
                  unix_time_s: Callable[[], float] = time.time) -> None:
         """transport: read() -> bytes, write(bytes); clock_now() [s] times everything.
 
@@ -78,7 +78,8 @@ class MavlinkLink:
         target_system/component: the autopilot (default: the first autopilot HEARTBEAT);
         signer: sign what we send and accept only signed input; dock_transport: a second
         link carrying LANDING_TARGET; fiducial_dock: the target frame's pose in the dock frame;
-        command: "position_target" or "attitude"; tlog_path: raw .tlog of all traffic.
+        command: "position_target" or "attitude"; tlog_path: raw .tlog of all traffic;
+        fiducial_id: accept only LANDING_TARGET of this target_num (None: any).
         """
         if command not in COMMANDS:
             raise ValueError(f"command={command!r}: expected one of {COMMANDS}")
@@ -105,7 +106,9 @@ class MavlinkLink:
         self._last_t = dict.fromkeys(_LINK_STREAMS, -math.inf)
         self._battery_v = math.nan
         self._charging = False
-        self.counts = {"other_system": 0, "other_component": 0, "tx_suppressed": 0}
+        self.fiducial_id = fiducial_id
+        self.counts = {"other_system": 0, "other_component": 0, "other_target": 0,
+                       "tx_suppressed": 0}
         self._tx_ok = 0
         self._tx_errors = 0
         self._closed = False
@@ -194,6 +197,9 @@ class MavlinkLink:
 
     def _dock_pose(self, m: Any, now: float, b: dict[str, list[Any]], dock_link: bool) -> None:
         """LANDING_TARGET -> DockPoseSample; a detector on another system keeps its own clock."""
+        if self.fiducial_id is not None and m.target_num != self.fiducial_id:
+            self.counts["other_target"] += 1
+            return
         clock = None  # on the vehicle's system: the autopilot's boot clock
         hdr = m.get_header()
         if dock_link and hdr.srcSystem != self.session.target_system:
@@ -297,7 +303,8 @@ class MavlinkLink:
         s = self.session
         n = self.counts
         key = (s.state, s.reason, rejected, c["garbage_bytes"], c["seq_lost"],
-               n["other_system"], n["other_component"], self.decoder.implausible)
+               n["other_system"], n["other_component"], n["other_target"],
+               self.decoder.implausible)
         if key != self._detail_key:  # rebuilt only when the state or an error count changed
             self._detail_key = key
             self._detail_text = self._detail()

@@ -7,7 +7,7 @@ Options (keywords; the link string's query may give the integer ones):
     signer=Signer                   MAVLink 2 signing (bridge.mavlink_signing)
     session=SessionConfig           timeouts, stay_armed, stream rates
     tlog_path / log_path            raw .tlog of all traffic
-    fiducial_dock, command, cruise_speed_mps, connect_timeout_s, unix_time_s
+    fiducial_dock, fiducial_id, command, cruise_speed_mps, connect_timeout_s, unix_time_s
 CanLink-only options (mode, log_channel, ...) are accepted and ignored.
 """
 
@@ -20,8 +20,8 @@ from bridge.mavlink_link import MavlinkLink
 from bridge.mavlink_transport import open_transport, parse_mavlink_link
 
 _ID_KEYS = ("source_system", "source_component", "target_system", "target_component")
-_LINK_KEYS = ("signer", "session", "fiducial_dock", "command", "cruise_speed_mps",
-              "unix_time_s")
+_LINK_KEYS = ("signer", "session", "fiducial_dock", "fiducial_id", "command",
+              "cruise_speed_mps", "unix_time_s")
 _IGNORED = ("mode", "log_channel", "send_timeout_s", "rx_queue_size", "wire", "poly")
 
 

@@ -122,20 +122,22 @@ def _entry(path: str, dock_id: str, d: dict[str, Any]) -> DockEntry:
                      None if fx is None else float(fx))
 
 
-def dock_for(args: argparse.Namespace, scenario: Any) -> tuple[DockNed, float]:
-    """(dock pose in local NED, fiducial position on the dock axis [m]) from the options."""
+def dock_for(args: argparse.Namespace, scenario: Any) -> DockEntry:
+    """The dock to dock on: local NED pose, fiducial id and position (from the options)."""
     fiducial_x = float(scenario.dock.fiducial_x_m)
     if args.dock_local and args.dock_db:
         raise ValueError("--dock-local and --dock-db: give one of them")
     if args.dock and not args.dock_db:
         raise ValueError(f"--dock={args.dock!r}: needs --dock-db FILE")
     if args.dock_local:
-        return parse_dock_local(args.dock_local), fiducial_x
+        return DockEntry("--dock-local", parse_dock_local(args.dock_local), None, fiducial_x)
     if args.dock_db:
         entry = load_dock_db(args.dock_db, args.dock)
-        return entry.dock_ned, fiducial_x if entry.fiducial_x_m is None else entry.fiducial_x_m
+        return entry._replace(fiducial_x_m=fiducial_x if entry.fiducial_x_m is None
+                              else entry.fiducial_x_m)
     ap = scenario.autopilot
-    return DockNed(ap.dock_north_m, ap.dock_east_m, math.radians(ap.dock_yaw_deg)), fiducial_x
+    return DockEntry("scenario", DockNed(ap.dock_north_m, ap.dock_east_m,
+                                         math.radians(ap.dock_yaw_deg)), None, fiducial_x)
 
 
 def signer_for(args: argparse.Namespace) -> Any:
@@ -164,12 +166,13 @@ def link_options(args: argparse.Namespace, scenario: Any) -> tuple[dict[str, Any
         raise ValueError(f"--heartbeat-timeout={args.heartbeat_timeout!r}: expected 0.5..600 s")
     if not (math.isfinite(args.cruise_speed) and 0.05 <= args.cruise_speed <= 50):
         raise ValueError(f"--cruise-speed={args.cruise_speed!r}: expected 0.05..50 m/s")
-    dock_ned, fiducial_x = dock_for(args, scenario)
+    dock = dock_for(args, scenario)
     opts: dict[str, Any] = {
         "session": SessionConfig(heartbeat_timeout_s=args.heartbeat_timeout,
                                  stay_armed=args.stay_armed),
         "signer": signer_for(args),
-        "fiducial_dock": Pose2D(fiducial_x, 0.0, 0.0),
+        "fiducial_dock": Pose2D(dock.fiducial_x_m or 0.0, 0.0, 0.0),
+        "fiducial_id": dock.fiducial_id,
         "command": args.twist_message,
         "cruise_speed_mps": args.cruise_speed,
         "tlog_path": args.tlog,
@@ -179,7 +182,7 @@ def link_options(args: argparse.Namespace, scenario: Any) -> tuple[dict[str, Any
             raise ValueError(f"--dock-link={args.dock_link!r}: expected a mavlink: link, e.g. "
                              "mavlink:udpin:127.0.0.1:14600")
         opts["dock_link"] = args.dock_link
-    return opts, dock_ned
+    return opts, dock.dock_ned
 
 
 def reject_mavlink_options_on_can(args: argparse.Namespace) -> None:

@@ -157,3 +157,19 @@ def test_signed_link_talks_to_a_signed_rover() -> None:
     _run(clock, rover, link, 3.0)
     assert link.session.active and rover.targets > 0
     assert rover.framer.counts["unsigned"] == 0 and link.framer.counts["unsigned"] == 0
+
+
+def test_landing_target_of_another_fiducial_is_ignored() -> None:
+    pipe = BytePipe()
+    clock = SimClock()
+    rover = FakeRover(pipe.a)
+    link = open_link("mavlink:pipe", clock_now=clock.now, pipe=pipe.b, fiducial_id=7)
+    _run(clock, rover, link, 3.0)
+    camera = mav.MAVLink(None, srcSystem=1, srcComponent=100)
+    for num in (3, 7):
+        pipe.a.write(mav.MAVLink_landing_target_message(
+            0, num, mav.MAV_FRAME_BODY_FRD, 0, 0, 1.0, 0, 0, 1.0, 0.0, 0.0, [1, 0, 0, 0], 2,
+            1).pack(camera))
+    meas = link.read()
+    assert len(meas.dock_pose) == 1 and meas.dock_pose[0].pose_dock.x_m == pytest.approx(-1.0)
+    assert link.counts["other_target"] == 1

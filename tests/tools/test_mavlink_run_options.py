@@ -37,20 +37,24 @@ yaw_deg = -90.0
 
 def test_dock_local_and_defaults() -> None:
     sc = load_scenario(None)
-    dock, fid = run_mavlink.dock_for(_args("--dock-local", "1.5,-2,90"), sc)
+    entry = run_mavlink.dock_for(_args("--dock-local", "1.5,-2,90"), sc)
+    dock = entry.dock_ned
     assert (dock.north_m, dock.east_m) == (1.5, -2.0)
     assert dock.yaw_ned_rad == pytest.approx(math.pi / 2)
-    assert fid == sc.dock.fiducial_x_m
-    dock, _ = run_mavlink.dock_for(_args(), sc)  # the scenario's [autopilot] dock pose
-    assert dock.north_m == sc.autopilot.dock_north_m
+    assert entry.fiducial_x_m == sc.dock.fiducial_x_m and entry.fiducial_id is None
+    entry = run_mavlink.dock_for(_args(), sc)  # the scenario's [autopilot] dock pose
+    assert entry.dock_ned.north_m == sc.autopilot.dock_north_m
 
 
 def test_dock_database(tmp_path) -> None:
     db = tmp_path / "docks.toml"
     db.write_text(DB)
     sc = load_scenario(None)
-    dock, fid = run_mavlink.dock_for(_args("--dock-db", str(db), "--dock", "garage"), sc)
-    assert (dock.north_m, dock.east_m, fid) == (12.0, -5.0, 0.4)
+    entry = run_mavlink.dock_for(_args("--dock-db", str(db), "--dock", "garage"), sc)
+    assert (entry.dock_ned.north_m, entry.dock_ned.east_m) == (12.0, -5.0)
+    assert (entry.fiducial_id, entry.fiducial_x_m) == (7, 0.4)
+    opts, dock = run_mavlink.link_options(_args("--dock-db", str(db), "--dock", "garage"), sc)
+    assert opts["fiducial_id"] == 7 and opts["fiducial_dock"].x_m == 0.4 and dock.east_m == -5.0
     entry = run_mavlink.load_dock_db(str(db), "shed")
     assert entry.dock_ned.yaw_ned_rad == pytest.approx(-math.pi / 2)
     assert entry.fiducial_id is None and entry.fiducial_x_m is None
