@@ -8,7 +8,7 @@
                                       north_m = 12.0
                                       east_m = -5.0
                                       yaw_deg = 60.0          # heading of a docked vehicle
-                                      fiducial_id = 7         # optional (LANDING_TARGET target_num)
+                                      fiducial_id = 7         # optional: LANDING_TARGET target_num
                                       fiducial_x_m = 0.5      # optional: fiducial on the dock axis
     --signing-key-file FILE | --signing-passphrase TEXT   MAVLink 2 signing
     --stay-armed, --tlog PATH, --heartbeat-timeout S, --twist-message, --cruise-speed
