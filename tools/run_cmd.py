@@ -45,6 +45,11 @@ def configure(p: argparse.ArgumentParser) -> None:
     p.add_argument("--rate", type=float, default=None, metavar="HZ", help="control rate [Hz]")
     p.add_argument("--max-time", type=float, default=120.0, metavar="S",
                    help="give up after this long [s] (default 120)")
+    p.add_argument("--undock", action="store_true",
+                   help="back a docked vehicle out to the staging pose and stop (exit 0 there, "
+                        "1 with the reason); the prior pose defaults to the docked pose")
+    p.add_argument("--wait-s", type=float, default=10.0, metavar="S",
+                   help="give up (exit 1) when no vehicle answered within S seconds (default 10)")
     p.add_argument("--realtime", action="store_true",
                    help="SCHED_FIFO if permitted, GC kept out of the tick")
     p.add_argument("--log", metavar="PATH", help="MCAP log of every tick")
@@ -66,6 +71,38 @@ def _parse_pose(text: str) -> tuple[float, float, float]:
     return x, y, math.radians(yaw)
 
 
+def _undock_progress(state: dict[str, Any], phase: Any) -> None:
+    """--undock: done once the mission is back in IDLE after UNDOCK, refused or aborted."""
+    from controller.types import Phase
+
+    if state["undock"].startswith("refused"):
+        state["done"] = True
+    elif phase == Phase.UNDOCK:
+        state["undocking"] = True
+    elif phase == Phase.IDLE and state.get("undocking"):
+        state["undocked"] = True
+        state["done"] = True
+    elif phase == Phase.ABORTED:
+        state["done"] = True
+
+
+def _undock_result(args: argparse.Namespace, state: dict[str, Any], summary: dict[str, Any],
+                   stats: Any) -> int:
+    """Print the --undock outcome; exit 0 when the staging pose was reached, else 1."""
+    ok = state["undocked"]
+    reason = ("" if ok else state["silent"] or (state["undock"] if state["undock"].startswith(
+        "refused") else summary["reason"]) or "timed out")
+    result = {"undocked": ok, "reason": reason, "safe_stops": summary["safe_stops"],
+              "phase": summary["phase"]}
+    if args.json:
+        print(json.dumps(result, default=str))
+    else:
+        print(f"dockpilot run --undock over {args.link}: "
+              + ("UNDOCKED (staging pose reached)" if ok else f"NOT UNDOCKED ({reason})"))
+        print("  " + stats.format().replace("\n", "\n  "))
+    return 0 if ok else 1
+
+
 def _report_events(link: Any) -> None:
     """Print the link's new session events (vehicle found, lost, mode changes) on stderr."""
     events = getattr(link, "events", None)
@@ -84,7 +121,11 @@ def run(args: argparse.Namespace) -> int:
     from controller.types import Phase, Pose2D
     from firmware_sim.scenario import ScenarioError, load_scenario
     from tools.controller_config import ConfigError, controller_config_from_scenario
+    from tools.usage import finite_float
 
+    finite_float("--wait-s", args.wait_s, 0.1, 3600.0, allow_none=False)
+    finite_float("--max-time", args.max_time, 0.1, 1e6, allow_none=False)
+    finite_float("--prior-std", args.prior_std, 1e-4, 100.0, allow_none=False)
     mavlink = args.link.startswith("mavlink:")
     try:
         scenario = load_scenario(args.scenario, vehicle_type=args.vehicle)
@@ -92,6 +133,8 @@ def run(args: argparse.Namespace) -> int:
                                               output="twist" if mavlink else None)
         if args.start_pose:
             x, y, yaw = _parse_pose(args.start_pose)
+        elif args.undock:
+            x, y, yaw = 0.0, 0.0, 0.0  # docked: the reference point at the dock goal
         else:
             st = scenario.start
             x, y, yaw = st.x_m, st.y_m, math.radians(st.yaw_deg)
@@ -103,18 +146,20 @@ def run(args: argparse.Namespace) -> int:
             opts, dock_ned = {"mode": "notifier", "log_path": args.can_log}, None
         link = open_link(args.link, clock_now=clock.now, **opts)
     except (ScenarioError, ConfigError, ValueError, NotImplementedError) as exc:
-        print(f"{PROG}: error: {exc}", file=sys.stderr)
+        print(f"{PROG}: error: {' '.join(str(exc).split())}", file=sys.stderr)
         return 2
     except Exception as exc:  # the bus could not be opened (no server, no vcan0, ...)
-        print(f"{PROG}: error: cannot open link {args.link!r}: {exc}", file=sys.stderr)
+        print(f"{PROG}: error: cannot open link {args.link!r}: {' '.join(str(exc).split())}",
+              file=sys.stderr)
         return 2
 
     ctrl = DockingController(cfg)
     if dock_ned is not None:
         ctrl.estimator.set_dock_ned(dock_ned)
-    if not mavlink or args.start_pose:  # MAVLink: the autopilot's local pose initialises it
+    if not mavlink or args.start_pose or args.undock:  # MAVLink: the local pose initialises it
         ctrl.initialise_pose(Pose2D(x, y, yaw), args.prior_std, math.radians(5.0))
-    ctrl.request_dock()
+    if not args.undock:
+        ctrl.request_dock()
     writer = None
     if args.log or args.foxglove is not None:
         from tools.foxglove_live import announce
@@ -128,15 +173,34 @@ def run(args: argparse.Namespace) -> int:
             print(f"dockpilot run: error: {exc}", file=sys.stderr)
             return 2
         announce(writer.live_port)
-    state: dict[str, Any] = {"t_docked": None, "t0": None, "done": False}
+    state: dict[str, Any] = {"t_docked": None, "t0": None, "done": False, "silent": "",
+                             "undock": "", "undocked": False}
+    required = tuple(cfg.streams_required)
+    heard: set[str] = set()
 
     def tick(t_s: float, dt_s: float) -> None:
         if state["t0"] is None:
             state["t0"] = t_s
         meas = link.read(t_s)
+        if len(heard) < len(required):
+            heard.update(n for n in required if math.isfinite(meas.ages_s.get(n, math.inf)))
+            if len(heard) < len(required) and t_s - state["t0"] >= args.wait_s:
+                missing = ", ".join(n for n in required if n not in heard)
+                state["silent"] = (f"no vehicle answered within {args.wait_s:g} s on "
+                                   f"{args.link}: never received {missing}")
+                state["done"] = True
+                return
+        if args.undock and not state["undock"] and len(heard) == len(required):
+            # every stream heard: ask the mission once
+            accepted, why = ctrl.request_undock()
+            state["undock"] = why if accepted else f"refused: {why}"
         out = ctrl.step(meas, t_s, dt_s)
         for cmd in out.commands:
             link.write(cmd)
+        if args.undock:
+            _undock_progress(state, out.telemetry.phase)
+            _report_events(link)
+            return
         if writer is not None:
             writer.put("/tick", out.telemetry.to_record())
             for ev in out.events:
@@ -184,10 +248,13 @@ def run(args: argparse.Namespace) -> int:
         _report_events(link)
         print(f"{PROG}: error: {failure}", file=sys.stderr)
         summary["reason"] = failure
+    if args.undock:
+        return _undock_result(args, state, summary, stats)
     result = {
         "docked": summary["docked"],
-        "reason": summary["reason"] or ("interrupted by " + interrupted[0] if interrupted
-                                        else ("" if summary["docked"] else "timed out")),
+        "reason": state["silent"] or summary["reason"] or (
+            "interrupted by " + interrupted[0] if interrupted
+            else ("" if summary["docked"] else "timed out")),
         "time_to_dock_s": state["t_docked"],
         "retries": summary["retries"],
         "direction_changes": summary["direction_changes"],

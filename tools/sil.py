@@ -80,12 +80,20 @@ class SilResult:
     safe_stops: list[str]
     seed: int
     vehicle: str
+    cycles: list[dict[str, Any]] = field(default_factory=list)
+    """Per dock/undock cycle (run_sil(cycles=N)): how it ended (tools.cycles)."""
+    vehicle_stats: dict[str, Any] = field(default_factory=dict)
+    """The emulator's counters at the end (VehicleSim.stats(): fault injector, firmware)."""
+    link_stats: dict[str, Any] = field(default_factory=dict)
+    """The controller link's counters at the end (CanLink.stats(), plus bus-off counts)."""
     ticks: list[dict[str, Any]] = field(default_factory=list, repr=False)
     events: list[dict[str, Any]] = field(default_factory=list, repr=False)
 
     def summary(self) -> dict[str, Any]:
         """JSON-ready summary (no per-tick records)."""
         d = {k: v for k, v in self.__dict__.items() if k not in ("ticks", "events")}
+        if not self.cycles:
+            d.pop("cycles")
         return {k: (None if isinstance(v, float) and not math.isfinite(v) else v)
                 for k, v in d.items()}
 
@@ -127,7 +135,20 @@ def _open_wire(wire: str, scenario: Scenario, seed: int, clock: Any, bus: str,
         return vehicle, link, lambda: None
     channel = f"dockpilot-sil-{uuid.uuid4().hex[:12]}"
     vbus = open_bus(f"can:{bus}:{channel}")
-    link = open_link(f"can:{bus}:{channel}", clock_now=clock.now, mode="poll", log_path=raw)
+    try:
+        if scenario.faults.busoff:  # the controller's side of a bus-off: sends raise, error frames
+            from bridge.can_link import CanLink
+            from tools.fault_bus import BusOffBus
+
+            link: Any = CanLink(BusOffBus(open_bus(f"can:{bus}:{channel}"),
+                                          scenario.faults.busoff, clock.now),
+                                clock_now=clock.now, mode="poll", log_path=raw)
+        else:
+            link = open_link(f"can:{bus}:{channel}", clock_now=clock.now, mode="poll",
+                             log_path=raw)
+    except BaseException:  # e.g. --can-log not writable: leave no bus open behind
+        vbus.shutdown()
+        raise
     return VehicleSim(scenario, vbus, seed), link, vbus.shutdown
 
 
@@ -146,6 +167,9 @@ def run_sil(
     bus: str = "lockstep",
     wire: str = "can",
     live_port: int | None = None,
+    cycles: int = 0,
+    probe: Callable[[float, Any, Any, Any], None] | None = None,
+    on_open: Callable[[Any, Any], None] | None = None,
 ) -> SilResult:
     """Run one lockstep docking run of `scenario` [seeded]; stop hold_after_dock_s after docking.
 
@@ -153,7 +177,12 @@ def run_sil(
     bus: "lockstep" (bridge.bus.LockstepBus: python-can's virtual-bus delivery without the
     thread locks and deep copies a single-threaded lockstep run does not need) or "virtual"
     (python-can's own virtual bus); both give the identical run. wire: "can" or "mavlink"
-    (then can_log_path is the raw .tlog of the MAVLink traffic).
+    (then can_log_path is the raw .tlog of the MAVLink traffic). cycles=N >= 1 runs N
+    dock/undock cycles (tools.cycles.CycleDriver) instead of one docking. A scenario bus-off
+    (faults.busoff) on CAN also makes the controller's sends raise and error frames arrive
+    (tools.fault_bus.BusOffBus). probe(t_s, measurements, step_output, truth), if given, sees
+    every tick (the fault campaign's observers); on_open(vehicle, link) is called once both
+    exist (the soak's queue and counter checks). Mission events are kept only when record.
     live_port (realtime only): also serve the log's channels to Foxglove (tools.foxglove_live).
     """
     if bus not in SIL_BUSES:
@@ -178,6 +207,13 @@ def run_sil(
         Pose2D(st.x_m + ex, st.y_m + ey, wrap_angle(math.radians(st.yaw_deg) + eyaw)),
         max(prior.std_m, 1e-3), max(math.radians(prior.std_deg), 1e-3))
     ctrl.request_dock()
+    if on_open is not None:
+        on_open(vehicle, link)
+    driver = None
+    if cycles:
+        from tools.cycles import CycleDriver
+
+        driver = CycleDriver(ctrl, cycles, hold_s=hold_after_dock_s)
 
     # Real time: the tick enqueues each record for the log's writer thread. Lockstep: the
     # records are kept in memory and handed to the writer after the run, so its JSON encoding
@@ -216,17 +252,22 @@ def run_sil(
             raw.append((tel, truth))  # turned into records after the run
         for ev in out.events:
             e = {"t_s": t_s, **ev}
-            events.append(e)
+            if record:
+                events.append(e)
             if writer is not None:
                 writer.put("/event", e)
         if tel.phase == Phase.DOCKED and state["docked_at"] is None:
             state["docked_at"] = t_s
-        if state["docked_at"] is not None and t_s - state["docked_at"] >= hold_after_dock_s:
+        if driver is not None:
+            state["done"] = driver.after_tick(t_s, tel.phase, tel.mission.reason, truth)
+        elif state["docked_at"] is not None and t_s - state["docked_at"] >= hold_after_dock_s:
             state["done"] = True
-        if tel.phase == Phase.ABORTED:
+        elif tel.phase == Phase.ABORTED:
             state["done"] = True
         if on_tick is not None:
             on_tick(t_s)
+        if probe is not None:
+            probe(t_s, meas, out, truth)
 
     runner = FixedRateRunner(clock, cfg.rate_hz, tick, realtime=realtime)
     w_start = wall.now()
@@ -234,6 +275,11 @@ def run_sil(
         stats = runner.run(duration_s=max_time_s, stop_when=lambda: state["done"])
     finally:
         wall_time = wall.now() - w_start
+        link_stats = link.stats()
+        busoff_bus = getattr(link, "bus", None)
+        if hasattr(busoff_bus, "send_errors"):  # tools.fault_bus.BusOffBus
+            link_stats.update(busoff_send_errors=busoff_bus.send_errors,
+                              busoff_error_frames=busoff_bus.error_frames)
         link.close()
         release()
         if writer is not None:
@@ -254,9 +300,14 @@ def run_sil(
     sim_time = vehicle.t_s
     loop = stats.summary()
     comp = compute.summary()
+    docked, reason = summary["docked"], summary["reason"]
+    if driver is not None:
+        bad = [r for r in driver.records if not (r["docked"] and r["undocked"])]
+        docked = len(driver.records) == cycles and not bad
+        reason = bad[0]["reason"] if bad else ("" if docked else "cycles not finished")
     return SilResult(
-        docked=summary["docked"],
-        reason=summary["reason"],
+        docked=docked,
+        reason=reason,
         final_position_error_m=math.hypot(truth.x_m, truth.y_m),
         final_lateral_error_m=abs(truth.y_m),
         final_heading_error_deg=abs(math.degrees(truth.yaw_rad)),
@@ -281,4 +332,7 @@ def run_sil(
         vehicle=scenario.vehicle.type,
         ticks=ticks,
         events=events,
+        cycles=driver.records if driver is not None else [],
+        vehicle_stats=vehicle.stats(),
+        link_stats=link_stats,
     )

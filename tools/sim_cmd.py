@@ -40,6 +40,8 @@ def configure(p: argparse.ArgumentParser) -> None:
     p.add_argument("--wire", choices=("can", "mavlink"), default="can",
                    help="wire between emulator and controller: can (default) or mavlink "
                         "(the emulator as an ArduPilot Rover; --can-log then writes a .tlog)")
+    p.add_argument("--cycles", type=int, default=0, metavar="N",
+                   help="run N dock/undock cycles in one lockstep run (default: one docking)")
     p.add_argument("--json", action="store_true", help="print one JSON object")
     from tools.foxglove_live import add_foxglove_argument
 
@@ -97,7 +99,13 @@ def run(args: argparse.Namespace) -> int:
     from firmware_sim.scenario import ScenarioError
     from tools.controller_config import ConfigError
     from tools.sil import run_sil
+    from tools.usage import UsageError
 
+    if args.cycles < 0:
+        raise UsageError(f"--cycles={args.cycles}: expected an integer >= 1 (0: one docking)")
+    if not (math.isfinite(args.max_time) and args.max_time > 0):
+        raise UsageError(f"--max-time={args.max_time}: expected a finite time > 0 [s]")
+    max_time = args.max_time if not args.cycles else max(args.max_time, 90.0 * args.cycles)
     if args.foxglove is not None and not args.realtime:
         print(f"dockpilot sim: error: --foxglove={args.foxglove}: a live view needs --realtime "
               "(a lockstep run is over before a viewer connects)", file=sys.stderr)
@@ -106,12 +114,16 @@ def run(args: argparse.Namespace) -> int:
         scenario = load_run_scenario(args)
         with terminate_as_interrupt():
             result = run_sil(scenario, seed=args.seed, rate_hz=args.rate,
-                             max_time_s=args.max_time, realtime=args.realtime, bus=args.bus,
+                             max_time_s=max_time, realtime=args.realtime, bus=args.bus,
                              wire=args.wire, log_path=_opt_path(args.log),
-                             can_log_path=_opt_path(args.can_log), live_port=args.foxglove)
+                             can_log_path=_opt_path(args.can_log), live_port=args.foxglove,
+                             cycles=args.cycles)
     except (ScenarioError, ConfigError, ValueError) as exc:
-        print(f"dockpilot sim: error: {exc}")
+        print(f"dockpilot sim: error: {exc}", file=sys.stderr)
         return 2
+    except OSError as exc:  # --log / --can-log not writable
+        raise UsageError(f"cannot write {exc.filename!r}: {exc.strerror}; expected a writable "
+                         "--log / --can-log path") from None
     except KeyboardInterrupt:  # SIGINT or SIGTERM: the log was closed by run_sil's finally
         print("dockpilot sim: interrupted (the log was closed)", file=sys.stderr)
         return 130
@@ -121,9 +133,12 @@ def run(args: argparse.Namespace) -> int:
         from tools.plot import plot_run
 
         staging = scenario_staging(scenario)
-        plot_run(result.ticks, plot, staging_pose=staging,
-                 title=f"dockpilot sim ({summary['vehicle']}, seed {args.seed}): "
-                       + ("docked" if summary["docked"] else "not docked"))
+        try:
+            plot_run(result.ticks, plot, staging_pose=staging,
+                     title=f"dockpilot sim ({summary['vehicle']}, seed {args.seed}): "
+                           + ("docked" if summary["docked"] else "not docked"))
+        except OSError as exc:
+            raise UsageError(f"--plot={plot!r}: cannot write ({exc.strerror})") from None
         summary["plot"] = str(Path(plot))
     if _opt_path(args.log):
         summary["log"] = str(Path(args.log))
@@ -133,6 +148,13 @@ def run(args: argparse.Namespace) -> int:
         print(json.dumps(summary))
     else:
         print(format_summary(summary))
+        if result.cycles:
+            from tools.cycles import cycles_summary
+
+            c = cycles_summary(result.cycles)
+            print(f"  cycles {c['cycles']}: docked {c['docked']}, undocked {c['undocked']}, "
+                  f"stopped {c['stopped']}" + (f" ({'; '.join(c['stop_reasons'])})"
+                                               if c["stop_reasons"] else ""))
         for key in ("log", "can_log", "plot"):
             if key in summary:
                 print(f"  wrote {summary[key]}")
