@@ -126,12 +126,14 @@ def _open_wire(wire: str, scenario: Scenario, seed: int, clock: Any, bus: str,
     raw = str(raw_log_path) if raw_log_path else None
     if wire == "mavlink":
         from bridge.byte_pipe import BytePipe
-        from firmware_sim.mavlink_vehicle import MavlinkVehicle
+        from firmware_sim.mavlink_vehicle import MavlinkVehicle, signing_time_unix_s
 
         pipe = BytePipe()
         vehicle = MavlinkVehicle(scenario, seed, pipe.a)
+        # the run's own clock stamps the .tlog (and signing), as the emulator's side does
         link = open_link("mavlink:pipe", clock_now=clock.now, pipe=pipe.b, tlog_path=raw,
-                         fiducial_dock=Pose2D(scenario.dock.fiducial_x_m, 0.0, 0.0))
+                         fiducial_dock=Pose2D(scenario.dock.fiducial_x_m, 0.0, 0.0),
+                         unix_time_s=lambda: signing_time_unix_s(clock.now()))
         return vehicle, link, lambda: None
     channel = f"dockpilot-sil-{uuid.uuid4().hex[:12]}"
     vbus = open_bus(f"can:{bus}:{channel}")
