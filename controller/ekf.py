@@ -82,14 +82,44 @@ def solve(Si: Matrix, y: tuple[float, ...]) -> tuple[list[float], float]:
     return [w0, w1, w2], y0 * w0 + y1 * w1 + y2 * w2
 
 
+def border_inverse(Si: Matrix, Si_y: list[float], col: list[float], s_last: float,
+                   y_last: float) -> tuple[Matrix, list[float], float] | None:
+    """Bordering of a 3 x 3 inverse by one row: from Si = S^-1 and Si_y = S^-1 y, the 4 x 4
+    inverse and S^-1 y of [[S, col], [col', s_last]] with innovation y_last appended, and that
+    row's NIS conditioned on the 3 rows; None if s_c <= 0.
+
+        b = S^-1 col,  s_c = s_last - col' b,  y_c = y_last - col' S^-1 y,  NIS_c = y_c^2 / s_c
+        inverse = [[S^-1 + b b' / s_c, -b / s_c], [-b' / s_c, 1 / s_c]]
+    """
+    (a00, a01, a02), (a10, a11, a12), (a20, a21, a22) = Si
+    c0, c1, c2 = col
+    b0 = a00 * c0 + a01 * c1 + a02 * c2
+    b1 = a10 * c0 + a11 * c1 + a12 * c2
+    b2 = a20 * c0 + a21 * c1 + a22 * c2
+    s_c = s_last - (c0 * b0 + c1 * b1 + c2 * b2)
+    if not s_c > 0.0:
+        return None
+    w0, w1, w2 = Si_y
+    g = 1.0 / s_c
+    y_c = y_last - (c0 * w0 + c1 * w1 + c2 * w2)
+    w = y_c * g
+    g0, g1, g2 = b0 * g, b1 * g, b2 * g
+    rows = [[a00 + b0 * g0, a01 + b0 * g1, a02 + b0 * g2, -g0],
+            [a10 + b1 * g0, a11 + b1 * g1, a12 + b1 * g2, -g1],
+            [a20 + b2 * g0, a21 + b2 * g1, a22 + b2 * g2, -g2],
+            [-g0, -g1, -g2, g]]
+    return rows, [w0 - b0 * w, w1 - b1 * w, w2 - b2 * w, w], y_c * w
+
+
 class _UpdateWork:
     """Work arrays of an m-row update, allocated once."""
 
-    __slots__ = ("HP", "S", "G", "KtKy", "K", "Ky")
+    __slots__ = ("HP", "HP_lead", "S", "G", "KtKy", "K", "Ky")
 
     def __init__(self, m: int) -> None:
         """Arrays for m measurement rows."""
         self.HP = np.zeros((m, NX))  # H P  (= (P H')', P symmetric)
+        self.HP_lead = self.HP[:m - 1]  # H P of all rows but the last (a view)
         self.S = np.zeros((m, m))  # H P H' (without R)
         self.G = np.zeros((m + 1, m))  # [S^-1 ; (S^-1 y)']
         self.KtKy = np.zeros((m + 1, NX))  # G H P = [K' ; (K y)']
@@ -113,7 +143,7 @@ class GatedEkf:
         self._ones = np.ones(NX * NX)
         self._FP = np.zeros((NX, NX))
         self._KHP = np.zeros((NX, NX))
-        self._work = {m: _UpdateWork(m) for m in (1, 2, 3)}
+        self._work = {m: _UpdateWork(m) for m in (1, 2, 3, 4)}
 
     def predict(self, dt: float) -> None:
         """P = F P F' + Q dt (the caller has written x = f(x) and the Jacobian F)."""
@@ -132,18 +162,21 @@ class GatedEkf:
         w.HP.dot(H.T, out=w.S)
         return w.S.tolist()  # type: ignore[no-any-return]
 
-    def _correct(self, Si: Matrix, Si_y: list[float]) -> None:
-        """x += K y, P -= K H P with K = P H' S^-1 (H P from the preceding _hph of that m).
+    def _correct(self, Si: Matrix, Si_y: list[float], HP: np.ndarray | None = None) -> None:
+        """x += K y, P -= K H P with K = P H' S^-1 (H P: given, else from the preceding _hph
+        of that m).
 
         [S^-1 ; (S^-1 y)'] H P gives K' and (K y)' in one product.
         """
         w = self._work[len(Si_y)]
+        if HP is None:
+            HP = w.HP
         w.G[...] = (*Si, Si_y)
-        w.G.dot(w.HP, out=w.KtKy)
+        w.G.dot(HP, out=w.KtKy)
         x = self.x
         x += w.Ky
         x[IPSI] = wrap_angle(x.item(IPSI))
-        w.K.dot(w.HP, out=self._KHP)
+        w.K.dot(HP, out=self._KHP)
         self.P -= self._KHP
 
     def gated_update(self, H: np.ndarray, y: tuple[float, ...], r: tuple[float, ...],
@@ -162,30 +195,42 @@ class GatedEkf:
         return True, nis
 
     def joint_update(self, H: np.ndarray, y: tuple[float, ...], r: tuple[float, ...],
-                     chi2_lead: float, chi2_last: float) -> int:
+                     chi2_lead: float, chi2_last: float, chi2_extra: float | None = None) -> int:
         """Rows 0..m-2 (lead) and row m-1 (last) of H as one update if both pass their gates.
 
         The lead block is gated on its own, the last row conditioned on it, as the sequential
         update gates it: the conditional NIS of the last row is the joint NIS minus the lead's
         (the Mahalanobis distance splits so). Returns 2 if applied, 1 if the lead passes but the
-        last row does not, 0 if the lead does not pass (nothing is changed unless 2).
+        last row does not, 0 if the lead does not pass (nothing is changed unless >= 2).
+
+        With chi2_extra, H, y and r carry one extra row after those (m + 1 rows): gated
+        conditioned on all the rows before it, it joins the update if it passes (returns 3);
+        if it fails its gate it is dropped and the others are applied without it (returns 2).
         """
         S = self._hph(H)
-        n = len(y) - 1
+        n = len(y) - 1 if chi2_extra is None else len(y) - 2
         Si_lead = inverse_spd(S, r[:n])  # uses the leading n x n block of S
         if Si_lead is None:
             return 0
         _, nis_lead = solve(Si_lead, y[:n])
         if not nis_lead <= chi2_lead:
             return 0
-        Si = inverse_spd(S, r)
+        Si = inverse_spd(S, r[:n + 1])
         if Si is None:
             return 1
-        Si_y, nis = solve(Si, y)
+        Si_y, nis = solve(Si, y[:n + 1])
         if not nis - nis_lead <= chi2_last:
             return 1
-        self._correct(Si, Si_y)
-        return 2
+        if chi2_extra is None:
+            self._correct(Si, Si_y)
+            return 2
+        m = n + 1
+        bordered = border_inverse(Si, Si_y, S[m][:m], S[m][m] + r[m], y[m])
+        if bordered is None or not bordered[2] <= chi2_extra:  # also rejects NaN
+            self._correct(Si, Si_y, self._work[m + 1].HP_lead)
+            return 2
+        self._correct(bordered[0], bordered[1])
+        return 3
 
     def reset_block(self, first: int, last: int, variances: tuple[float, ...]) -> None:
         """Forget the correlations of states first..last and set their variances."""

@@ -70,6 +70,8 @@ Measurement models (z = h(x) + noise; std = 1 sigma of the noise):
   local_pose_holdoff_s after an accepted dock pose: the autopilot's local frame drifts against
   the dock, and the dock sensor is the reference for docking.
 - steering (Ackermann, when wheelbase_m > 0): pseudo-measurement 0 = omega - v tan(delta) / L.
+  A steering sample of the fused rates' receive time is one more row of that update, gated
+  conditioned on the rate rows (dropped, and counted rejected, if it fails its gate).
 
 Rate sensors: when the speed sensor AND the gyro both disagree with the prior (a manoeuvre
 faster than the process noise), the prior is wrong, not the sensors: the v/omega covariance is
@@ -338,7 +340,8 @@ class DockEstimator:
 
         Ties in receive time go speed (odometry, wheel distance, body velocity), IMU, steering,
         local pose, dock pose (then arrival order). A lone speed sample and a lone gyro sample of
-        the same receive time are fused into one update.
+        the same receive time are fused into one update, with a lone steering sample of that
+        time as its extra row.
         """
         speed_groups = (meas.odometry, meas.wheel_distance, meas.body_velocity)
         rest = (meas.steering, meas.local_pose, meas.dock_pose)
@@ -346,20 +349,25 @@ class DockEstimator:
         if pair is None:
             self._apply_in_order((*speed_groups, meas.imu, *rest))
         else:
-            self._apply_fused(*pair)
+            steer = None
+            if len(meas.steering) == 1 and meas.steering[0].t_s == pair[0].t_s:
+                steer = meas.steering[0]
+                rest = ((), meas.local_pose, meas.dock_pose)
+            self._apply_fused(*pair, steer)
             if rest != ((), (), ()):
                 self._apply_in_order(((), (), (), (), *rest))
         self.predict_to(meas.t_s)
 
-    def _apply_fused(self, speed: SpeedSample, imu: ImuSample) -> None:
-        """Apply a speed and a gyro sample of one receive time as one update."""
+    def _apply_fused(self, speed: SpeedSample, imu: ImuSample,
+                     steer: SteeringFeedback | None) -> None:
+        """Apply a speed, a gyro and a steering sample of one receive time as one update."""
         self.predict_to(speed.t_s)
         if isinstance(speed, WheelOdometry):
-            self.rates.odometry(speed, imu)
+            self.rates.odometry(speed, imu, steer)
         elif isinstance(speed, WheelDistanceSample):
-            self.rates.wheel_distance(speed, imu)
+            self.rates.wheel_distance(speed, imu, steer)
         else:
-            self.rates.body_velocity(speed, imu)
+            self.rates.body_velocity(speed, imu, steer)
 
     def _apply_in_order(self, groups: tuple[tuple[object, ...], ...]) -> None:
         """Apply the samples of groups (speeds, imu, steering, local pose, dock pose) in

@@ -2,8 +2,10 @@
 
 Each sample is applied at the state the estimator has predicted to its receive time. A speed
 sample and a gyro sample of the same receive time are fused as one update (GatedEkf.
-joint_update) when each passes its gate, else applied one after the other. The measurement
-models and their noise are in controller/estimator.py.
+joint_update) when each passes its gate, else applied one after the other. A car's steering
+sample of that receive time joins the same update as its extra row (gated conditioned on the
+speed and gyro rows, as the sequential update gates it; dropped and counted rejected if it
+fails). The measurement models and their noise are in controller/estimator.py.
 """
 
 from __future__ import annotations
@@ -24,6 +26,8 @@ from controller.types import (
     WheelOdometry,
 )
 
+SteeringRow = tuple[float, float, float]
+"""(k, y, r) of the steering row 0 = omega - v k, k = tan(delta) / L: its IV entry is -k."""
 EncoderInnovation = tuple[bool, tuple[float, float], tuple[float, float]]
 """(still, y, r) of the encoder (v, omega) rows: standstill detected, innovation, noise (a plain
 tuple: built every tick)."""
@@ -51,10 +55,12 @@ class RateFusion:
         self._chi2_2 = p.chi2(2, p.rate_gate_probability)
         # Jacobians: encoder (v_enc, omega_enc; bilinear rows written per sample), standstill
         # (v = 0, omega = 0), gyro (omega + bias), speed (v), steering (omega - v k)
-        self.H_enc_gyro = _rows(3, (2, IW), (2, IB))
+        self.H_enc_gyro_steer = _rows(4, (2, IW), (2, IB), (3, IW))
+        self.H_enc_gyro = self.H_enc_gyro_steer[:3]  # without the steering row (a view)
         self.H_enc = self.H_enc_gyro[:2]  # the encoder rows alone (a view)
         self.H_zupt = _rows(2, (0, IV), (1, IW))
-        self.H_zupt_gyro = _rows(3, (0, IV), (1, IW), (2, IW), (2, IB))
+        self.H_zupt_gyro_steer = _rows(4, (0, IV), (1, IW), (2, IW), (2, IB), (3, IW))
+        self.H_zupt_gyro = self.H_zupt_gyro_steer[:3]  # without the steering row (a view)
         self.H_gyro = _rows(1, (0, IW), (0, IB))
         self.H_speed = _rows(1, (0, IV))
         self.H_speed_gyro = _rows(2, (0, IV), (1, IW), (1, IB))
@@ -159,48 +165,78 @@ class RateFusion:
         return ok
 
     def _encoder_sample(self, speeds: tuple[float, float, float, float] | None, t_s: float,
-                        imu: ImuSample | None) -> bool:
-        """Encoder update from wheel speeds (fused with imu of the same time if given)."""
-        if speeds is None:
+                        imu: ImuSample | None, steer: SteeringFeedback | None) -> bool:
+        """Encoder update from wheel speeds (fused with imu and steer of the same time if
+        given; steer alone is fused only together with imu)."""
+        if speeds is None or imu is None:
+            ok = speeds is not None and self._encoder_update(
+                self._encoder_innovation(*speeds, t_s), t_s)
             if imu is not None:
                 self.imu(imu)
-            return False
+            if steer is not None:
+                self.steering(steer)
+            return ok
         inn = self._encoder_innovation(*speeds, t_s)
-        if imu is None:
-            return self._encoder_update(inn, t_s)
+        row = self._steering_row(steer) if steer is not None else None
         still, y, r = inn
         x = self.ekf.x
         y_g = imu.yaw_rate_radps - (x.item(IW) + x.item(IB))
         res = 0
         if still:
-            res = self.ekf.joint_update(self.H_zupt_gyro, (-x.item(IV), -x.item(IW), y_g),
-                                        (*self.r_zupt, self.r_gyro), self._chi2_2, self._chi2_1)
-            if res == 2:
+            res = self._joint(self.H_zupt_gyro, self.H_zupt_gyro_steer, (-x.item(IV), -x.item(IW)),
+                              self.r_zupt, y_g, row)
+            if res >= 2:
                 self.counts.zero_velocity_updates += 1
         if res == 0:
-            res = self.ekf.joint_update(self.H_enc_gyro, (*y, y_g), (*r, self.r_gyro),
-                                        self._chi2_2, self._chi2_1)
-        if res != 2:
+            res = self._joint(self.H_enc_gyro, self.H_enc_gyro_steer, y, r, y_g, row)
+        if res < 2:
             ok = self._encoder_update(inn, t_s)
             self.imu(imu)
+            if row is not None:
+                self.steering(steer)  # its row again, at the state the others left
             return ok
         self.faults.result("odometry", True)
         self._imu_accepted(imu)
+        if row is not None and res == 2:
+            self.counts.steering_rejected += 1
         return True
 
-    def odometry(self, sample: WheelOdometry, imu: ImuSample | None = None) -> bool:
-        """Wheel tick deltas -> encoder (v, omega) update (with imu of the same time fused)."""
-        self.clock.seen("odometry", sample.t_s)
-        return self._encoder_sample(self._ticks_to_speeds(sample), sample.t_s, imu)
+    def _joint(self, H: np.ndarray, H_steer: np.ndarray, y: tuple[float, float],
+               r: tuple[float, float], y_g: float, row: SteeringRow | None) -> int:
+        """Speed rows (y, r) + gyro row (y_g), and the steering row if given, as one update:
+        GatedEkf.joint_update's result (3: the steering row applied too)."""
+        if row is None:
+            return self.ekf.joint_update(H, (*y, y_g), (*r, self.r_gyro), self._chi2_2,
+                                         self._chi2_1)
+        k, y_s, r_s = row
+        H_steer[3, IV] = -k
+        return self.ekf.joint_update(H_steer, (*y, y_g, y_s), (*r, self.r_gyro, r_s),
+                                     self._chi2_2, self._chi2_1, self._chi2_1)
 
-    def wheel_distance(self, sample: WheelDistanceSample, imu: ImuSample | None = None) -> bool:
+    def odometry(self, sample: WheelOdometry, imu: ImuSample | None = None,
+                 steer: SteeringFeedback | None = None) -> bool:
+        """Wheel tick deltas -> encoder (v, omega) update (imu, steer of the same time fused)."""
+        self.clock.seen("odometry", sample.t_s)
+        return self._encoder_sample(self._ticks_to_speeds(sample), sample.t_s, imu, steer)
+
+    def wheel_distance(self, sample: WheelDistanceSample, imu: ImuSample | None = None,
+                       steer: SteeringFeedback | None = None) -> bool:
         """Cumulative wheel distances -> the same encoder update, without tick quantisation."""
         self.clock.seen("wheel_distance", sample.t_s)
-        return self._encoder_sample(self._distances_to_speeds(sample), sample.t_s, imu)
+        return self._encoder_sample(self._distances_to_speeds(sample), sample.t_s, imu, steer)
 
     # ------------------------------------------------------------------ speed, gyro, steering
-    def body_velocity(self, sample: BodyVelocitySample, imu: ImuSample | None = None) -> bool:
-        """Autopilot forward speed z = v (with imu of the same time fused); True if applied."""
+    def body_velocity(self, sample: BodyVelocitySample, imu: ImuSample | None = None,
+                      steer: SteeringFeedback | None = None) -> bool:
+        """Autopilot forward speed z = v (with imu of the same time fused, then steer applied);
+        True if applied."""
+        ok = self._body_velocity(sample, imu)
+        if steer is not None:
+            self.steering(steer)
+        return ok
+
+    def _body_velocity(self, sample: BodyVelocitySample, imu: ImuSample | None) -> bool:
+        """body_velocity without the steering sample."""
         self.clock.seen("body_velocity", sample.t_s)
         x = self.ekf.x
         if not math.isfinite(sample.v_mps):
@@ -252,22 +288,33 @@ class RateFusion:
 
     def steering(self, sample: SteeringFeedback) -> bool:
         """Ackermann pseudo-measurement 0 = omega - v tan(delta)/L; True if applied."""
+        row = self._steering_row(sample)
+        return row is not None and self._steering_update(row)
+
+    def _steering_row(self, sample: SteeringFeedback) -> SteeringRow | None:
+        """Book the sample; its row (k, y, r) at the current state, or None (no wheelbase, or
+        an invalid angle: counted rejected)."""
         self.clock.seen("steering", sample.t_s)
         p = self.p
         L = p.wheelbase_m
         if L <= 0.0:
-            return False
+            return None
         delta = sample.steer_rad
         if not (math.isfinite(delta) and abs(delta) < 1.4):
             self.counts.steering_rejected += 1
-            return False
+            return None
         x = self.ekf.x
         v = x.item(IV)
         tan_d = math.tan(delta)
         k = tan_d / L
+        r = (v * (1.0 + tan_d * tan_d) / L * p.steer_std_rad) ** 2 + p.steer_model_std_radps**2
+        return k, 0.0 - (x.item(IW) - v * k), r
+
+    def _steering_update(self, row: SteeringRow) -> bool:
+        """The steering row as its own gated update; True if applied."""
+        k, y, r = row
         self.H_steer[0, IV] = -k
-        r = ((v * (1.0 + tan_d * tan_d) / L * p.steer_std_rad) ** 2 + p.steer_model_std_radps**2,)
-        ok, _ = self.ekf.gated_update(self.H_steer, (0.0 - (x.item(IW) - v * k),), r, self._chi2_1)
+        ok, _ = self.ekf.gated_update(self.H_steer, (y,), (r,), self._chi2_1)
         if not ok:
             self.counts.steering_rejected += 1
         return ok

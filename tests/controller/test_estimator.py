@@ -446,6 +446,35 @@ def test_fused_odometry_gyro_update_equals_the_sequential_updates() -> None:
                                                                 b.rate_resyncs, b.faults)
 
 
+def test_fused_steering_row_equals_the_sequential_steering_update() -> None:
+    """Odometry, gyro and steering of one receive time as one update = the three sequential
+    updates (the steering angle noise, whose variance scales with v, made negligible: the fused
+    row takes v before the rate rows, the sequential after); a steering spike fails its gate
+    in both and is counted, an invalid angle is counted once."""
+    params = make_params(wheelbase_m=1.2, steer_std_rad=1e-6)
+    fused, seq = DockEstimator(params), DockEstimator(params)
+    for est in (fused, seq):
+        est.initialise_pose(Pose2D(-2.0, 0.3, 0.1), 0.01, 0.01)
+    for i, (odo, imu) in enumerate(_rate_samples(300, spikes=(150,), still=80)):
+        delta = math.atan(1.2 * 0.4 / 0.3) if i > 80 else 0.0  # omega = v tan(delta) / L
+        if i in (120, 200):
+            delta = -0.5  # a spike: far from the rates
+        steer = SteeringFeedback(odo.t_s, math.nan if i == 250 else delta)
+        fused.process(Measurements(t_s=odo.t_s, odometry=(odo,), imu=(imu,), steering=(steer,)))
+        seq.add_odometry(odo)
+        seq.add_imu(imu)
+        seq.add_steering(steer)
+        seq.predict_to(odo.t_s)
+        np.testing.assert_allclose(fused.state, seq.state, rtol=1e-7, atol=1e-10)
+        np.testing.assert_allclose(fused.covariance, seq.covariance, rtol=1e-6, atol=1e-14)
+    a, b = fused.estimate(3.0), seq.estimate(3.0)
+    assert a.steering_rejected == b.steering_rejected == 3  # two spikes, one NaN
+    assert a.imu_rejected == b.imu_rejected == 1
+    assert a.zero_velocity_updates == b.zero_velocity_updates >= 70
+    assert (a.odometry_rejected, a.rate_resyncs, a.faults) == (b.odometry_rejected,
+                                                                b.rate_resyncs, b.faults)
+
+
 # ----------------------------------------------------------------------------- accuracy
 @pytest.fixture(scope="module")
 def approach_runs() -> list[Run]:

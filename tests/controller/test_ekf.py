@@ -1,0 +1,92 @@
+"""The gated EKF's joint update with an extra (bordered) row against filterpy and sequential
+updates."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from filterpy.kalman import ExtendedKalmanFilter
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from controller.angles import wrap_angle
+from controller.ekf import NX, GatedEkf, border_inverse
+
+
+def _random_filter(seed: int) -> tuple[GatedEkf, np.ndarray, np.ndarray, tuple[float, ...]]:
+    """A filter at a random x, P; a random 4-row H, innovation and noise."""
+    rng = np.random.default_rng(seed)
+    a = rng.normal(size=(NX, NX))
+    ekf = GatedEkf(np.ones(NX))
+    ekf.P[...] = a @ a.T * 0.1 + np.eye(NX) * 1e-3
+    ekf.x[...] = rng.normal(size=NX) * 0.3
+    H = rng.normal(size=(4, NX))
+    y = rng.normal(size=4)
+    r = tuple(float(v) for v in rng.uniform(0.01, 1.0, 4))
+    return ekf, H, y, r
+
+
+def test_border_inverse_is_the_inverse_of_the_bordered_matrix() -> None:
+    rng = np.random.default_rng(3)
+    a = rng.normal(size=(4, 4))
+    S = a @ a.T + np.eye(4)
+    y = rng.normal(size=4)
+    Si3 = np.linalg.inv(S[:3, :3])
+    out = border_inverse(Si3.tolist(), (Si3 @ y[:3]).tolist(), S[3, :3].tolist(), S[3, 3], y[3])
+    assert out is not None
+    Si, Si_y, nis_c = out
+    np.testing.assert_allclose(Si, np.linalg.inv(S), rtol=1e-9, atol=1e-12)
+    np.testing.assert_allclose(Si_y, np.linalg.solve(S, y), rtol=1e-9, atol=1e-12)
+    nis = float(y @ np.linalg.solve(S, y))
+    assert nis_c == pytest.approx(nis - float(y[:3] @ Si3 @ y[:3]), rel=1e-9)
+
+
+@settings(max_examples=40, deadline=None)
+@given(seed=st.integers(0, 2**32 - 1))
+def test_joint_update_with_extra_row_equals_filterpy(seed: int) -> None:
+    """All gates passed: one 4-row update, the same as filterpy's (Joseph form)."""
+    ekf, H, y, r = _random_filter(seed)
+    x0, P0 = ekf.x.copy(), ekf.P.copy()
+    res = ekf.joint_update(H, tuple(y.tolist()), r, 1e300, 1e300, 1e300)
+    kf = ExtendedKalmanFilter(dim_x=NX, dim_z=4)
+    kf.x = x0[:, None].copy()
+    kf.P = P0.copy()
+    z = (y + H @ x0)[:, None]
+    kf.update(z, lambda _x: H, lambda x: H @ x, R=np.diag(r))
+    assert res == 3
+    x_ref = kf.x[:, 0].copy()
+    x_ref[2] = wrap_angle(float(x_ref[2]))
+    np.testing.assert_allclose(ekf.x, x_ref, rtol=1e-8, atol=1e-11)
+    np.testing.assert_allclose(ekf.P, kf.P, rtol=1e-7, atol=1e-11)
+
+
+@settings(max_examples=40, deadline=None)
+@given(seed=st.integers(0, 2**32 - 1))
+def test_extra_row_is_gated_as_the_sequential_update_gates_it(seed: int) -> None:
+    """The extra row's gate sees the NIS a separate update after the other rows would see; a
+    row failing its gate is dropped and the other rows are applied as without it."""
+    joint, H, y, r = _random_filter(seed)
+    seq, _, _, _ = _random_filter(seed)
+    without, _, _, _ = _random_filter(seed)
+    assert seq.joint_update(H[:3], tuple(y[:3].tolist()), r[:3], 1e300, 1e300) == 2
+    y_last = float(y[3] - H[3] @ (seq.x - joint.x))  # the extra row's innovation after them
+    ok, nis = seq.gated_update(H[3:], (y_last,), r[3:], 1e300)
+    assert ok
+    # a gate just above the sequential NIS passes, just below it drops the row
+    passed, _, _, _ = _random_filter(seed)
+    assert passed.joint_update(H, tuple(y.tolist()), r, 1e300, 1e300, nis * (1 + 1e-6)) == 3
+    np.testing.assert_allclose(passed.x, seq.x, rtol=1e-8, atol=1e-11)
+    np.testing.assert_allclose(passed.P, seq.P, rtol=1e-7, atol=1e-11)
+    assert joint.joint_update(H, tuple(y.tolist()), r, 1e300, 1e300, nis * (1 - 1e-6)) == 2
+    assert without.joint_update(H[:3], tuple(y[:3].tolist()), r[:3], 1e300, 1e300) == 2
+    np.testing.assert_allclose(joint.x, without.x, rtol=1e-12, atol=1e-15)
+    np.testing.assert_allclose(joint.P, without.P, rtol=1e-12, atol=1e-15)
+
+
+def test_failing_lead_or_last_row_changes_nothing_with_an_extra_row() -> None:
+    ekf, H, y, r = _random_filter(7)
+    x0, P0 = ekf.x.copy(), ekf.P.copy()
+    assert ekf.joint_update(H, tuple(y.tolist()), r, 0.0, 1e300, 1e300) == 0
+    assert ekf.joint_update(H, tuple(y.tolist()), r, 1e300, 0.0, 1e300) == 1
+    np.testing.assert_array_equal(ekf.x, x0)
+    np.testing.assert_array_equal(ekf.P, P0)
