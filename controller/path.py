@@ -27,7 +27,7 @@ from __future__ import annotations
 
 import math
 from bisect import bisect_right
-from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
 
@@ -38,10 +38,11 @@ MIN_SEGMENT_M = 1e-9
 """Vertices closer than this [m] to the previous kept vertex are dropped (no zero segments)."""
 _TIE_REL = 1e-9
 """Relative tolerance on squared distances under which two projections count as a tie."""
+_SCALAR_SEGMENTS = 16
+"""Projections onto at most this many segments run on plain floats (numpy calls cost more)."""
 
 
-@dataclass(frozen=True, slots=True)
-class Projection:
+class Projection(NamedTuple):
     """Closest point of a path to a query point.
 
     index: segment index; t: position on the segment [0, 1]; s_m: arc length of the point [m];
@@ -106,6 +107,7 @@ class Path:
         self._dy_list = self.dy_m.tolist()
         self._abs_k_list = np.abs(self.curvature_1pm).tolist()
         self._seg2_m2 = self.seg_len_m**2
+        self._seg2_list = self._seg2_m2.tolist()
 
     # ----------------------------------------------------------------------- basics
     @property
@@ -138,6 +140,14 @@ class Path:
     def vertex(self, i: int) -> tuple[float, float]:
         """Vertex i as (x_m, y_m) [m]."""
         return (self._x_list[i], self._y_list[i])
+
+    def vertex_s(self, i: int) -> float:
+        """Arc length [m] at vertex i."""
+        return self._s_list[i]
+
+    def segment(self, i: int) -> tuple[float, float, float, float]:
+        """Segment i as (x0_m, y0_m, dx_m, dy_m): its start vertex and its vector [m]."""
+        return (self._x_list[i], self._y_list[i], self._dx_list[i], self._dy_list[i])
 
     def segment_at(self, s_m: float) -> tuple[int, float]:
         """(segment index, t in [0, 1]) of arc length s_m [m], clamped to the path."""
@@ -212,11 +222,14 @@ class Path:
         return (self._dx_list[j] * ry - self._dy_list[j] * rx) / seg_len
 
     def _nearest(self, x_m: float, y_m: float, i0: int, i1: int) -> tuple[int, float]:
-        """(segment, t) of the closest point on segments i0..i1, vectorised.
+        """(segment, t) of the closest point on segments i0..i1, vectorised (plain floats for
+        a few segments: the same arithmetic, so the same result).
 
         Lowest index among the (near-)minima: rounding on overlapping laps must not make a
         later lap win over an earlier one.
         """
+        if i1 - i0 < _SCALAR_SEGMENTS:
+            return self._nearest_scalar(x_m, y_m, i0, i1)
         sl = slice(i0, i1 + 1)
         px = x_m - self.x_m[sl]
         py = y_m - self.y_m[sl]
@@ -232,6 +245,24 @@ class Path:
         if k:
             k = int((d2 <= float(d2[k]) * (1.0 + _TIE_REL) + 1e-24).argmax())
         return i0 + k, float(t[k])
+
+    def _nearest_scalar(self, x_m: float, y_m: float, i0: int, i1: int) -> tuple[int, float]:
+        """_nearest on plain floats, segment by segment."""
+        xs, ys, dxs, dys, seg2 = (self._x_list, self._y_list, self._dx_list, self._dy_list,
+                                  self._seg2_list)
+        d2s: list[float] = []
+        ts: list[float] = []
+        for i in range(i0, i1 + 1):
+            dx, dy = dxs[i], dys[i]
+            px, py = x_m - xs[i], y_m - ys[i]
+            t = min(max((px * dx + py * dy) / seg2[i], 0.0), 1.0)
+            px -= t * dx
+            py -= t * dy
+            d2s.append(px * px + py * py)
+            ts.append(t)
+        bound = min(d2s) * (1.0 + _TIE_REL) + 1e-24
+        k = next(k for k, d2 in enumerate(d2s) if d2 <= bound)
+        return i0 + k, ts[k]
 
     def closest_point(self, x_m: float, y_m: float) -> tuple[float, float]:
         """Closest point (x_m, y_m) [m] of the whole path to the query point."""

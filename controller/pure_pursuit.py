@@ -17,7 +17,10 @@ must integrate that same point (controller.kinematics.rear_axle_step):
   exactly on the segment (interpolated, not snapped to a vertex), so a circular path is pursued
   with curvature exactly 1/R. The search runs forward from the previous target: the target's
   arc length never decreases, so a self-crossing path is never jumped back on. The closest-point
-  projection likewise only searches forward from its previous segment.
+  projection likewise only searches forward from its previous segment: first over the few
+  segments a tick's motion can reach (_LOCAL_SEGMENTS), then, if the best of those is the
+  window's last segment or farther from the rear axle than the window is long (the pose
+  jumped), over the whole search window.
 - Reverse: a negative speed reference drives backwards along the path (still start -> end);
   alpha is measured from heading + pi and delta = -atan(L kappa).
 - Speed: |v| <= sqrt(a_lat_max / |kappa_path|) over the lookahead window, and near the end
@@ -44,6 +47,8 @@ from controller.types import AckermannSetpoint, Pose2D
 
 _FAR_FACTOR = 1.25
 """Lookahead used when far off the path: _FAR_FACTOR * |cross-track| (if larger than l_d)."""
+_LOCAL_SEGMENTS = 8
+"""Segments from the previous projection searched first (a tick moves far less than that)."""
 
 
 @dataclass(frozen=True, slots=True)
@@ -226,14 +231,21 @@ class PurePursuit:
 
     # ----------------------------------------------------------------------- internals
     def _project(self, x: float, y: float) -> Projection:
-        """Closest point, searched forward from the previous projection segment only."""
+        """Closest point, searched forward from the previous projection segment only: over
+        _LOCAL_SEGMENTS segments, then over the search window if the best of those is at the
+        local window's end or the pose jumped farther off than the local window is long."""
         path = self.path
-        if self._proj_index is None:
+        i0 = self._proj_index
+        if i0 is None:
             proj = path.project(x, y)
         else:
-            s_from = float(path.s_m[self._proj_index])
+            s_from = path.vertex_s(i0)
             end = path.segment_at(s_from + self.params.window_m)[0]
-            proj = path.project(x, y, start_index=self._proj_index, end_index=end)
+            local_end = min(i0 + _LOCAL_SEGMENTS - 1, end)
+            proj = path.project(x, y, start_index=i0, end_index=local_end)
+            if local_end < end and (proj.index == local_end or proj.distance_m
+                                    > path.vertex_s(local_end + 1) - s_from):
+                proj = path.project(x, y, start_index=i0, end_index=end)
         self._proj_index = proj.index
         return proj
 
@@ -256,9 +268,7 @@ class PurePursuit:
         s_limit = proj.s_m + self.params.window_m
         look2 = look * look
         while True:
-            x0, y0 = path.vertex(j)
-            ddx = float(path.dx_m[j])
-            ddy = float(path.dy_m[j])
+            x0, y0, ddx, ddy = path.segment(j)
             a = ddx * ddx + ddy * ddy
             fx, fy = x0 - x, y0 - y
             b = 2.0 * (fx * ddx + fy * ddy)
@@ -273,7 +283,7 @@ class PurePursuit:
                 # tangent to the heading through it follows a path that ends on a curve exactly.
                 ex, ey = path.vertex(last + 1)
                 return self._set_target(last, 1.0, ex, ey)
-            if float(path.s_m[j + 1]) > s_limit:
+            if path.vertex_s(j + 1) > s_limit:
                 break
             j += 1
             t_min = 0.0

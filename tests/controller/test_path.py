@@ -151,3 +151,23 @@ def test_csv_format_header_comments_and_initial_yaw() -> None:
 def test_csv_errors_name_the_line_and_value(text: str, match: str) -> None:
     with pytest.raises(ValueError, match=match):
         path_from_csv_text(text, source="c.csv")
+
+
+@settings(max_examples=60, deadline=None)
+@given(x=st.floats(-8.0, 8.0), y=st.floats(-2.0, 12.0), i0=st.integers(0, 1200),
+       n=st.integers(0, 15))
+def test_plain_float_projection_equals_the_vectorised_one(x: float, y: float, i0: int,
+                                                          n: int) -> None:
+    """A few segments are projected on plain floats: the same (segment, t) as numpy's, ties
+    (the overlapping laps of the circle) included."""
+    circle = circle_path(5.0, laps=2.0, spacing_m=0.05)
+    i0 = min(i0, circle.n_segments - 1)
+    i1 = min(i0 + n, circle.n_segments - 1)
+    i_scalar, t_scalar = circle._nearest_scalar(x, y, i0, i1)
+    sl = slice(i0, i1 + 1)  # the vectorised arithmetic of Path._nearest, written out
+    px, py = x - circle.x_m[sl], y - circle.y_m[sl]
+    t = np.clip((px * circle.dx_m[sl] + py * circle.dy_m[sl]) / circle.seg_len_m[sl] ** 2, 0, 1)
+    d2 = (px - t * circle.dx_m[sl]) ** 2 + (py - t * circle.dy_m[sl]) ** 2
+    k = int(np.flatnonzero(d2 <= d2.min() * (1.0 + 1e-9) + 1e-24)[0])
+    assert (i_scalar, t_scalar) == (i0 + k, pytest.approx(float(t[k]), abs=1e-12))
+    assert circle.project(x, y, i0, i1).index == i_scalar

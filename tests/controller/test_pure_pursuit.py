@@ -175,6 +175,21 @@ def test_target_stays_ahead_of_the_projection_after_a_jump_forward() -> None:
         assert status.progress_m == pytest.approx(s, abs=1e-6)
 
 
+def test_projection_searches_the_whole_window_when_the_pose_jumps_off_the_path() -> None:
+    """Tracking, the projection searches a few segments ahead; a pose far from them (a
+    relocalisation next to a later part of a hairpin) gets the search window's projection."""
+    out = np.linspace(0.0, 10.0, 201)
+    path = Path(np.concatenate((out, [10.0], out[::-1])),
+                np.concatenate((np.zeros(201), [1.0], np.full(201, 2.0))))
+    pp = PurePursuit(path)
+    for x in np.linspace(3.0, 3.9, 10):  # tracking along the first leg
+        _, status = pp.step(Pose2D(float(x), 0.0, 0.0), 1.0, 1.0)
+        assert status.progress_m == pytest.approx(float(x), abs=1e-9)
+    _, status = pp.step(Pose2D(4.0, 1.9, math.pi), 1.0, 1.0)
+    assert status.progress_m == pytest.approx(10.0 + 2.0 + 6.0, abs=1e-6)  # the return leg
+    assert status.cross_track_m == pytest.approx(0.1, abs=1e-9)  # heading -x: left is -y
+
+
 @settings(max_examples=40, deadline=None)
 @given(
     moves=st.lists(
