@@ -255,7 +255,11 @@ class Path:
         for i in range(i0, i1 + 1):
             dx, dy = dxs[i], dys[i]
             px, py = x_m - xs[i], y_m - ys[i]
-            t = min(max((px * dx + py * dy) / seg2[i], 0.0), 1.0)
+            t = (px * dx + py * dy) / seg2[i]
+            if t < 0.0:
+                t = 0.0
+            elif t > 1.0:
+                t = 1.0
             px -= t * dx
             py -= t * dy
             d2s.append(px * px + py * py)
