@@ -106,6 +106,8 @@ class Path:
         self._dx_list = self.dx_m.tolist()
         self._dy_list = self.dy_m.tolist()
         self._abs_k_list = np.abs(self.curvature_1pm).tolist()
+        self._k_list = self.curvature_1pm.tolist()
+        self._yaw_list = self.seg_yaw_rad.tolist()
         self._seg2_m2 = self.seg_len_m**2
         self._seg2_list = self._seg2_m2.tolist()
 
@@ -163,13 +165,13 @@ class Path:
 
     def heading_at(self, s_m: float) -> float:
         """Heading [rad] of the segment containing arc length s_m [m]."""
-        return float(self.seg_yaw_rad[self.segment_at(s_m)[0]])
+        return self._yaw_list[self.segment_at(s_m)[0]]
 
     def curvature_at(self, s_m: float) -> float:
         """Curvature estimate [1/m, + left] at arc length s_m [m], linear between vertices."""
         i, t = self.segment_at(s_m)
-        k = self.curvature_1pm
-        return float((1.0 - t) * k[i] + t * k[i + 1])
+        k = self._k_list
+        return (1.0 - t) * k[i] + t * k[i + 1]
 
     def max_abs_curvature(self, s0_m: float, s1_m: float) -> float:
         """Largest |curvature| [1/m] over the vertices bracketing arc lengths [s0_m, s1_m]."""

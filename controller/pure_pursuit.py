@@ -157,11 +157,13 @@ class PurePursuit:
              speed_ref_mps: float) -> tuple[AckermannSetpoint, PursuitStatus]:
         """One tick from the rear-axle pose, its measured speed [m/s] and the speed reference
         [m/s, negative = reverse]; returns (speed + steering setpoint, status)."""
-        for name, value in (("pose_rear.x_m", pose_rear.x_m), ("pose_rear.y_m", pose_rear.y_m),
-                            ("pose_rear.yaw_rad", pose_rear.yaw_rad), ("speed_mps", speed_mps),
-                            ("speed_ref_mps", speed_ref_mps)):
-            if not math.isfinite(value):
-                raise ValueError(f"{name}={value!r}: expected a finite number")
+        if not math.isfinite(pose_rear.x_m + pose_rear.y_m + pose_rear.yaw_rad + speed_mps
+                             + speed_ref_mps):  # a NaN or inf among them (or an overflow)
+            for name, value in (("pose_rear.x_m", pose_rear.x_m), ("pose_rear.y_m", pose_rear.y_m),
+                                ("pose_rear.yaw_rad", pose_rear.yaw_rad), ("speed_mps", speed_mps),
+                                ("speed_ref_mps", speed_ref_mps)):
+                if not math.isfinite(value):
+                    raise ValueError(f"{name}={value!r}: expected a finite number")
         p = self.params
         path = self.path
         x, y = pose_rear.x_m, pose_rear.y_m
