@@ -169,6 +169,7 @@ class VehicleSim:
             AckermannPlant(*args) if self.is_car else DiffDrivePlant(*args)
         )
         self.firmware = Firmware(vp, self.wire, self.h_us)
+        self.firmware.schedule_estop(scenario.faults.estop)
         f = scenario.faults
         sens = scenario.sensors
         self.encoders = Encoders(vp, f, sens.encoder.rate_hz)
@@ -501,7 +502,15 @@ class VehicleSim:
             "commands_rejected": fw.commands_rejected,
             "watchdog_trips": fw.watchdog_trips,
         }
+        out["estop_presses"] = fw.estop_presses
+        out["tx_pending"] = self.tx_faults.pending
+        out["rx_pending"] = self.rx_faults.pending
+        out["watchdog_trip_us"] = -1 if fw.watchdog_trip_us is None else fw.watchdog_trip_us
+        out["firmware_state"] = int(fw.state)
+        for status, n in fw.receiver.e2e.counts.items():  # controller frames by E2E class
+            out[f"fw_e2e_{status.name.lower()}"] = n
         for prefix, ff in (("tx", self.tx_faults), ("rx", self.rx_faults)):
-            for name in ("lost", "busoff_dropped", "corrupted", "duplicated", "reordered"):
+            for name in ("offered", "lost", "busoff_dropped", "outage_dropped", "corrupted",
+                         "duplicated", "reordered", "delivered"):
                 out[f"{prefix}_{name}"] = getattr(ff.stats, name)
         return out
