@@ -159,11 +159,21 @@ class DockingController:
             return f"link down: {meas.health.detail or 'no detail'}", FaultKind.LINK
         if est.faults:
             return "estimator fault: " + "; ".join(est.faults), FaultKind.ESTIMATOR
+        if est.initialised and not self._in_range(est):
+            d = math.hypot(est.pose_dock.x_m, est.pose_dock.y_m)
+            return (f"pose estimate {d:.3g} m from the dock: beyond max_pose_range_m="
+                    f"{self.config.max_pose_range_m:g}", FaultKind.ESTIMATOR)
         status = self._status
         if (self.config.stop_on_battery_low and status is not None and status.battery_low
                 and not status.charging):
             return f"vehicle battery low ({status.battery_v:.2f} V)", FaultKind.VEHICLE
         return "", FaultKind.NONE
+
+    def _in_range(self, est: PoseEstimate) -> bool:
+        """Whether the pose estimate lies within max_pose_range_m of the dock (a path is only
+        ever planned from such a pose: a wild estimate must not size a path plan)."""
+        p = est.pose_dock
+        return math.hypot(p.x_m, p.y_m) <= self.config.max_pose_range_m
 
     def _start_when_streams_arrived(self, meas: Measurements) -> None:
         """A pending dock() starts once every required stream has been received."""
@@ -194,7 +204,7 @@ class DockingController:
         vstate = status.state if status is not None else VehicleState.OK
         out = self.mission.update(
             t_s,
-            est.pose_dock if est.initialised else None,
+            est.pose_dock if est.initialised and self._in_range(est) else None,
             dock_seen=est.dock_age_s <= cfg.dock_seen_max_age_s,
             dock_stable=est.dock_streak >= cfg.dock_stable_count,
             vehicle_state=vstate,

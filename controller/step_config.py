@@ -64,6 +64,8 @@ class ControllerConfig:
     stop_on_battery_low: bool = flag(
         True, "a vehicle reporting a low battery (and not charging) is a fault: safe stop")
     dock_seen_max_age_s: float = number(0.3, 0.01, 60.0, "s", "detection this recent is 'seen'")
+    max_pose_range_m: float = number(
+        200.0, 1.0, 1e5, "m", "a pose estimate farther from the dock is a fault (never planned on)")
     dock_stable_count: int = integer(5, 1, 100000, "accepted dock poses in a row for 'stable'")
     heartbeat_period_s: float = number(0.1, 0.01, 10.0, "s", "controller heartbeat period")
     encoder_frozen_after_s: float = number(

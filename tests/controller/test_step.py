@@ -168,3 +168,18 @@ def test_config_validation_names_the_field():
         ControllerConfig(rate_hz=5000)
     with pytest.raises(ValueError, match="vehicle='tank'"):
         ControllerConfig(vehicle="tank")
+
+
+@pytest.mark.parametrize("vehicle", ["diffdrive", "ackermann"])
+def test_a_pose_estimate_beyond_range_is_a_fault_and_never_planned_on(vehicle):
+    """A wild estimate (here 1e9 m away) must not size a path plan: safe stop naming it."""
+    from controller.mission import MissionParams
+
+    c = DockingController(ControllerConfig(vehicle=vehicle, mission=MissionParams(vehicle=vehicle)))
+    c.initialise_pose(Pose2D(-1e9, 0.0, 0.0), 0.05, 0.03)
+    c.request_dock()
+    out = _drive(c, 5)[-1]
+    assert "beyond max_pose_range_m" in out.telemetry.fault_reason
+    assert c.mission.path is None
+    assert out.telemetry.phase in (Phase.IDLE, Phase.SAFE_STOP)
+    assert all(math.isfinite(v) for cmd in out.commands for v in cmd[1:3])
