@@ -12,6 +12,7 @@ stage (controller.output_stage). The output is ALWAYS a Twist, whatever the vehi
 Phases (controller.types.Phase), all positions in the dock frame (vehicle reference point: axle
 centre for a diff drive, rear axle for a car; docked = (0, 0, 0), staging default (-0.7, 0, 0)):
 
+    IDLE --adopt_docked()--> DOCKED (a vehicle already on the dock: contact + pose in tolerance)
     IDLE --dock()--> NAVIGATE --staging reached--> WAIT_DETECTION --stable detection-->
     FINAL_APPROACH --contact, or pose within tolerance (position AND heading) for N ticks-->
     DOCKED (holds zero) --undock()--> UNDOCK (back out to staging) --> IDLE
@@ -36,6 +37,9 @@ centre for a diff drive, rear axle for a car; docked = (0, 0, 0), staging defaul
 
 Commands: dock() when DOCKED or docking is a no-op (accepted, reason says why); undock() when
 not DOCKED is refused (CommandResult accepted=False), never raised; cancel() -> IDLE.
+adopt_docked(pose, contact_docked=...) in IDLE takes a vehicle found on the dock as DOCKED
+(IDLE -> DOCKED) when it reports dock contact and the estimate is within the docked
+tolerances, so that undock() can back it out; refused with the reason otherwise.
 
 Vehicles: what differs (to staging, scanning, final approach law, backing out) is one
 VehicleBehaviour (controller.mission_types), chosen once from MissionParams.vehicle:
@@ -58,6 +62,7 @@ from controller.docking_car import (
 )
 from controller.docking_diffdrive import DiffDriveBehaviour, dock_axis_twist
 from controller.mission_checks import (
+    adopt_refusal,
     approach_failure,
     check_tick_inputs,
     within_docked_tolerance,
@@ -199,6 +204,27 @@ class DockingMission:
         self._enter(Phase.UNDOCK, "undock() requested")
         self._phase_t0 = None
         return CommandResult(True, "undocking started")
+
+    def adopt_docked(
+        self, pose_dock: Pose2D | None, *, contact_docked: bool, missing: str = ""
+    ) -> CommandResult:
+        """Start in DOCKED: a vehicle found on the dock (IDLE -> DOCKED), so that undock() backs
+        it out. Accepted in IDLE when nothing is missing (missing: the streams or pose sources
+        not received yet, "" if none), the vehicle reports dock contact (or charging) and the
+        pose estimate is within the docked tolerances; refused with the reason otherwise. A
+        no-op when already DOCKED."""
+        ph = self._phase
+        if ph == Phase.DOCKED:
+            return CommandResult(True, "already docked: adopt_docked() is a no-op")
+        if ph != Phase.IDLE:
+            return CommandResult(False, f"adopt refused: not idle (phase {ph.name})")
+        why = adopt_refusal(pose_dock, contact_docked, missing, self.params)
+        if why:
+            return CommandResult(False, f"adopt refused: {why}")
+        self._retries = 0
+        self._enter(Phase.DOCKED, "adopted: dock contact, estimate within the docked tolerance")
+        self._phase_t0 = None
+        return CommandResult(True, "adopted as docked")
 
     def cancel(self) -> CommandResult:
         """Stop whatever the mission is doing and go IDLE (zero twist)."""

@@ -1,10 +1,12 @@
-"""Pure checks of the docking mission: tick inputs, the docked pose, a failed approach."""
+"""Pure checks of the docking mission: tick inputs, the docked pose, a failed approach, and
+whether a vehicle found on the dock may be adopted as DOCKED."""
 
 from __future__ import annotations
 
 import math
 
 from controller.mission_params import MissionParams
+from controller.pose_regulator import to_goal_frame
 from controller.types import Pose2D
 
 
@@ -47,3 +49,22 @@ def approach_failure(local: Pose2D, p: MissionParams) -> str:
     if local.x_m > p.overshoot_m:
         return f"overshoot: x = {local.x_m:+.3f} m past the dock without contact"
     return ""
+
+
+def adopt_refusal(pose_dock: Pose2D | None, contact_docked: bool, missing: str,
+                  p: MissionParams) -> str:
+    """Why a vehicle may NOT be adopted as DOCKED ("" if it may): streams or the pose missing,
+    no dock contact reported, or the estimate outside the docked tolerances."""
+    if missing:
+        return f"streams missing: {missing}"
+    if pose_dock is None:
+        return "no pose estimate"
+    if not contact_docked:
+        return "the vehicle reports no dock contact (nor charging)"
+    local = to_goal_frame(pose_dock, p.dock_pose_dock)
+    if within_docked_tolerance(local, p):
+        return ""
+    return (f"the estimate ({local.x_m * 1e3:+.1f} mm, {local.y_m * 1e3:+.1f} mm, "
+            f"{math.degrees(local.yaw_rad):+.2f} deg from the docked pose) is outside the docked "
+            f"tolerance ({p.docked_position_tolerance_m * 1e3:g} mm, "
+            f"{math.degrees(p.docked_heading_tolerance_rad):g} deg)")

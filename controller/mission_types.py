@@ -26,7 +26,7 @@ ACTIVE_PHASES = frozenset(
 
 _P = Phase
 TRANSITIONS: dict[Phase, frozenset[Phase]] = {
-    _P.IDLE: frozenset({_P.NAVIGATE, _P.IDLE}),
+    _P.IDLE: frozenset({_P.NAVIGATE, _P.IDLE, _P.DOCKED}),  # DOCKED: adopt_docked()
     _P.NAVIGATE: frozenset({_P.WAIT_DETECTION, _P.RETRY, _P.ABORTED, _P.SAFE_STOP, _P.IDLE}),
     _P.WAIT_DETECTION: frozenset(
         {_P.FINAL_APPROACH, _P.NAVIGATE, _P.RETRY, _P.ABORTED, _P.SAFE_STOP, _P.IDLE}
@@ -38,7 +38,8 @@ TRANSITIONS: dict[Phase, frozenset[Phase]] = {
     _P.ABORTED: frozenset({_P.NAVIGATE, _P.IDLE}),
     _P.SAFE_STOP: frozenset({_P.NAVIGATE, _P.RETRY, _P.UNDOCK, _P.ABORTED, _P.IDLE}),
 }
-"""Allowed phase transitions (from -> to), the only ones DockingMission._enter makes."""
+"""Allowed phase transitions (from -> to), the only ones DockingMission._enter makes.
+IDLE -> DOCKED is DockingMission.adopt_docked(): a vehicle found standing on the dock."""
 
 
 class SafeStopCause(StrEnum):

@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import math
 import re
+from collections.abc import Mapping
 from typing import Any, NamedTuple
 
 from controller.estimator import DockEstimator, PoseEstimate
@@ -127,6 +128,8 @@ class DockingController:
         self._last_estimate: PoseEstimate | None = None
         self._dock_pending = False
         self._waiting_for = ""
+        self._ages: Mapping[str, float] = {}
+        """Stream ages [s] of the latest tick's measurements (for an undock's adoption)."""
 
     # ------------------------------------------------------------------ requests
     def initialise_pose(self, pose_dock: Pose2D, std_xy_m: float, std_yaw_rad: float) -> None:
@@ -141,9 +144,30 @@ class DockingController:
         return self.mission.dock().reason
 
     def request_undock(self) -> tuple[bool, str]:
-        """Ask the mission to undock; (accepted, reason): refused unless docked."""
+        """Ask the mission to undock; (accepted, reason). In IDLE the vehicle is first adopted as
+        DOCKED (mission.adopt_docked) from the latest tick: refused unless every required
+        stream and a measured pose (dock pose, or local position) arrived, the vehicle reports
+        dock contact or charging, and the estimate is within the docked tolerances."""
+        if self.mission.phase == Phase.IDLE:
+            pose, contact, missing = self._docked_evidence()
+            r = self.mission.adopt_docked(pose, contact_docked=contact, missing=missing)
+            if not r.accepted:
+                return False, r.reason
         r = self.mission.undock()
         return r.accepted, r.reason
+
+    def _docked_evidence(self) -> tuple[Pose2D | None, bool, str]:
+        """(pose estimate, dock contact or charging, what is missing) of the latest tick."""
+        est, status, cfg = self._last_estimate, self._status, self.config
+        missing = [n for n in self._required if not math.isfinite(self._ages.get(n, math.inf))]
+        measured = est is not None and (est.local_pose_updates > 0 or (
+            est.dock_streak >= cfg.dock_stable_count and est.dock_age_s <= cfg.dock_seen_max_age_s))
+        if not measured:
+            missing.append("a stable dock pose (or the autopilot's local position)")
+        ok = est is not None and est.initialised and self._in_range(est)
+        pose = est.pose_dock if ok and est is not None else None
+        contact = status is not None and (status.dock_contact or status.charging)
+        return pose, contact, ", ".join(missing)
 
     # ------------------------------------------------------------------ the tick
     def _fault_reason(self, meas: Measurements, est: PoseEstimate) -> tuple[str, FaultKind]:
@@ -190,6 +214,7 @@ class DockingController:
         cfg = self.config
         self.estimator.process(meas)
         self.estimator.predict_to(t_s)
+        self._ages = meas.ages_s
         est = self.estimator.estimate(t_s)
         if meas.status:
             self._status = meas.status[-1]

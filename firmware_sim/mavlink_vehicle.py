@@ -111,8 +111,10 @@ class MavlinkVehicle:
         st = scenario.start
         self._docked = self.dock.docked(st.x_m, st.y_m, math.radians(st.yaw_deg),
                                         self.plant.s.press_m)
-        self._docked_since_us: int | None = 0 if self._docked else None
         self._charge_delay_us = round(scenario.dock.charge_delay_s * 1e6)
+        # started docked ([start] at = "docked"): it has stood there for a while, charging
+        self._docked_since_us: int | None = (
+            None if not self._docked else -self._charge_delay_us if st.at == "docked" else 0)
         self._docked_press_m = scenario.dock.docked_press_m
         self.charging = False
         self._rim_per_rad = vp.wheel_radius_m / self.h_s

@@ -9,7 +9,7 @@ A scenario file is TOML with the tables
     [vehicle]        type = "diffdrive" | "ackermann", nominal parameters, limits,
                      motor parameters and the true vehicle's deviation from nominal
     [battery]        battery voltage model
-    [start]          start pose in the dock frame (x_m, y_m, yaw_deg)
+    [start]          start pose in the dock frame (x_m, y_m, yaw_deg), or at = "docked"
     [dock]           dock geometry (contact plate, spring stop, fiducial position)
     [[floor.slope]]  slope regions (axis-aligned rectangles in the dock frame)
     [sensors.*]      encoder, imu, dock, steer, status, battery
@@ -79,6 +79,8 @@ __all__ = [
     "parse_fault_spec",
     "with_faults",
     "with_vehicle_type",
+    "with_start",
+    "START_AT",
     "schema_table",
     "DEFAULT_SCENARIO_PATHS",
 ]
@@ -146,6 +148,10 @@ class BatteryParams:
     charge_v_per_s: float = _num(0.01, 0.0, 10.0, "rise while charging [V/s]")
 
 
+START_AT = ("pose", "docked")
+"""Values of [start] at: the given pose, or on the dock (`dockpilot emulate --start docked`)."""
+
+
 @dataclass(frozen=True, slots=True)
 class StartPose:
     """[start]: the vehicle's reference point at t = 0, in the dock frame."""
@@ -153,6 +159,8 @@ class StartPose:
     x_m: float = _num(-3.5, -100.0, 100.0, "start x in the dock frame [m]")
     y_m: float = _num(1.8, -100.0, 100.0, "start y in the dock frame [m]")
     yaw_deg: float = _num(30.0, -180.0, 180.0, "start heading in the dock frame [deg]")
+    at: str = _choice("pose", START_AT, "'docked': on the dock, contact made and charging "
+                      "(x_m, y_m, yaw_deg are then the docked pose)")
 
 
 @dataclass(frozen=True, slots=True)
@@ -431,7 +439,7 @@ def scenario_from_dict(data: Mapping[str, Any], source: str = "<dict>") -> Scena
     scenario = _build(Scenario, data, "")
     scenario = dataclasses.replace(scenario, source=source)
     _cross_check(scenario)
-    return scenario
+    return with_start(scenario, scenario.start.at)
 
 
 _EXAMPLES = Path(__file__).resolve().parent.parent / "examples"
@@ -537,6 +545,19 @@ def with_faults(scenario: Scenario, spec: str | Mapping[str, Any]) -> Scenario:
     override = _build(FaultSpec, table, "faults")
     merged = {name: getattr(override, name) if name in table else base[name] for name in base}
     return dataclasses.replace(scenario, faults=FaultSpec(**merged))
+
+
+def with_start(scenario: Scenario, at: str) -> Scenario:
+    """Return `scenario` starting at its [start] pose ("pose") or on the dock ("docked": the
+    reference point at the docked goal, pressed in past the docked press-in, yaw 0)."""
+    meta = {f.name: f.metadata for f in dataclasses.fields(StartPose)}["at"]
+    _check_value("start.at", meta, at)
+    if at == "pose":
+        return dataclasses.replace(scenario, start=dataclasses.replace(scenario.start, at=at))
+    d = scenario.dock
+    start = StartPose(x_m=max(0.0, d.contact_x_m + d.docked_press_m), y_m=0.0, yaw_deg=0.0,
+                      at=at)
+    return dataclasses.replace(scenario, start=start)
 
 
 def with_vehicle_type(scenario: Scenario, vehicle_type: str) -> Scenario:

@@ -198,8 +198,10 @@ class VehicleSim:
         self._next_sensor_us = 0
         self._ctrl_ids = frozenset(self.wire.ids_sent_by("CTRL"))
         self._docked = dock.docked(st.x_m, st.y_m, math.radians(st.yaw_deg), self.plant.s.press_m)
-        self._docked_since_us: int | None = 0 if self._docked else None
         self._charge_delay_us = round(scenario.dock.charge_delay_s * 1e6)
+        # started docked ([start] at = "docked"): it has stood there for a while, charging
+        self._docked_since_us: int | None = (
+            None if not self._docked else -self._charge_delay_us if st.at == "docked" else 0)
         self.charging = False
         self._rim_per_rad = vp.wheel_radius_m / self.h_s  # angle change per tick -> rim speed
         self._prev_left_rad = self._prev_right_rad = 0.0

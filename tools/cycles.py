@@ -5,7 +5,8 @@ One cycle: dock() -> DOCKED, hold `hold_s`, undock() -> UNDOCK backs out to the 
 `cycle_timeout_s`) is recorded as a safe stop with the controller's reason, the mission is
 cancelled and the next cycle starts from wherever the vehicle stands. Every cycle record says
 how it ended: `docked` (and `undocked`), or `stopped` with the reason and the vehicle's ground
-truth speed at that moment (a safe stop leaves it standing).
+truth speed at that moment (a safe stop leaves it standing). A run that starts on the dock
+(start_docked) adopts the vehicle as DOCKED in its first cycle (tools.undock) and undocks it.
 """
 
 from __future__ import annotations
@@ -15,14 +16,18 @@ from typing import Any
 
 from controller.step import DockingController
 from controller.types import Phase
+from tools.undock import UndockDriver
 
 
 class CycleDriver:
     """Drives `cycles` dock/undock cycles through a DockingController, one tick at a time."""
 
     def __init__(self, ctrl: DockingController, cycles: int, hold_s: float = 1.0,
-                 cycle_timeout_s: float = 180.0) -> None:
-        """ctrl: the controller (dock already requested); cycles >= 1; times in seconds."""
+                 cycle_timeout_s: float = 180.0, start_docked: bool = False,
+                 wait_s: float = 10.0) -> None:
+        """ctrl: the controller (dock already requested, unless start_docked: the vehicle
+        stands on the dock, the first cycle adopts it and undocks, tools.undock, refusals
+        retried for wait_s); cycles >= 1; times in seconds."""
         if cycles < 1:
             raise ValueError(f"cycles={cycles!r}: expected an integer >= 1")
         self.ctrl = ctrl
@@ -30,7 +35,8 @@ class CycleDriver:
         self.hold_s = hold_s
         self.cycle_timeout_s = cycle_timeout_s
         self.records: list[dict[str, Any]] = []
-        self._stage = "docking"
+        self._adopt = UndockDriver(ctrl, wait_s) if start_docked else None
+        self._stage = "adopting" if start_docked else "docking"
         self._t0 = 0.0
         self._t_docked: float | None = None
         self._rec: dict[str, Any] = self._new_record(0.0)
@@ -69,6 +75,8 @@ class CycleDriver:
         if t_s - self._t0 > self.cycle_timeout_s:
             return self._stop(t_s, f"cycle not finished within {self.cycle_timeout_s:g} s "
                                    f"(phase {phase.name}: {reason})", truth)
+        if self._stage == "adopting":
+            return self._adopting(t_s, phase, reason, truth)
         if self._stage == "docking" and phase == Phase.DOCKED:
             self._stage = "hold"
             self._t_docked = t_s
@@ -86,6 +94,21 @@ class CycleDriver:
         elif self._stage == "undocking" and phase == Phase.IDLE:
             rec["undocked"] = True
             return self._finish(t_s)
+        return False
+
+    def _adopting(self, t_s: float, phase: Phase, reason: str, truth: Any) -> bool:
+        """First cycle of a docked start: adopt the vehicle as DOCKED, then undock."""
+        assert self._adopt is not None
+        self._adopt.after_tick(t_s, phase, reason)
+        if self._adopt.accepted:
+            rec = self._rec
+            rec["docked"] = True
+            rec["time_to_dock_s"] = 0.0
+            rec["final_lateral_error_m"] = abs(truth.y_m)
+            rec["final_heading_error_deg"] = abs(math.degrees(truth.yaw_rad))
+            self._stage = "undocking"
+        elif self._adopt.done:
+            return self._stop(t_s, self._adopt.reason, truth)
         return False
 
 

@@ -1,13 +1,16 @@
 """`dockpilot emulate`: the SIL vehicle emulator as its own real-time process (CAN or MAVLink).
 
     dockpilot emulate --link can:remote:ws://127.0.0.1:54701/ [--vehicle diffdrive|ackermann]
-                      [--scenario FILE] [--faults SPEC] [--seed N] [--rate HZ]
+                      [--scenario FILE] [--faults SPEC] [--start pose|docked] [--seed N]
+                      [--rate HZ]
                       [--duration S] [--print-schema]
     dockpilot emulate --link mavlink:tcpin:127.0.0.1:5760 [--dock-link mavlink:udpout:...]
                       [--signing-passphrase P | --signing-key-file F] [...]
 
 With a `mavlink:` link the emulator is an ArduPilot Rover (firmware_sim.mavlink_vehicle);
 `--dock-link` puts its dock camera's LANDING_TARGET on a link of its own (a detector process).
+`--start docked` puts the vehicle on the dock, contact made and charging (the scenario's
+[start] at = "docked"), for `dockpilot run --undock`.
 
 Runs at a fixed rate with absolute deadlines until SIGINT or SIGTERM (exit code 0),
 printing a one-line status every second. `--print-schema` lists every scenario key.
@@ -38,6 +41,10 @@ def configure(parser: argparse.ArgumentParser) -> None:
                         help="fault SPEC, e.g. 'loss=0.05,dup=0.01,corrupt=0.001,delay=0.005,"
                              "jitter=0.002,reorder=0.01,busoff=10.0:0.5,freeze=imu@20:5,"
                              "encoder_glitch=left@12,dock_blackout=30:4' (overrides [faults])")
+    parser.add_argument("--start", choices=("pose", "docked"), default=None,
+                        help="docked: on the dock, contact made and charging (for "
+                             "`dockpilot run --undock`); pose: the scenario's [start] pose "
+                             "(default: the scenario's [start] at)")
     parser.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
     parser.add_argument("--rate", type=float, default=100.0, metavar="HZ",
                         help="loop rate [Hz], 1..1000 (default 100: one loop per 10 ms "
@@ -85,13 +92,15 @@ def _run(args: argparse.Namespace, stop: threading.Event) -> int:
     """Load, open, run; SIGINT/SIGTERM (already routed to `stop`) end the loop cleanly."""
     from bridge.bus import open_bus
     from firmware_sim.realtime import loop_period_s, run_realtime
-    from firmware_sim.scenario import ScenarioError, load_scenario, with_faults
+    from firmware_sim.scenario import ScenarioError, load_scenario, with_faults, with_start
     from firmware_sim.vehicle import VehicleSim
 
     try:
         scenario = load_scenario(args.scenario, args.vehicle)
         if args.faults:
             scenario = with_faults(scenario, args.faults)
+        if args.start:
+            scenario = with_start(scenario, args.start)
     except (ScenarioError, OSError) as exc:
         print(f"dockpilot emulate: {exc}", file=sys.stderr)
         return 2

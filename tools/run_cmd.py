@@ -7,6 +7,13 @@ report before the dock is in view), unless --start-pose overrides it (over MAVLi
 autopilot's local position is that prior, so [start] is not used). Exits 0 once docked,
 1 with the reason on abort or time-out, 2 on bad input.
 
+`--undock` (tools.undock): the vehicle stands on the dock. Once every stream and a measured
+pose (a stable dock pose, or over MAVLink the autopilot's local position and the dock's local
+pose) have arrived, the mission adopts it as DOCKED (it must report dock contact or charging
+and the estimate be within the docked tolerances; refusals are retried until --wait-s), backs
+it out to the staging pose and stops: exit 0 there, 1 with the reason otherwise. No prior
+pose is assumed (--start-pose gives one). Mission events go to stderr as they happen.
+
 With `--link mavlink:...` (an ArduPilot Rover, or `dockpilot emulate --link mavlink:...`) the
 controller uses its twist output stage, the dock's local NED pose (tools.run_mavlink) as the
 navigation prior for the autopilot's local position, and the link's session: GUIDED and armed
@@ -46,8 +53,9 @@ def configure(p: argparse.ArgumentParser) -> None:
     p.add_argument("--max-time", type=float, default=120.0, metavar="S",
                    help="give up after this long [s] (default 120)")
     p.add_argument("--undock", action="store_true",
-                   help="back a docked vehicle out to the staging pose and stop (exit 0 there, "
-                        "1 with the reason); the prior pose defaults to the docked pose")
+                   help="back a vehicle standing on the dock out to the staging pose and stop "
+                        "(exit 0 there; 1 with the reason: no dock contact, estimate outside "
+                        "the docked tolerance, streams missing after --wait-s, a safe stop)")
     p.add_argument("--wait-s", type=float, default=10.0, metavar="S",
                    help="give up (exit 1) when no vehicle answered within S seconds (default 10)")
     p.add_argument("--realtime", action="store_true",
@@ -71,34 +79,23 @@ def _parse_pose(text: str) -> tuple[float, float, float]:
     return x, y, math.radians(yaw)
 
 
-def _undock_progress(state: dict[str, Any], phase: Any) -> None:
-    """--undock: done once the mission is back in IDLE after UNDOCK, refused or aborted."""
-    from controller.types import Phase
-
-    if state["undock"].startswith("refused"):
-        state["done"] = True
-    elif phase == Phase.UNDOCK:
-        state["undocking"] = True
-    elif phase == Phase.IDLE and state.get("undocking"):
-        state["undocked"] = True
-        state["done"] = True
-    elif phase == Phase.ABORTED:
-        state["done"] = True
-
-
-def _undock_result(args: argparse.Namespace, state: dict[str, Any], summary: dict[str, Any],
-                   stats: Any) -> int:
+def _undock_result(args: argparse.Namespace, driver: Any, silent: str, summary: dict[str, Any],
+                   stats: Any, interrupted: list[str]) -> int:
     """Print the --undock outcome; exit 0 when the staging pose was reached, else 1."""
-    ok = state["undocked"]
-    reason = ("" if ok else state["silent"] or (state["undock"] if state["undock"].startswith(
-        "refused") else summary["reason"]) or "timed out")
-    result = {"undocked": ok, "reason": reason, "safe_stops": summary["safe_stops"],
-              "phase": summary["phase"]}
+    result = driver.result("interrupted by " + interrupted[0] if interrupted else "")
+    if silent or summary.get("link_failure"):
+        result["reason"] = silent or summary["link_failure"]
+    ok = result["undocked"] and not result["reason"]
+    result.update(undocked=ok, safe_stops=summary["safe_stops"], phase=summary["phase"])
     if args.json:
         print(json.dumps(result, default=str))
     else:
         print(f"dockpilot run --undock over {args.link}: "
-              + ("UNDOCKED (staging pose reached)" if ok else f"NOT UNDOCKED ({reason})"))
+              + ("UNDOCKED (staging pose reached)" if ok else f"NOT UNDOCKED ({result['reason']})"))
+        if "est_staging_error_m" in result:
+            print(f"  estimated error from the staging pose: "
+                  f"{result['est_staging_error_m'] * 1e3:.1f} mm, "
+                  f"{result['est_staging_heading_error_deg']:.2f} deg")
         print("  " + stats.format().replace("\n", "\n  "))
     return 0 if ok else 1
 
@@ -121,6 +118,7 @@ def run(args: argparse.Namespace) -> int:
     from controller.types import Phase, Pose2D
     from firmware_sim.scenario import ScenarioError, load_scenario
     from tools.controller_config import ConfigError, controller_config_from_scenario
+    from tools.undock import UndockDriver
     from tools.usage import finite_float
 
     finite_float("--wait-s", args.wait_s, 0.1, 3600.0, allow_none=False)
@@ -133,8 +131,6 @@ def run(args: argparse.Namespace) -> int:
                                               output="twist" if mavlink else None)
         if args.start_pose:
             x, y, yaw = _parse_pose(args.start_pose)
-        elif args.undock:
-            x, y, yaw = 0.0, 0.0, 0.0  # docked: the reference point at the dock goal
         else:
             st = scenario.start
             x, y, yaw = st.x_m, st.y_m, math.radians(st.yaw_deg)
@@ -156,9 +152,11 @@ def run(args: argparse.Namespace) -> int:
     ctrl = DockingController(cfg)
     if dock_ned is not None:
         ctrl.estimator.set_dock_ned(dock_ned)
-    if not mavlink or args.start_pose or args.undock:  # MAVLink: the local pose initialises it
+    # MAVLink: the local pose initialises it; --undock: the dock pose (or the local pose) does
+    if args.start_pose or not (mavlink or args.undock):
         ctrl.initialise_pose(Pose2D(x, y, yaw), args.prior_std, math.radians(5.0))
-    if not args.undock:
+    undock = UndockDriver(ctrl, args.wait_s) if args.undock else None
+    if undock is None:
         ctrl.request_dock()
     writer = None
     if args.log or args.foxglove is not None:
@@ -173,8 +171,7 @@ def run(args: argparse.Namespace) -> int:
             print(f"dockpilot run: error: {exc}", file=sys.stderr)
             return 2
         announce(writer.live_port)
-    state: dict[str, Any] = {"t_docked": None, "t0": None, "done": False, "silent": "",
-                             "undock": "", "undocked": False}
+    state: dict[str, Any] = {"t_docked": None, "t0": None, "done": False, "silent": ""}
     required = tuple(cfg.streams_required)
     heard: set[str] = set()
 
@@ -190,25 +187,22 @@ def run(args: argparse.Namespace) -> int:
                                    f"{args.link}: never received {missing}")
                 state["done"] = True
                 return
-        if args.undock and not state["undock"] and len(heard) == len(required):
-            # every stream heard: ask the mission once
-            accepted, why = ctrl.request_undock()
-            state["undock"] = why if accepted else f"refused: {why}"
         out = ctrl.step(meas, t_s, dt_s)
         for cmd in out.commands:
             link.write(cmd)
-        if args.undock:
-            _undock_progress(state, out.telemetry.phase)
-            _report_events(link)
-            return
+        tel = out.telemetry
         if writer is not None:
-            writer.put("/tick", out.telemetry.to_record())
+            writer.put("/tick", tel.to_record())
             for ev in out.events:
                 writer.put("/event", {"t_s": t_s, **ev})
-        if out.telemetry.phase == Phase.DOCKED and state["t_docked"] is None:
+        if undock is not None:  # adopt the docked vehicle, undock, stop at staging
+            state["done"] = undock.after_tick(t_s, tel.phase, tel.mission.reason)
+            for ev in out.events:
+                print(f"{PROG}: {ev['event']}", file=sys.stderr, flush=True)
+        elif tel.phase == Phase.DOCKED and state["t_docked"] is None:
             state["t_docked"] = t_s - state["t0"]
             state["done"] = True
-        if out.telemetry.phase == Phase.ABORTED:
+        elif tel.phase == Phase.ABORTED:
             state["done"] = True
         _report_events(link)
         if getattr(link, "failure", ""):
@@ -247,9 +241,9 @@ def run(args: argparse.Namespace) -> int:
     if failure:  # a refusal at run time: the reason is the last line on stderr, exit 1
         _report_events(link)
         print(f"{PROG}: error: {failure}", file=sys.stderr)
-        summary["reason"] = failure
-    if args.undock:
-        return _undock_result(args, state, summary, stats)
+        summary["reason"] = summary["link_failure"] = failure
+    if undock is not None:
+        return _undock_result(args, undock, state["silent"], summary, stats, interrupted)
     result = {
         "docked": summary["docked"],
         "reason": state["silent"] or summary["reason"] or (

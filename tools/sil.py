@@ -82,6 +82,9 @@ class SilResult:
     vehicle: str
     cycles: list[dict[str, Any]] = field(default_factory=list)
     """Per dock/undock cycle (run_sil(cycles=N)): how it ended (tools.cycles)."""
+    undock: dict[str, Any] = field(default_factory=dict)
+    """A docked start without cycles: the undock's outcome (tools.undock.UndockDriver.result,
+    plus the ground truth's staging_error_m and staging_heading_error_deg)."""
     vehicle_stats: dict[str, Any] = field(default_factory=dict)
     """The emulator's counters at the end (VehicleSim.stats(): fault injector, firmware)."""
     link_stats: dict[str, Any] = field(default_factory=dict)
@@ -94,6 +97,8 @@ class SilResult:
         d = {k: v for k, v in self.__dict__.items() if k not in ("ticks", "events")}
         if not self.cycles:
             d.pop("cycles")
+        if not self.undock:
+            d.pop("undock")
         return {k: (None if isinstance(v, float) and not math.isfinite(v) else v)
                 for k, v in d.items()}
 
@@ -154,6 +159,19 @@ def _open_wire(wire: str, scenario: Scenario, seed: int, clock: Any, bus: str,
     return VehicleSim(scenario, vbus, seed), link, vbus.shutdown
 
 
+def _initialise_from_nav_prior(ctrl: DockingController, scenario: Scenario, seed: int) -> None:
+    """The navigation stack's prior: the true start pose with a seeded error of the stated
+    size (the scenario's [controller] nav_prior_std_m / _deg)."""
+    prior = nav_prior_from_scenario(scenario)
+    st = scenario.start
+    rng = np.random.default_rng([seed, 0xD0C])
+    ex, ey = rng.normal(0.0, prior.std_m, 2)
+    eyaw = math.radians(rng.normal(0.0, prior.std_deg))
+    ctrl.initialise_pose(
+        Pose2D(st.x_m + ex, st.y_m + ey, wrap_angle(math.radians(st.yaw_deg) + eyaw)),
+        max(prior.std_m, 1e-3), max(math.radians(prior.std_deg), 1e-3))
+
+
 def run_sil(
     scenario: Scenario,
     *,
@@ -180,7 +198,9 @@ def run_sil(
     thread locks and deep copies a single-threaded lockstep run does not need) or "virtual"
     (python-can's own virtual bus); both give the identical run. wire: "can" or "mavlink"
     (then can_log_path is the raw .tlog of the MAVLink traffic). cycles=N >= 1 runs N
-    dock/undock cycles (tools.cycles.CycleDriver) instead of one docking. A scenario bus-off
+    dock/undock cycles (tools.cycles.CycleDriver) instead of one docking. A scenario that starts
+    on the dock ([start] at = "docked") is adopted as DOCKED and undocked to the staging pose
+    (tools.undock; with cycles, as the first cycle). A scenario bus-off
     (faults.busoff) on CAN also makes the controller's sends raise and error frames arrive
     (tools.fault_bus.BusOffBus). probe(t_s, measurements, step_output, truth), if given, sees
     every tick (the fault campaign's observers); on_open(vehicle, link) is called once both
@@ -199,23 +219,22 @@ def run_sil(
     ctrl = DockingController(cfg)
     if wire == "mavlink":
         ctrl.estimator.set_dock_ned(dock_ned_from_scenario(scenario))
-    # the navigation stack's prior: the true start pose with a seeded error of the stated size
-    prior = nav_prior_from_scenario(scenario)
-    st = scenario.start
-    rng = np.random.default_rng([seed, 0xD0C])
-    ex, ey = rng.normal(0.0, prior.std_m, 2)
-    eyaw = math.radians(rng.normal(0.0, prior.std_deg))
-    ctrl.initialise_pose(
-        Pose2D(st.x_m + ex, st.y_m + ey, wrap_angle(math.radians(st.yaw_deg) + eyaw)),
-        max(prior.std_m, 1e-3), max(math.radians(prior.std_deg), 1e-3))
-    ctrl.request_dock()
+    start_docked = scenario.start.at == "docked"
+    if not start_docked:  # on the dock: the dock sensor (or the local position) gives the pose
+        _initialise_from_nav_prior(ctrl, scenario, seed)
+        ctrl.request_dock()
     if on_open is not None:
         on_open(vehicle, link)
-    driver = None
+    driver: Any = None
+    undock = None
     if cycles:
         from tools.cycles import CycleDriver
 
-        driver = CycleDriver(ctrl, cycles, hold_s=hold_after_dock_s)
+        driver = CycleDriver(ctrl, cycles, hold_s=hold_after_dock_s, start_docked=start_docked)
+    elif start_docked:
+        from tools.undock import UndockDriver
+
+        undock = UndockDriver(ctrl, wait_s=10.0)
 
     # Real time: the tick enqueues each record for the log's writer thread. Lockstep: the
     # records are kept in memory and handed to the writer after the run, so its JSON encoding
@@ -262,6 +281,8 @@ def run_sil(
             state["docked_at"] = t_s
         if driver is not None:
             state["done"] = driver.after_tick(t_s, tel.phase, tel.mission.reason, truth)
+        elif undock is not None:
+            state["done"] = undock.after_tick(t_s, tel.phase, tel.mission.reason)
         elif state["docked_at"] is not None and t_s - state["docked_at"] >= hold_after_dock_s:
             state["done"] = True
         elif tel.phase == Phase.ABORTED:
@@ -307,6 +328,15 @@ def run_sil(
         bad = [r for r in driver.records if not (r["docked"] and r["undocked"])]
         docked = len(driver.records) == cycles and not bad
         reason = bad[0]["reason"] if bad else ("" if docked else "cycles not finished")
+    undock_result: dict[str, Any] = {}
+    if undock is not None:
+        from tools.undock import staging_error
+
+        undock_result = undock.result()
+        undock_result["staging_error_m"], undock_result["staging_heading_error_deg"] = (
+            staging_error(Pose2D(truth.x_m, truth.y_m, truth.yaw_rad),
+                          cfg.mission.staging_pose_dock))
+        reason = undock_result["reason"]
     return SilResult(
         docked=docked,
         reason=reason,
@@ -335,6 +365,7 @@ def run_sil(
         ticks=ticks,
         events=events,
         cycles=driver.records if driver is not None else [],
+        undock=undock_result,
         vehicle_stats=vehicle.stats(),
         link_stats=link_stats,
     )

@@ -42,6 +42,10 @@ def configure(p: argparse.ArgumentParser) -> None:
                         "(the emulator as an ArduPilot Rover; --can-log then writes a .tlog)")
     p.add_argument("--cycles", type=int, default=0, metavar="N",
                    help="run N dock/undock cycles in one lockstep run (default: one docking)")
+    p.add_argument("--start", choices=("pose", "docked"), default=None,
+                   help="docked: start on the dock, adopt it as DOCKED and undock to the "
+                        "staging pose (with --cycles: as the first cycle); pose: the "
+                        "scenario's [start] pose (default: the scenario's [start] at)")
     p.add_argument("--json", action="store_true", help="print one JSON object")
     from tools.foxglove_live import add_foxglove_argument
 
@@ -49,12 +53,14 @@ def configure(p: argparse.ArgumentParser) -> None:
 
 
 def load_run_scenario(args: argparse.Namespace) -> Any:
-    """Scenario from --scenario/--vehicle/--faults (errors name the key and value)."""
-    from firmware_sim.scenario import load_scenario, with_faults
+    """Scenario from --scenario/--vehicle/--faults/--start (errors name the key and value)."""
+    from firmware_sim.scenario import load_scenario, with_faults, with_start
 
     scenario = load_scenario(args.scenario, vehicle_type=args.vehicle)
     if getattr(args, "faults", None):
         scenario = with_faults(scenario, args.faults)
+    if getattr(args, "start", None):
+        scenario = with_start(scenario, args.start)
     return scenario
 
 
@@ -128,15 +134,18 @@ def run(args: argparse.Namespace) -> int:
         print("dockpilot sim: interrupted (the log was closed)", file=sys.stderr)
         return 130
     summary = result.summary()
+    ok = summary["undock"]["undocked"] if "undock" in summary else summary["docked"]
     plot = _opt_path(args.plot)
     if plot:
         from tools.plot import plot_run
 
         staging = scenario_staging(scenario)
         try:
+            outcome = "docked" if summary["docked"] else "not docked"
+            if "undock" in summary:
+                outcome = "undocked" if ok else "not undocked"
             plot_run(result.ticks, plot, staging_pose=staging,
-                     title=f"dockpilot sim ({summary['vehicle']}, seed {args.seed}): "
-                           + ("docked" if summary["docked"] else "not docked"))
+                     title=f"dockpilot sim ({summary['vehicle']}, seed {args.seed}): {outcome}")
         except OSError as exc:
             raise UsageError(f"--plot={plot!r}: cannot write ({exc.strerror})") from None
         summary["plot"] = str(Path(plot))
@@ -147,7 +156,7 @@ def run(args: argparse.Namespace) -> int:
     if args.json:
         print(json.dumps(summary))
     else:
-        print(format_summary(summary))
+        print(format_undock(summary) if "undock" in summary else format_summary(summary))
         if result.cycles:
             from tools.cycles import cycles_summary
 
@@ -158,7 +167,22 @@ def run(args: argparse.Namespace) -> int:
         for key in ("log", "can_log", "plot"):
             if key in summary:
                 print(f"  wrote {summary[key]}")
-    return 0 if summary["docked"] else 1
+    return 0 if ok else 1
+
+
+def format_undock(s: dict[str, Any]) -> str:
+    """Readable summary of a docked-start run (`--start docked`): adopted, undocked, errors."""
+    u = s["undock"]
+    status = "UNDOCKED (staging pose reached)" if u["undocked"] else f"NOT UNDOCKED ({u['reason']})"
+    lines = [f"dockpilot sim: {s['vehicle']}, seed {s['seed']}, started docked: {status}"]
+    if u["adopted"]:
+        lines.append(f"  adopted as DOCKED at t = {u['t_adopted_s']:.2f} s")
+    lines.append(f"  final error from the staging pose (ground truth): "
+                 f"{u['staging_error_m'] * 1000:.1f} mm, {u['staging_heading_error_deg']:.2f} deg")
+    lines.append(f"  {s['sim_time_s']:.2f} s simulated in {s['wall_time_s']:.3f} s wall")
+    if s["safe_stops"]:
+        lines.append("  safe stops: " + "; ".join(s["safe_stops"]))
+    return "\n".join(lines)
 
 
 @contextlib.contextmanager
