@@ -15,7 +15,7 @@ centre for a diff drive, rear axle for a car; docked = (0, 0, 0), staging defaul
     IDLE --adopt_docked()--> DOCKED (a vehicle already on the dock: contact + pose in tolerance)
     IDLE --dock()--> NAVIGATE --staging reached--> WAIT_DETECTION --stable detection-->
     FINAL_APPROACH --contact, or pose within tolerance (position AND heading) for N ticks-->
-    DOCKED (holds zero) --undock()--> UNDOCK (back out to staging) --> IDLE
+    DOCKED (holds zero) --undock()--> UNDOCK (back out to staging, held undock_settle_s) --> IDLE
 
     failed approach (timeout, lateral/heading error at the dock entry line, overshoot, no
     stable detection, dock lost for too long) --> RETRY (back to staging) --> WAIT_DETECTION ...
@@ -146,6 +146,7 @@ class DockingMission:
         self._clear_since: float | None = None
         self._lost_since: float | None = None
         self._stable_since: float | None = None
+        self._at_staging_since: float | None = None
         self._docked_count = 0
 
     # ----------------------------------------------------------------------- properties
@@ -209,10 +210,10 @@ class DockingMission:
         self, pose_dock: Pose2D | None, *, contact_docked: bool, missing: str = ""
     ) -> CommandResult:
         """Start in DOCKED: a vehicle found on the dock (IDLE -> DOCKED), so that undock() backs
-        it out. Accepted in IDLE when nothing is missing (missing: the streams or pose sources
-        not received yet, "" if none), the vehicle reports dock contact (or charging) and the
-        pose estimate is within the docked tolerances; refused with the reason otherwise. A
-        no-op when already DOCKED."""
+        it out. Accepted in IDLE when no stream is missing (missing: the required streams not
+        received yet, "" if none), the vehicle reports dock contact (or charging) and the
+        measured pose_dock (None: none yet) is within the docked tolerances; refused with the
+        reason otherwise. A no-op when already DOCKED."""
         ph = self._phase
         if ph == Phase.DOCKED:
             return CommandResult(True, "already docked: adopt_docked() is a no-op")
@@ -303,6 +304,7 @@ class DockingMission:
         self._reason = reason
         self._lost_since = None
         self._stable_since = None
+        self._at_staging_since = None
         self._docked_count = 0
         self._clear_since = None
         self.behaviour.reset(phase)
@@ -526,9 +528,18 @@ class DockingMission:
         move = self.behaviour.back_out(tick.t_s, pose, tick.speed_mps, self._last_v, retry)
         if move.failure:
             self._fail(move.failure)
-        elif move.done:
-            if retry:
-                self._enter(Phase.WAIT_DETECTION, "staging regained")
-            else:
-                self._enter(Phase.IDLE, "undocked: staging reached")
+        elif not move.done:
+            self._at_staging_since = None
+        elif retry:
+            self._enter(Phase.WAIT_DETECTION, "staging regained")
+        elif self._settled_at_staging(tick.t_s):
+            self._enter(Phase.IDLE, "undocked: staging reached")
         return move
+
+    def _settled_at_staging(self, t_s: float) -> bool:
+        """UNDOCK: the staging pose held for undock_settle_s while commanding zero (a vehicle
+        still turning when it got there coasts on: if that takes it out of the tolerance, the
+        behaviour drives again and the settle restarts)."""
+        if self._at_staging_since is None:
+            self._at_staging_since = t_s
+        return t_s - self._at_staging_since >= self.params.undock_settle_s

@@ -53,14 +53,15 @@ def approach_failure(local: Pose2D, p: MissionParams) -> str:
 
 def adopt_refusal(pose_dock: Pose2D | None, contact_docked: bool, missing: str,
                   p: MissionParams) -> str:
-    """Why a vehicle may NOT be adopted as DOCKED ("" if it may): streams or the pose missing,
-    no dock contact reported, or the estimate outside the docked tolerances."""
+    """Why a vehicle may NOT be adopted as DOCKED ("" if it may): streams missing, no dock
+    contact reported, no measured pose, or the estimate outside the docked tolerances."""
     if missing:
         return f"streams missing: {missing}"
-    if pose_dock is None:
-        return "no pose estimate"
     if not contact_docked:
         return "the vehicle reports no dock contact (nor charging)"
+    if pose_dock is None:
+        return ("no measured pose: no stable dock pose (nor the autopilot's local position) "
+                "received")
     local = to_goal_frame(pose_dock, p.dock_pose_dock)
     if within_docked_tolerance(local, p):
         return ""

@@ -165,6 +165,8 @@ class MissionParams:
     final_approach_timeout_s: float = _timeout(30.0, "FINAL_APPROACH timeout")
     retry_timeout_s: float = _timeout(40.0, "RETRY timeout (back to staging)")
     undock_timeout_s: float = _timeout(30.0, "UNDOCK timeout")
+    undock_settle_s: float = number(
+        0.5, 0.0, 10.0, "s", "UNDOCK: at staging this long, holding zero, before IDLE")
     safe_stop_timeout_s: float = _timeout(30.0, "SAFE_STOP not cleared this long: abort")
     fault_clear_s: float = number(0.2, 0.0, 60.0, "s", "a fault must be clear this long")
     max_retries: int = integer(3, 0, 100, "retries before ABORTED")

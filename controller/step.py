@@ -146,8 +146,8 @@ class DockingController:
     def request_undock(self) -> tuple[bool, str]:
         """Ask the mission to undock; (accepted, reason). In IDLE the vehicle is first adopted as
         DOCKED (mission.adopt_docked) from the latest tick: refused unless every required
-        stream and a measured pose (dock pose, or local position) arrived, the vehicle reports
-        dock contact or charging, and the estimate is within the docked tolerances."""
+        stream arrived, the vehicle reports dock contact or charging, and a measured pose
+        (a stable dock pose, or the local position) lies within the docked tolerances."""
         if self.mission.phase == Phase.IDLE:
             pose, contact, missing = self._docked_evidence()
             r = self.mission.adopt_docked(pose, contact_docked=contact, missing=missing)
@@ -157,15 +157,17 @@ class DockingController:
         return r.accepted, r.reason
 
     def _docked_evidence(self) -> tuple[Pose2D | None, bool, str]:
-        """(pose estimate, dock contact or charging, what is missing) of the latest tick."""
+        """(measured pose estimate or None, dock contact or charging, required streams not
+        received yet) of the latest tick. A pose is measured once a stable dock pose, or the
+        autopilot's local position (with the dock's local pose), has been fused: a prior
+        alone is not evidence of where the vehicle stands."""
         est, status, cfg = self._last_estimate, self._status, self.config
         missing = [n for n in self._required if not math.isfinite(self._ages.get(n, math.inf))]
-        measured = est is not None and (est.local_pose_updates > 0 or (
-            est.dock_streak >= cfg.dock_stable_count and est.dock_age_s <= cfg.dock_seen_max_age_s))
-        if not measured:
-            missing.append("a stable dock pose (or the autopilot's local position)")
-        ok = est is not None and est.initialised and self._in_range(est)
-        pose = est.pose_dock if ok and est is not None else None
+        pose = None
+        if est is not None and est.initialised and self._in_range(est) and (
+                est.local_pose_updates > 0 or (est.dock_streak >= cfg.dock_stable_count
+                                               and est.dock_age_s <= cfg.dock_seen_max_age_s)):
+            pose = est.pose_dock
         contact = status is not None and (status.dock_contact or status.charging)
         return pose, contact, ", ".join(missing)
 

@@ -99,7 +99,7 @@ class CycleDriver:
     def _adopting(self, t_s: float, phase: Phase, reason: str, truth: Any) -> bool:
         """First cycle of a docked start: adopt the vehicle as DOCKED, then undock."""
         assert self._adopt is not None
-        self._adopt.after_tick(t_s, phase, reason)
+        self._adopt.after_tick(t_s, phase, reason, 0.0)
         if self._adopt.accepted:
             rec = self._rec
             rec["docked"] = True

@@ -196,7 +196,8 @@ def run(args: argparse.Namespace) -> int:
             for ev in out.events:
                 writer.put("/event", {"t_s": t_s, **ev})
         if undock is not None:  # adopt the docked vehicle, undock, stop at staging
-            state["done"] = undock.after_tick(t_s, tel.phase, tel.mission.reason)
+            state["done"] = undock.after_tick(t_s, tel.phase, tel.mission.reason,
+                                              tel.estimate.v_mps)
             for ev in out.events:
                 print(f"{PROG}: {ev['event']}", file=sys.stderr, flush=True)
         elif tel.phase == Phase.DOCKED and state["t_docked"] is None:

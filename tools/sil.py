@@ -282,7 +282,8 @@ def run_sil(
         if driver is not None:
             state["done"] = driver.after_tick(t_s, tel.phase, tel.mission.reason, truth)
         elif undock is not None:
-            state["done"] = undock.after_tick(t_s, tel.phase, tel.mission.reason)
+            state["done"] = undock.after_tick(t_s, tel.phase, tel.mission.reason,
+                                              tel.estimate.v_mps)
         elif state["docked_at"] is not None and t_s - state["docked_at"] >= hold_after_dock_s:
             state["done"] = True
         elif tel.phase == Phase.ABORTED:

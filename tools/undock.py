@@ -5,9 +5,10 @@ After each controller tick, until the mission has accepted, the driver asks
 `adopt_docked()`: every required stream and a measured pose received, dock contact or
 charging reported, the estimate within the docked tolerances). A refusal is asked again on the
 next tick (the dock pose may not have settled yet) until `wait_s` after the first tick; then
-the run gives up with the last refusal. Once accepted, UNDOCK backs out to the staging pose:
-done when the mission is IDLE again (undocked) or ABORTED (a safe stop that did not clear, a
-time-out: the mission's reason).
+the run gives up with the last refusal. Once accepted, UNDOCK backs out to the staging pose;
+the mission is IDLE again there (undocked) and commands zero: done once the estimated speed
+has stayed below STOPPED_MPS for STOPPED_S (a car reaches staging still rolling), or
+ABORTED (a safe stop that did not clear, a time-out: the mission's reason).
 """
 
 from __future__ import annotations
@@ -18,6 +19,13 @@ from typing import Any
 from controller.angles import wrap_angle
 from controller.step import DockingController
 from controller.types import Phase, Pose2D
+
+STOPPED_MPS = 0.01
+"""|estimated speed| [m/s] below which the undocked vehicle counts as standing."""
+STOPPED_S = 0.2
+"""How long [s] it must stand before the undock is done (at most STOP_TIMEOUT_S)."""
+STOP_TIMEOUT_S = 3.0
+"""Longest wait [s] for the vehicle to stand after the staging pose was reached."""
 
 
 class UndockDriver:
@@ -33,12 +41,15 @@ class UndockDriver:
         self.t_accepted_s: float | None = None
         self.undocked = False
         """The staging pose was reached (the mission is IDLE after UNDOCK)."""
+        self._t_idle_s: float | None = None
+        self._t_still_s: float | None = None
         self.done = False
         self.reason = ""
         """Why it did not undock ("" while it runs or when it undocked)."""
 
-    def after_tick(self, t_s: float, phase: Phase, reason: str) -> bool:
-        """Advance after a controller tick at t_s [s] (its phase and reason); True when done."""
+    def after_tick(self, t_s: float, phase: Phase, reason: str, speed_mps: float) -> bool:
+        """Advance after a controller tick at t_s [s] (its phase, reason and estimated speed
+        [m/s]); True when done."""
         if self.done:
             return True
         if self.t0_s is None:
@@ -53,11 +64,23 @@ class UndockDriver:
                 self.reason = f"refused after {self.wait_s:g} s: {why}"
             return self.done
         if phase == Phase.IDLE:
-            self.undocked = self.done = True
+            self.undocked = True
+            self._stopping(t_s, speed_mps)
         elif phase == Phase.ABORTED:
             self.done = True
             self.reason = reason or "aborted"
         return self.done
+
+    def _stopping(self, t_s: float, speed_mps: float) -> None:
+        """At staging, commanding zero: done once standing for STOPPED_S (or STOP_TIMEOUT_S)."""
+        if self._t_idle_s is None:
+            self._t_idle_s = t_s
+        if abs(speed_mps) > STOPPED_MPS:
+            self._t_still_s = None
+        elif self._t_still_s is None:
+            self._t_still_s = t_s
+        self.done = (self._t_still_s is not None and t_s - self._t_still_s >= STOPPED_S) or (
+            t_s - self._t_idle_s >= STOP_TIMEOUT_S)
 
     def result(self, interrupted: str = "") -> dict[str, Any]:
         """JSON-ready outcome: undocked, reason, times [s] and the estimate's error from the

@@ -635,5 +635,5 @@ def test_every_transition_made_is_declared_and_others_are_refused() -> None:
         assert all(b in TRANSITIONS[a] for a, b in made)
         assert w.outputs[-1].phase == Phase.IDLE, w.events
     m = DockingMission()
-    with pytest.raises(AssertionError, match="IDLE->DOCKED"):
-        m._enter(Phase.DOCKED, "not allowed")
+    with pytest.raises(AssertionError, match="IDLE->UNDOCK"):
+        m._enter(Phase.UNDOCK, "not allowed")
