@@ -160,6 +160,10 @@ CASES: dict[str, Case] = {
     "emulate link not a scheme": Case(("emulate", "--link", "bogus"), "bogus"),
     "emulate bad faults": Case(("emulate", "--faults", "loss=x"), "faults.loss"),
     "emulate rate 0": Case(("emulate", "--link", "can:virtual:e", "--rate", "0"), "rate"),
+    "emulate unknown start": Case(("emulate", "--link", "can:virtual:e", "--start", "dock"),
+                                  "--start"),
+    "sim unknown start": Case((*SIM, "--start", "parked"), "--start"),
+    "scenario unknown start at": scen('[start]\nat = "charging"\n', "start.at"),
     # ---- track options and course files
     "track unknown course": Case(("track", "--course", "nothing", "--speed", "1"), "nothing"),
     "track missing csv": Case(("track", "--course", "{tmp}/none.csv", "--speed", "1"),
