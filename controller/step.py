@@ -151,8 +151,8 @@ class DockingController:
         if self.mission.phase == Phase.IDLE:
             pose, contact, missing = self._docked_evidence()
             r = self.mission.adopt_docked(pose, contact_docked=contact, missing=missing)
-            if not r.accepted:
-                return False, r.reason
+            if not r.accepted:  # "undock refused: not docked (phase IDLE); adopt refused: ..."
+                return False, f"{self.mission.undock().reason}; {r.reason}"
         r = self.mission.undock()
         return r.accepted, r.reason
 

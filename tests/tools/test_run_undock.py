@@ -63,7 +63,8 @@ def test_undock_refusals_exit_1_with_the_reason(name: str, table: dict[str, Any]
         code, out, err = _undock(link, capsys)
     print(f"\n{name}: exit {code}, {out['reason']}")
     assert code == 1 and out["undocked"] is False and out["adopted"] is False
-    assert out["reason"].startswith("refused after 1.5 s: adopt refused: ")
+    assert out["reason"].startswith("refused after 1.5 s: undock refused: not docked (phase "
+                                    "IDLE); adopt refused: ")
     assert expect in out["reason"], out["reason"]
     assert out["phase"] == "IDLE" and "IDLE->DOCKED" not in err
 

@@ -119,6 +119,6 @@ def test_undock_refused_over_mavlink_when_not_on_the_dock() -> None:
         emu.stop()
     print(f"\nMAVLink, vehicle 4 m from the dock: exit {code}, {out['reason']}")
     assert code == 1 and not out["undocked"] and not out["adopted"]
-    assert out["reason"] == ("refused after 4 s: adopt refused: the vehicle reports no dock "
-                             "contact (nor charging)")
+    assert out["reason"] == ("refused after 4 s: undock refused: not docked (phase IDLE); "
+                             "adopt refused: the vehicle reports no dock contact (nor charging)")
     assert "IDLE->DOCKED" not in err
