@@ -22,6 +22,9 @@ substep, times in integer microseconds of sim time since boot):
   feed-forward; the result is mixed into left/right wheel speed setpoints clamped to the
   vehicle's max_wheel_speed_mps (both scaled to keep the curvature). An Ackermann rover is
   not emulated over MAVLink yet (MavlinkVehicle refuses it).
+- Holding brake (firmware_sim.plant): engaged, motors off, while disarmed and whenever the
+  references have slewed to zero without a live GUIDED target (HOLD or any other mode, the
+  guided-timeout stop); released as soon as the vehicle drives again (a new target in GUIDED).
 """
 
 from __future__ import annotations
@@ -29,6 +32,7 @@ from __future__ import annotations
 import math
 from enum import IntEnum
 
+from firmware_sim.limits import slew
 from firmware_sim.scenario import AutopilotParams, VehicleParams
 
 MAV_RESULT_ACCEPTED = 0
@@ -56,15 +60,6 @@ class RoverMode(IntEnum):
 NEEDS_POSITION = frozenset(
     {RoverMode.GUIDED, RoverMode.LOITER, RoverMode.AUTO, RoverMode.RTL, RoverMode.SMART_RTL})
 """Modes ArduPilot refuses without a position estimate."""
-
-
-def _slew(value: float, target: float, step: float) -> float:
-    """Move value towards target by at most step."""
-    if target > value + step:
-        return value + step
-    if target < value - step:
-        return value - step
-    return target
 
 
 class Autopilot:
@@ -100,6 +95,8 @@ class Autopilot:
         self._int_w = 0.0
         self.setpoint_left_mps = 0.0
         self.setpoint_right_mps = 0.0
+        self.brake_engaged = True
+        """Holding brake engaged, motors off (disarmed, or stopped without a live target)."""
         self._half_track_m = 0.5 * vp.track_width_m
         self._dv = ap.accel_max_mps2 * self.h_s
         self._dw = ap.turn_accel_max_radps2 * self.h_s
@@ -170,14 +167,18 @@ class Autopilot:
         if not self.armed:
             self.ref_v_mps = self.ref_omega_radps = self._int_v = self._int_w = 0.0
             self.setpoint_left_mps = self.setpoint_right_mps = 0.0
+            self.brake_engaged = True
             return
-        self.ref_v_mps = v_ref = _slew(self.ref_v_mps, v_t, self._dv)
-        self.ref_omega_radps = w_ref = _slew(self.ref_omega_radps, w_t, self._dw)
+        self.ref_v_mps = v_ref = slew(self.ref_v_mps, v_t, self._dv)
+        self.ref_omega_radps = w_ref = slew(self.ref_omega_radps, w_t, self._dw)
         if v_ref == 0.0 and w_ref == 0.0:
             # stopped (or stopping): no loop windup against a standing vehicle
             self._int_v = self._int_w = 0.0
             self.setpoint_left_mps = self.setpoint_right_mps = 0.0
+            # no live GUIDED target (HOLD or another mode, timed out): park on the brake
+            self.brake_engaged = self.target_us is None
             return
+        self.brake_engaged = False
         half = self._half_track_m
         v_meas = 0.5 * (left_rim_mps + right_rim_mps)
         w_meas = (right_rim_mps - left_rim_mps) / (2.0 * half)

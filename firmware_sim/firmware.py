@@ -24,6 +24,11 @@ default, a 100 Hz ECU):
   command replayed on its own never restarts motion.
 - Mode IDLE: setpoints ramp to zero at decel_limit_mps2; Mode ESTOP: state ESTOP,
   ramp at estop_decel_mps2.
+- Holding brake (differential drive; firmware_sim.plant): in state WATCHDOG, ESTOP or FAULT,
+  once the stop ramp has brought both setpoints to zero, the motors are switched off and the
+  brake closes (`brake_engaged`; a stop of category 1: controlled ramp, then brake); it opens
+  only when the firmware accepts commands again (state OK). A car brakes at the ramp rate
+  and holds (`brake_decel_mps2`).
 - Ackermann: an inner PI speed loop (feed-forward k*v + kp*e + ki*integral, anti-windup
   by conditional integration, output clamped to +-max_throttle_n) when LongType = SPEED;
   the throttle force is used directly (clamped) when LongType = THROTTLE. The speed
@@ -38,6 +43,7 @@ from typing import Any
 
 from bridge.e2e import E2EStatus
 from bridge.wire import ErrorFlag, Wire
+from firmware_sim.limits import slew
 from firmware_sim.scenario import VehicleParams
 
 
@@ -102,6 +108,8 @@ class Firmware:
         self.target_steer_rad = 0.0
         self.force_n = 0.0
         self.brake_decel_mps2 = 0.0
+        self.brake_engaged = False
+        """Diff drive: holding brake engaged, motors off (ESTOP / WATCHDOG once ramped to zero)."""
         self._integral = 0.0
         self.phase = 0
         self.fault_code = 0
@@ -256,10 +264,16 @@ class Firmware:
         elif driving:
             self.setpoint_left_mps = self.target_left_mps
             self.setpoint_right_mps = self.target_right_mps
-        elif self.setpoint_left_mps or self.setpoint_right_mps:
-            step = (self._estop_decel if state is _ESTOP else self._decel) * self.h_s
-            self.setpoint_left_mps = _toward_zero(self.setpoint_left_mps, step)
-            self.setpoint_right_mps = _toward_zero(self.setpoint_right_mps, step)
+        else:
+            if self.setpoint_left_mps or self.setpoint_right_mps:
+                step = (self._estop_decel if state is _ESTOP else self._decel) * self.h_s
+                self.setpoint_left_mps = slew(self.setpoint_left_mps, 0.0, step)
+                self.setpoint_right_mps = slew(self.setpoint_right_mps, 0.0, step)
+            # stop category 1: the holding brake closes (motors off) once the ramp is done
+            self.brake_engaged = state is not _OK and not (
+                self.setpoint_left_mps or self.setpoint_right_mps)
+            return
+        self.brake_engaged = False
 
     def _tick_car(self, driving: bool, decel: float, speed_mps: float) -> None:
         vp = self.vp
@@ -317,11 +331,3 @@ class Firmware:
             return self.force_n != 0.0
         return self.setpoint_left_mps != 0.0 or self.setpoint_right_mps != 0.0
 
-
-def _toward_zero(value: float, step: float) -> float:
-    """Move value towards 0 by at most step (never past it)."""
-    if value > step:
-        return value - step
-    if value < -step:
-        return value + step
-    return 0.0

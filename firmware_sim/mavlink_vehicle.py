@@ -53,6 +53,7 @@ from firmware_sim.ahrs import Ahrs
 from firmware_sim.autopilot import Autopilot
 from firmware_sim.faults import FrameFaults
 from firmware_sim.firmware import FirmwareState
+from firmware_sim.lockstep import LockstepVehicle, PlantTracker, Schedule
 from firmware_sim.mavlink_commands import CommandHandler
 from firmware_sim.mavlink_io import PacketFramer, PacketSink, Transport
 from firmware_sim.mavlink_telemetry import MESSAGE_IDS, StreamScheduler
@@ -60,7 +61,7 @@ from firmware_sim.plant import DiffDrivePlant, Dock, Floor
 from firmware_sim.rng import RandomStreams
 from firmware_sim.scenario import Scenario
 from firmware_sim.sensors import Battery, DockCamera, Encoders, Imu
-from firmware_sim.vehicle import Truth, _Schedule
+from firmware_sim.vehicle import Truth
 
 CAMERA_COMPONENT = mavlink.MAV_COMP_ID_CAMERA
 AUTOPILOT_COMPONENT = mavlink.MAV_COMP_ID_AUTOPILOT1
@@ -69,8 +70,10 @@ SIGNING_EPOCH_UNIX_S = 1767225600.0
 PacketTap = Callable[[float, bytes], None]
 
 
-class MavlinkVehicle:
+class MavlinkVehicle(LockstepVehicle):
     """The SIL rover on a MAVLink byte transport, in lockstep: `step(dt_s)`, `t_s`, `truth`."""
+
+    ticker = "autopilot"
 
     def __init__(self, scenario: Scenario, seed: int, transport: Transport, *,
                  camera_transport: Transport | None = None, signing_key: bytes | None = None,
@@ -102,22 +105,13 @@ class MavlinkVehicle:
         """False: the autopilot sends no HEARTBEAT (a heartbeat-loss fault); all else goes on."""
         self._hb_loss = tuple((round(w.start_s * 1e6), round((w.start_s + w.duration_s) * 1e6))
                               for w in f.heartbeat_loss)
-        self._sched_imu = _Schedule(sens.imu.rate_hz)
-        self._sched_dock = _Schedule(sens.dock.rate_hz)
-        self._sched_cam_hb = _Schedule(1.0)
+        self._sched_imu = Schedule(sens.imu.rate_hz)
+        self._sched_dock = Schedule(sens.dock.rate_hz)
+        self._sched_cam_hb = Schedule(1.0)
         self._dock_latency_us = round(sens.dock.latency_s * 1e6)
         self._dock_pending: deque[tuple[int, int, dict[str, float]]] = deque()
         self._imu_sample = (0.0, 0.0, 0.0)
-        st = scenario.start
-        self._docked = self.dock.docked(st.x_m, st.y_m, math.radians(st.yaw_deg),
-                                        self.plant.s.press_m)
-        self._docked_since_us: int | None = 0 if self._docked else None
-        self._charge_delay_us = round(scenario.dock.charge_delay_s * 1e6)
-        self._docked_press_m = scenario.dock.docked_press_m
-        self.charging = False
-        self._rim_per_rad = vp.wheel_radius_m / self.h_s
-        self._prev_left_rad = self._prev_right_rad = 0.0
-        self._rim_left = self._rim_right = 0.0
+        self.tracker = PlantTracker(scenario, self.plant.s, self.dock, self.battery, self.h_s)
         self._next_tick_us = 0
         self.counts = {name: 0 for name in (
             "packets_sent", "packets_received", "bad_packets", "unknown_messages", "unsigned",
@@ -164,13 +158,18 @@ class MavlinkVehicle:
         return self._t_us * 1e-6
 
     @property
+    def charging(self) -> bool:
+        """Docked for at least dock.charge_delay_s (BATTERY_STATUS charge state)."""
+        return self.tracker.charging
+
+    @property
     def truth(self) -> Truth:
         """Ground truth now (state WATCHDOG while the guided target has timed out)."""
         s = self.plant.s
         state = FirmwareState.WATCHDOG if self.autopilot.timed_out else FirmwareState.OK
         return Truth(self._t_us * 1e-6, s.x_m, s.y_m, s.yaw_rad, s.v_mps, s.omega_radps,
-                     s.left_mps, s.right_mps, s.steer_rad, self._docked, s.press_m > 0.0,
-                     s.press_m, state, self.charging, self.battery.voltage_v)
+                     s.left_mps, s.right_mps, s.steer_rad, self.tracker.docked, s.press_m > 0.0,
+                     s.press_m, state, self.tracker.charging, self.battery.voltage_v)
 
     def stats(self) -> dict[str, int]:
         """Counters: packets, rejections by class, command handling, fault injection."""
@@ -187,29 +186,7 @@ class MavlinkVehicle:
         return out
 
     # ------------------------------------------------------------------ lockstep
-    def step(self, dt_s: float) -> None:
-        """Advance dt_s [s] (> 0, whole microseconds): read packets, tick, send what is due."""
-        n_us = round(dt_s * 1e6) if math.isfinite(dt_s) else 0
-        if n_us < 1 or abs(n_us * 1e-6 - dt_s) > 1e-9 * max(1.0, dt_s):
-            raise ValueError(f"dt_s = {dt_s!r}: expected a positive time in whole microseconds "
-                             f"[s] (the autopilot ticks every sim.substep_s = {self.h_s} s)")
-        self._read_transports()
-        end_us = self._t_us + n_us
-        while True:
-            t_us = self._t_us
-            if t_us == self._next_tick_us:
-                self._tick(t_us)
-            grid_us = self._next_tick_us
-            if end_us >= grid_us:
-                self._advance(grid_us - t_us, grid_us)
-                self._at_grid(grid_us)
-                if end_us == grid_us:
-                    return
-            else:
-                self._advance(end_us - t_us, end_us)
-                return
-
-    def _read_transports(self) -> None:
+    def _read_inputs(self) -> None:
         """Frame every byte waiting on the transports into packets for the rx fault injector."""
         t_us = self._t_us
         sources = [self.transport]
@@ -234,7 +211,7 @@ class MavlinkVehicle:
         if self.rx_faults.pending:
             for _, packet in self.rx_faults.pop_due(t_us):
                 self._receive(packet, t_us)
-        self.autopilot.tick(t_us, self._rim_left, self._rim_right)
+        self.autopilot.tick(t_us, self.tracker.rim_left_mps, self.tracker.rim_right_mps)
         self.plant.begin_substep()
         self._next_tick_us = t_us + self.h_us
 
@@ -265,28 +242,14 @@ class MavlinkVehicle:
         """Plant, dock contact, charging and battery over h_us [us] (a substep or part of one)."""
         ap = self.autopilot
         h_s = self.h_s if h_us == self.h_us else h_us * 1e-6
-        self.plant.advance(ap.setpoint_left_mps, ap.setpoint_right_mps, h_s)
+        self.plant.advance(ap.setpoint_left_mps, ap.setpoint_right_mps, h_s, ap.brake_engaged)
         self._t_us = t_end_us
-        s = self.plant.s
-        if s.press_m >= self._docked_press_m or self._docked:
-            docked = self.dock.docked(s.x_m, s.y_m, s.yaw_rad, s.press_m)
-            if docked and not self._docked:
-                self._docked_since_us = t_end_us
-            elif not docked:
-                self._docked_since_us = None
-            self._docked = docked
-            self.charging = (self._docked_since_us is not None
-                             and t_end_us - self._docked_since_us >= self._charge_delay_us)
-        self.battery.update(h_s, ap.driving, self.charging)
+        self.tracker.advanced(t_end_us, h_s, ap.driving)
 
     def _at_grid(self, t_us: int) -> None:
         """End of a substep at t_us [us]: rim speeds, sensors, AHRS, due telemetry, tx release."""
+        self.tracker.at_grid()
         s = self.plant.s
-        k = self._rim_per_rad
-        la, ra = s.left_angle_rad, s.right_angle_rad
-        self._rim_left = (la - self._prev_left_rad) * k
-        self._rim_right = (ra - self._prev_right_rad) * k
-        self._prev_left_rad, self._prev_right_rad = la, ra
         t_s = t_us * 1e-6
         if t_us >= self._sched_imu.next_us:
             self._sched_imu.advance()

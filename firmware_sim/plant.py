@@ -37,6 +37,18 @@ so a constant load shifts the steady wheel speed by tau * a_d (a speed loop of f
 stiffness). grade_along = grade * cos(yaw - uphill) (exact when driving along the
 grade; the lateral component is ignored).
 
+Holding (parking) brake of the differential drive: a spring-applied friction brake on each
+wheel, as real drive units have. Engaged (`advance(..., braked=True)`), the motors are
+unpowered and the brake acts as Coulomb friction of capacity a_b at the rim (static = kinetic):
+
+    moving: dv/dt = a_d - sign(v) a_b;   at rest: stays at rest while |a_d| <= a_b, else
+    dv/dt = a_d - sign(a_d) a_b
+
+a_b = g sin(atan(PARKING_BRAKE_GRADE)): the brake torque a_b m r / 2 per wheel holds the
+vehicle on grades up to PARKING_BRAKE_GRADE (15 %, 8.5 deg), dock spring included. Released,
+the speed loops drive as above. Who engages it: firmware_sim.firmware (ESTOP, WATCHDOG once the
+stop ramp is done) and firmware_sim.autopilot (HOLD, disarmed, guided-timeout stop).
+
 Ackermann: kinematic bicycle (5.14, 5.15) of the centre of gravity C with the
 longitudinal dynamics (5.8) m dv/dt = -k v + u + d, d = -m g sin(grade_along) - F cos(yaw),
 u the drive force; a steering actuator with angle and rate limits and a first-order
@@ -72,6 +84,14 @@ G_MPS2 = 9.80665
 
 FACE_HALF_WIDTH_M = 0.3
 """Half width of the dock face / contact plate [m]."""
+
+PARKING_BRAKE_GRADE = 0.15
+"""Steepest grade (rise over run: 15 %, 8.5 deg) the diff drive's holding brake holds."""
+
+
+def brake_hold_mps2(grade: float) -> float:
+    """Rim deceleration capacity [m/s^2] of a holding brake that holds on `grade` (rise/run)."""
+    return G_MPS2 * grade / math.sqrt(1.0 + grade * grade)
 
 
 def wrap_angle(a_rad: float) -> float:
@@ -159,8 +179,10 @@ class WheelMotor:
     pieces are solved in closed form and joined where the drive leaves or enters the
     accel limit, so a 10 ms step gives the same speed as ten 1 ms steps (to rounding).
     With a zero target the wheel stops where its speed crosses zero (the brake holds it)
-    and is held once |v| <= max(deadband, 0.1 mm/s). `distance_m` is the rim distance [m]
-    of the latest step (the exact integral of the speed).
+    and is held once |v| <= max(deadband, 0.1 mm/s); a wheel still rolling under a load
+    settles at tau * a_d instead (a speed loop of finite stiffness: on a slope it creeps).
+    `roll` is the unpowered wheel against the holding brake. `distance_m` is the rim
+    distance [m] of the latest step (the exact integral of the speed).
     """
 
     __slots__ = ("tau_s", "accel_limit", "speed_limit", "deadband", "hold", "speed_mps",
@@ -241,6 +263,38 @@ class WheelMotor:
         self.speed_mps = v_new
         self.distance_m = dist
         return v_new
+
+    def roll(self, a_dist_mps2: float, brake_mps2: float, h_s: float) -> float:
+        """Advance h_s [s] unpowered against a brake of capacity brake_mps2 (0: free); speed.
+
+        Coulomb friction (see the module docstring), integrated exactly: a moving wheel
+        decelerates at brake - |load| until it stops, and then stays if |load| <= brake.
+        """
+        v = self.speed_mps
+        a_d = a_dist_mps2
+        dist = 0.0
+        if v != 0.0:
+            a = a_d - math.copysign(brake_mps2, v)
+            if a * v < 0.0 and -v / a < h_s:  # the brake stops it within the step
+                t_stop = -v / a
+                dist = 0.5 * v * t_stop
+                h_s -= t_stop
+                v = 0.0
+            else:
+                self.speed_mps = v + a * h_s
+                self.distance_m = (v + 0.5 * a * h_s) * h_s
+                self.accel_mps2 = a
+                return self.speed_mps
+        if abs(a_d) <= brake_mps2:  # at rest: the static friction holds it
+            self.speed_mps = 0.0
+            self.distance_m = dist
+            self.accel_mps2 = 0.0
+            return 0.0
+        a = a_d - math.copysign(brake_mps2, a_d)  # the load overcomes the brake
+        self.speed_mps = a * h_s
+        self.distance_m = dist + 0.5 * a * h_s * h_s
+        self.accel_mps2 = a
+        return self.speed_mps
 
     def _pieces(self, v: float, target: float, a_d: float, h_s: float) -> tuple[float, float]:
         """Exact solution over h_s [s] through the saturated/unsaturated pieces: (v, distance)."""
@@ -358,11 +412,14 @@ class DiffDrivePlant:
         h_s: float,
         slip_left: RandomSource,
         slip_right: RandomSource,
+        brake_grade: float = PARKING_BRAKE_GRADE,
     ) -> None:
         self.vp = vp
         self.dock = dock
         self.floor = floor
         self.h_s = h_s
+        self.brake_mps2 = brake_hold_mps2(brake_grade)
+        """Holding brake capacity at the rim [m/s^2] (holds up to brake_grade; 0: none)."""
         mk = (vp.motor_time_constant_s, vp.motor_accel_limit_mps2, vp.motor_speed_limit_mps,
               vp.motor_deadband_mps)
         self.left = WheelMotor(*mk)
@@ -393,19 +450,28 @@ class DiffDrivePlant:
         self._kr = self.scale_right * (1.0 + self.slip_right.step())
 
 
-    def step(self, left_set_mps: float, right_set_mps: float) -> None:
+    def step(self, left_set_mps: float, right_set_mps: float, braked: bool = False) -> None:
         """Advance one substep with wheel speed setpoints [m/s] (rim speeds, nominal radius)."""
         self.begin_substep()
-        self.advance(left_set_mps, right_set_mps, self.h_s)
+        self.advance(left_set_mps, right_set_mps, self.h_s, braked)
 
-    def advance(self, left_set_mps: float, right_set_mps: float, h_s: float) -> None:
-        """Advance h_s [s] (a substep or part of one) with the current slip and setpoints [m/s]."""
+    def advance(
+        self, left_set_mps: float, right_set_mps: float, h_s: float, braked: bool = False
+    ) -> None:
+        """Advance h_s [s] (a substep or part of one) with the current slip and setpoints [m/s].
+
+        braked: the holding brake is engaged and the motors are unpowered (setpoints unused).
+        """
         s = self.s
         a_d = self.load_accel_mps2() if s.press_m > 0.0 or self.floor.sloped else 0.0
         left = self.left
         right = self.right
-        vl1 = left.step(left_set_mps, a_d, h_s)
-        vr1 = right.step(right_set_mps, a_d, h_s)
+        if braked:
+            vl1 = left.roll(a_d, self.brake_mps2, h_s)
+            vr1 = right.roll(a_d, self.brake_mps2, h_s)
+        else:
+            vl1 = left.step(left_set_mps, a_d, h_s)
+            vr1 = right.step(right_set_mps, a_d, h_s)
         kl = self._kl
         kr = self._kr
         # velocities and acceleration now (end of the piece): what the IMU samples

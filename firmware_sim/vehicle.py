@@ -52,6 +52,7 @@ from bridge.fastpack import Packer
 from bridge.wire import Wire
 from firmware_sim.faults import FrameFaults
 from firmware_sim.firmware import Firmware, FirmwareState
+from firmware_sim.lockstep import LockstepVehicle, PlantTracker, Schedule
 from firmware_sim.plant import AckermannPlant, DiffDrivePlant, Dock, Floor, PlantState
 from firmware_sim.rng import RandomStreams
 from firmware_sim.scenario import Scenario
@@ -96,35 +97,7 @@ class Truth(NamedTuple):
         return (self.x_m, self.y_m, self.yaw_rad)
 
 
-class _Schedule:
-    """Due times k * period (k >= 1) in integer microseconds, without drift."""
-
-    __slots__ = ("period_us", "k", "next_us", "_step_us")
-
-    def __init__(self, rate_hz: float) -> None:
-        self.period_us = 1e6 / rate_hz
-        self.k = 1
-        self.next_us = round(self.period_us)
-        # whole-microsecond period (100 Hz: 10000): k * period is exact, so next += period
-        self._step_us = self.next_us if self.period_us == self.next_us else 0
-
-    def due(self, t_us: int) -> bool:
-        """True (and advance) if the next due time is <= t_us."""
-        if t_us >= self.next_us:
-            self.advance()
-            return True
-        return False
-
-    def advance(self) -> None:
-        """Move on to the next due time."""
-        self.k += 1
-        if self._step_us:
-            self.next_us += self._step_us
-        else:
-            self.next_us = round(self.k * self.period_us)
-
-
-class VehicleSim:
+class VehicleSim(LockstepVehicle):
     """The SIL vehicle in lockstep: `step(dt_s)`, `t_s`, `truth`; frames on `bus`."""
 
     def __init__(
@@ -188,24 +161,17 @@ class VehicleSim:
         self._emit_odom = self._emitters["ODOM"]
         self._emit_imu = self._emitters["IMU"]
         self._emit_steer = self._emitters["STEER_FB"]
-        self._sched_odom = _Schedule(sens.encoder.rate_hz)
-        self._sched_imu = _Schedule(sens.imu.rate_hz)
-        self._sched_dock = _Schedule(sens.dock.rate_hz)
-        self._sched_steer = _Schedule(sens.steer.rate_hz)
-        self._sched_status = _Schedule(sens.status.rate_hz)
+        self._sched_odom = Schedule(sens.encoder.rate_hz)
+        self._sched_imu = Schedule(sens.imu.rate_hz)
+        self._sched_dock = Schedule(sens.dock.rate_hz)
+        self._sched_steer = Schedule(sens.steer.rate_hz)
+        self._sched_status = Schedule(sens.status.rate_hz)
         self._dock_latency_us = round(sens.dock.latency_s * 1e6)
         self._dock_pending: deque[tuple[int, int, dict[str, float]]] = deque()
         self._next_sensor_us = 0
         self._ctrl_ids = frozenset(self.wire.ids_sent_by("CTRL"))
-        self._docked = dock.docked(st.x_m, st.y_m, math.radians(st.yaw_deg), self.plant.s.press_m)
-        self._docked_since_us: int | None = 0 if self._docked else None
-        self._charge_delay_us = round(scenario.dock.charge_delay_s * 1e6)
-        self.charging = False
-        self._rim_per_rad = vp.wheel_radius_m / self.h_s  # angle change per tick -> rim speed
-        self._prev_left_rad = self._prev_right_rad = 0.0
-        self._rim_left = self._rim_right = 0.0
+        self.tracker = PlantTracker(scenario, self.plant.s, dock, self.battery, self.h_s)
         self._next_tick_us = 0
-        self._docked_press_m = scenario.dock.docked_press_m
         self.frames_sent = 0
         self.frames_received = 0
         self.tx_errors = 0
@@ -219,6 +185,11 @@ class VehicleSim:
         return self._t_us * 1e-6
 
     @property
+    def charging(self) -> bool:
+        """Docked for at least dock.charge_delay_s (the VEH_STATUS Charging bit)."""
+        return self.tracker.charging
+
+    @property
     def state(self) -> PlantState:
         """The live (mutable) plant state; prefer `truth` outside tests."""
         return self.plant.s
@@ -228,35 +199,12 @@ class VehicleSim:
         """Ground truth now (frozen snapshot; never sent on the wire)."""
         s = self.plant.s
         return Truth(self._t_us * 1e-6, s.x_m, s.y_m, s.yaw_rad, s.v_mps, s.omega_radps,
-                     s.left_mps, s.right_mps, s.steer_rad, self._docked, s.press_m > 0.0,
-                     s.press_m, self.firmware.state, self.charging, self.battery.voltage_v)
+                     s.left_mps, s.right_mps, s.steer_rad, self.tracker.docked, s.press_m > 0.0,
+                     s.press_m, self.firmware.state, self.tracker.charging,
+                     self.battery.voltage_v)
 
     # ------------------------------------------------------------------ lockstep
-    def step(self, dt_s: float) -> None:
-        """Advance dt_s [s] (> 0, whole microseconds): consume commands, tick, send frames."""
-        n_us = round(dt_s * 1e6) if math.isfinite(dt_s) else 0
-        if n_us < 1 or abs(n_us * 1e-6 - dt_s) > 1e-9 * max(1.0, dt_s):
-            raise ValueError(
-                f"dt_s = {dt_s!r}: expected a positive time in whole microseconds [s] "
-                f"(the firmware ticks every sim.substep_s = {self.h_s} s)"
-            )
-        self._drain_bus()
-        end_us = self._t_us + n_us
-        while True:
-            t_us = self._t_us
-            if t_us == self._next_tick_us:
-                self._tick(t_us)
-            grid_us = self._next_tick_us
-            if end_us >= grid_us:  # the whole rest of the substep (the usual case)
-                self._advance(grid_us - t_us, grid_us)
-                self._at_grid(grid_us)
-                if end_us == grid_us:
-                    return
-            else:  # the caller's step ends inside the substep: split the plant integration
-                self._advance(end_us - t_us, end_us)
-                return
-
-    def _drain_bus(self) -> None:
+    def _read_inputs(self) -> None:
         """Read every frame waiting on the bus into the rx fault injector (now)."""
         t_us = self._t_us
         ctrl = self._ctrl_ids
@@ -295,7 +243,7 @@ class VehicleSim:
         if rx.pending:
             for arb_id, data in rx.pop_due(t_us):
                 fw.receive(t_us, arb_id, data)
-        fw.tick(t_us, self._rim_left, self._rim_right)
+        fw.tick(t_us, self.tracker.rim_left_mps, self.tracker.rim_right_mps)
         self.plant.begin_substep()
         self._next_tick_us = t_us + self.h_us
 
@@ -307,31 +255,14 @@ class VehicleSim:
             self.plant.advance(fw.force_n, fw.target_steer_rad, fw.brake_decel_mps2,  # type: ignore[call-arg]
                                h_s)
         else:
-            self.plant.advance(fw.setpoint_left_mps, fw.setpoint_right_mps, h_s)  # type: ignore[call-arg]
+            self.plant.advance(fw.setpoint_left_mps, fw.setpoint_right_mps, h_s,  # type: ignore[call-arg]
+                               fw.brake_engaged)
         self._t_us = t_end_us
-        s = self.plant.s
-        if s.press_m >= self._docked_press_m or self._docked:
-            docked = self.dock.docked(s.x_m, s.y_m, s.yaw_rad, s.press_m)
-            if docked and not self._docked:
-                self._docked_since_us = t_end_us
-            elif not docked:
-                self._docked_since_us = None
-            self._docked = docked
-            self.charging = (
-                self._docked_since_us is not None
-                and t_end_us - self._docked_since_us >= self._charge_delay_us
-            )
-        self.battery.update(h_s, fw.motors_driving, self.charging)
+        self.tracker.advanced(t_end_us, h_s, fw.motors_driving)
 
     def _at_grid(self, t_us: int) -> None:
         """End of a substep at t_us [us]: encoder rim speeds, due sensor frames, tx release."""
-        s = self.plant.s
-        k = self._rim_per_rad
-        la, ra = s.left_angle_rad, s.right_angle_rad
-        self._rim_left = (la - self._prev_left_rad) * k
-        self._rim_right = (ra - self._prev_right_rad) * k
-        self._prev_left_rad = la
-        self._prev_right_rad = ra
+        self.tracker.at_grid()
         if t_us >= self._next_sensor_us:
             self._sample_sensors(t_us)
         if not self._direct_tx:
@@ -391,8 +322,8 @@ class VehicleSim:
             fw.note_sensor_fault()
         self._emit(t_us, "VEH_STATUS", {
             "State": int(fw.state),
-            "DockContact": int(self._docked),
-            "Charging": int(self.charging),
+            "DockContact": int(self.tracker.docked),
+            "Charging": int(self.tracker.charging),
             "BatteryVoltage": voltage,
             "ErrorFlags": fw.status_flags(self.battery.voltage_v < self.battery.low_v),
         })
