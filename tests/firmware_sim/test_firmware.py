@@ -12,8 +12,10 @@ from bridge.e2e import E2EStatus
 from bridge.wire import ErrorFlag
 from firmware_sim.firmware import FirmwareState
 from firmware_sim.scenario import (
+    FloorParams,
     Scenario,
     SimParams,
+    SlopeRegion,
     VehicleParams,
     default_scenario,
     with_faults,
@@ -311,3 +313,41 @@ def test_a_watchdog_trip_cleared_between_status_frames_is_still_reported() -> No
     assert not int(status[1.1]["ErrorFlags"]) & ErrorFlag.WATCHDOG_TRIPPED
     assert status[1.2]["State"] == FirmwareState.OK
     assert int(status[1.2]["ErrorFlags"]) & ErrorFlag.WATCHDOG_TRIPPED
+
+
+def _downhill(grade_deg: float) -> Scenario:
+    """The quiet default scenario on a floor that falls along the start heading."""
+    s = _quiet(Scenario())
+    region = SlopeRegion(grade_deg=grade_deg, uphill_deg=s.start.yaw_deg + 180.0)
+    return dataclasses.replace(s, floor=FloorParams(slope=(region,)))
+
+
+@pytest.mark.parametrize("fault", ["estop", "watchdog"])
+def test_holding_brake_keeps_a_stopped_vehicle_standing_downhill(fault: str) -> None:
+    """ESTOP / WATCHDOG on a 2.3 deg downhill: ramp, brake closes, the vehicle stands; it opens
+    only when the firmware accepts commands again (ClearWatchdog + a fresh stream)."""
+    h = Harness(_downhill(2.3))
+    try:
+        fw, sim = h.sim.firmware, h.sim
+        _drive(h, 0.3, 0.3, 1.0)
+        assert not fw.brake_engaged
+        if fault == "estop":
+            fw.press_estop()
+        for _ in range(60):  # 0.6 s: trip, ramp (0.15 / 0.3 s), brake
+            sim.step(0.01)
+        assert fw.state is (FirmwareState.ESTOP if fault == "estop" else FirmwareState.WATCHDOG)
+        assert fw.brake_engaged and fw.setpoint_left_mps == fw.setpoint_right_mps == 0.0
+        x0, y0 = sim.truth.x_m, sim.truth.y_m
+        for _ in range(500):
+            sim.step(0.01)
+            assert sim.truth.v_mps == 0.0
+        assert (sim.truth.x_m, sim.truth.y_m) == (x0, y0)
+        h.clear()
+        sim.step(0.01)
+        _drive(h, 0.3, 0.3, 0.02)
+        assert fw.brake_engaged  # two fresh frames: still parked
+        _drive(h, 0.3, 0.3, 0.5)
+        assert fw.state is FirmwareState.OK and not fw.brake_engaged
+        assert sim.truth.v_mps > 0.2
+    finally:
+        h.close()

@@ -10,7 +10,7 @@ from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
 from firmware_sim.autopilot import RoverMode
 from firmware_sim.mavlink_vehicle import MavlinkVehicle
-from firmware_sim.scenario import Scenario, default_scenario
+from firmware_sim.scenario import FloorParams, Scenario, SlopeRegion, default_scenario
 from tests.firmware_sim.mavlink_client import MASK_VEL_YAWRATE, Client, of_type
 
 ACCEPTED = mavlink.MAV_RESULT_ACCEPTED
@@ -183,3 +183,39 @@ def test_docked_start_charges_and_reports_it() -> None:
     assert states[0] == mavlink.MAV_BATTERY_CHARGE_STATE_OK  # charge_delay_s 0.5 s first
     assert states[-1] == mavlink.MAV_BATTERY_CHARGE_STATE_CHARGING
     assert c.vehicle.truth.charging
+
+
+def _downhill(grade_deg: float) -> Scenario:
+    """The default scenario on a floor that falls along the start heading."""
+    s = Scenario()
+    region = SlopeRegion(grade_deg=grade_deg, uphill_deg=s.start.yaw_deg + 180.0)
+    return dataclasses.replace(s, floor=FloorParams(slope=(region,)))
+
+
+@pytest.mark.parametrize("stop", ["timeout", "hold", "disarm"])
+def test_autopilot_parks_on_its_holding_brake_downhill(stop: str) -> None:
+    """Guided-timeout stop, HOLD and disarming on a 2.3 deg downhill: the brake closes once the
+    references are at zero and the rover stands (no creep); a new GUIDED target releases it."""
+    c = Client(_downhill(2.3))
+    c.guided_armed()
+    ap = c.vehicle.autopilot
+    assert ap.brake_engaged  # armed, no target yet: parked
+    c.drive(0.5, 0.0, 2.0)
+    assert not ap.brake_engaged and c.vehicle.truth.v_mps > 0.4
+    if stop == "hold":
+        assert c.set_mode(RoverMode.HOLD) == ACCEPTED
+    elif stop == "disarm":
+        assert c.arm(False) == ACCEPTED
+    c.run(3.6 if stop == "timeout" else 0.5)
+    assert ap.brake_engaged and ap.setpoint_left_mps == ap.setpoint_right_mps == 0.0
+    x0 = c.vehicle.truth.x_m
+    for _ in range(200):
+        c.run(0.01)
+        assert c.vehicle.truth.v_mps == 0.0
+    assert c.vehicle.truth.x_m == x0
+    if stop == "hold":
+        assert c.set_mode(RoverMode.GUIDED) == ACCEPTED
+    elif stop == "disarm":
+        assert c.arm() == ACCEPTED
+    c.drive(0.3, 0.0, 1.0)
+    assert not ap.brake_engaged and c.vehicle.truth.v_mps > 0.2

@@ -12,11 +12,13 @@ from hypothesis import strategies as st
 
 from firmware_sim.plant import (
     G_MPS2,
+    PARKING_BRAKE_GRADE,
     AckermannPlant,
     DiffDrivePlant,
     Dock,
     Floor,
     WheelMotor,
+    brake_hold_mps2,
     wrap_angle,
 )
 from firmware_sim.rng import RandomStreams
@@ -39,10 +41,12 @@ def _car(vp: VehicleParams, slope: tuple[SlopeRegion, ...] = (), x: float = -50.
 
 
 def _dd(vp: VehicleParams, slope: tuple[SlopeRegion, ...] = (), x: float = -50.0,
-        y: float = 0.0, yaw: float = 0.0, h: float = H) -> DiffDrivePlant:
+        y: float = 0.0, yaw: float = 0.0, h: float = H,
+        brake_grade: float = PARKING_BRAKE_GRADE) -> DiffDrivePlant:
     rs = RandomStreams(0)
     return DiffDrivePlant(vp, Dock(DockGeometry(), vp.contact_offset_m), Floor(slope),
-                          x, y, yaw, h, rs.get("slip_left"), rs.get("slip_right"))
+                          x, y, yaw, h, rs.get("slip_left"), rs.get("slip_right"),
+                          brake_grade=brake_grade)
 
 
 # --------------------------------------------------------------------------- (5.8)
@@ -140,6 +144,64 @@ def test_stopped_wheel_with_zero_setpoint_is_held_against_load() -> None:
     for _ in range(1000):
         mot.step(0.0, -1.5, H)
     assert mot.speed_mps == 0.0
+
+
+# --------------------------------------------------------------------------- holding brake
+def _grade(percent: float) -> tuple[SlopeRegion, ...]:
+    """The whole floor rising along +x_dock at `percent` % (rise over run)."""
+    return (SlopeRegion(grade_deg=math.degrees(math.atan(percent / 100.0))),)
+
+
+@pytest.mark.parametrize("h_s", [0.01, H])
+def test_braked_plant_stands_on_a_10_percent_slope_and_rolls_without_the_brake(h_s: float) -> None:
+    """Motors off on a 10 % grade: the 15 % brake holds; with no brake it rolls as g sin."""
+    a_slope = G_MPS2 * math.sin(math.atan(0.10))
+    n = round(3.0 / h_s)
+    braked = _dd(_vp(), _grade(10.0), h=h_s)
+    free = _dd(_vp(), _grade(10.0), h=h_s, brake_grade=0.0)
+    for _ in range(n):
+        braked.step(0.0, 0.0, braked=True)
+        free.step(0.0, 0.0, braked=True)
+    assert braked.brake_mps2 == pytest.approx(G_MPS2 * 0.15 / math.sqrt(1.0225))
+    assert (braked.s.x_m, braked.s.y_m, braked.s.yaw_rad, braked.s.v_mps) == (-50.0, 0.0, 0.0,
+                                                                              0.0)
+    assert braked.s.left_angle_rad == braked.s.right_angle_rad == 0.0
+    t = n * h_s  # downhill is -x: free rolling from rest, v = -a t, x = -a t^2 / 2
+    assert free.s.v_mps == pytest.approx(-a_slope * t, rel=1e-9)
+    assert free.s.x_m - -50.0 == pytest.approx(-0.5 * a_slope * t * t, rel=1e-9)
+    assert free.s.accel_x_mps2 == pytest.approx(-a_slope, rel=1e-9)
+
+
+def test_brake_stops_a_rolling_wheel_in_v_squared_over_twice_the_net_friction() -> None:
+    """A wheel rolling downhill at v0 when the brake closes stops after v0^2 / 2 (a_b - a)."""
+    a_slope = G_MPS2 * math.sin(math.atan(0.10))
+    a_b = brake_hold_mps2(PARKING_BRAKE_GRADE)
+    v0 = -0.3
+    for h_s in (0.01, H):
+        dd = _dd(_vp(), _grade(10.0), h=h_s)
+        dd.left.speed_mps = dd.right.speed_mps = v0
+        for _ in range(round(1.0 / h_s)):
+            dd.step(0.0, 0.0, braked=True)
+        assert dd.s.v_mps == 0.0
+        assert dd.s.x_m - -50.0 == pytest.approx(-v0 * v0 / (2.0 * (a_b - a_slope)), rel=1e-9)
+
+
+def test_brake_slips_beyond_its_grade_and_unbraked_zero_setpoint_creeps() -> None:
+    """On 20 % (> 15 %) the braked wheel slides at g sin - a_b; unbraked at 0 it creeps."""
+    a_b = brake_hold_mps2(PARKING_BRAKE_GRADE)
+    a20 = G_MPS2 * math.sin(math.atan(0.20))
+    mot = WheelMotor(0.05, 2.0, 1.5, 0.01)
+    for _ in range(1000):
+        mot.roll(-a20, a_b, H)
+    assert mot.speed_mps == pytest.approx(-(a20 - a_b) * 1.0, rel=1e-9)
+    # what the brake is for: a wheel still rolling when its speed loop gets a zero setpoint
+    # settles at tau * a_d on a slope (the loop's finite stiffness) and never stops
+    a10 = G_MPS2 * math.sin(math.atan(0.10))
+    loop = WheelMotor(0.05, 2.0, 1.5, 0.01)
+    loop.speed_mps = -0.2
+    for _ in range(3000):
+        loop.step(0.0, -a10, H)
+    assert loop.speed_mps == pytest.approx(-0.05 * a10, rel=1e-6)
 
 
 # --------------------------------------------------------------------------- circle
