@@ -8,7 +8,9 @@ Lockstep contract (used by the SIL runner and the tests)::
         link.read(...)          # controller reads what step() sent, writes its command
     vehicle.truth               # ground truth (side API, never on the wire)
 
-Time is integer microseconds. The firmware runs on a fixed grid of substeps
+Time is integer microseconds. The firmware runs on a fixed grid of substeps (the grid loop
+and the dock / charging / rim-speed tracking are firmware_sim.lockstep, shared with the MAVLink
+vehicle)
 h = sim.substep_s (default 10 ms, a 100 Hz ECU), independent of the caller:
 
 - `step(dt_s)` first drains every frame waiting on the bus (bus.recv(timeout=0), or
