@@ -8,10 +8,10 @@ Lockstep contract (used by the SIL runner and the tests)::
         link.read(...)          # controller reads what step() sent, writes its command
     vehicle.truth               # ground truth (side API, never on the wire)
 
-Time is integer microseconds. The firmware runs on a fixed grid of substeps (the grid loop
-and the dock / charging / rim-speed tracking are firmware_sim.lockstep, shared with the MAVLink
-vehicle)
-h = sim.substep_s (default 10 ms, a 100 Hz ECU), independent of the caller:
+Time is integer microseconds. The firmware runs on a fixed grid of substeps
+h = sim.substep_s (default 10 ms, a 100 Hz ECU), independent of the caller (the grid loop
+and the dock / charging / rim-speed tracking are firmware_sim.lockstep, shared with the
+MAVLink vehicle):
 
 - `step(dt_s)` first drains every frame waiting on the bus (bus.recv(timeout=0), or
   drain_frames() on a bridge.bus.LockstepBus) into the rx fault injector at the current
