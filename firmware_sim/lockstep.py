@@ -1,5 +1,6 @@
 """What both lockstep SIL vehicles (CAN VehicleSim, MAVLink MavlinkVehicle) share.
 
+- `Truth`: the ground truth a vehicle reports (side API, never on the wire).
 - `Schedule`: due times k * period in integer microseconds, without drift.
 - `LockstepVehicle`: `step(dt_s)` on the firmware's substep grid: read the inputs, then at
   each grid time tick the firmware, advance the plant to the next grid time (split where
@@ -11,10 +12,46 @@
 from __future__ import annotations
 
 import math
+from typing import NamedTuple
 
-from firmware_sim.plant import Dock, PlantState
+from firmware_sim.firmware import FirmwareState
+from firmware_sim.plant import AckermannPlant, DiffDrivePlant, Dock, PlantState
 from firmware_sim.scenario import Scenario
 from firmware_sim.sensors import Battery
+
+
+class Truth(NamedTuple):
+    """Ground truth at t_s [s]: reference-point pose in the dock frame and what the vehicle does.
+
+    An immutable named tuple (cheap to take every control tick), compared field by field.
+
+    x_m, y_m [m], yaw_rad [rad, [-pi, pi)]: pose_dock of the reference point (axle centre /
+    rear axle); v_mps [m/s] and omega_radps [rad/s]: body velocity of that point at t_s;
+    left_mps / right_mps [m/s]: ground speeds of the (rear) wheels at t_s; steer_rad [rad];
+    contact: the plate is touched; press_m [m]: press-in depth (<= 0: no contact);
+    docked: the docked condition holds; state: firmware state; charging; battery_v [V].
+    """
+
+    t_s: float
+    x_m: float
+    y_m: float
+    yaw_rad: float
+    v_mps: float
+    omega_radps: float
+    left_mps: float
+    right_mps: float
+    steer_rad: float
+    docked: bool
+    contact: bool
+    press_m: float
+    state: FirmwareState
+    charging: bool
+    battery_v: float
+
+    @property
+    def pose_dock(self) -> tuple[float, float, float]:
+        """(x_m, y_m, yaw_rad) in the dock frame."""
+        return (self.x_m, self.y_m, self.yaw_rad)
 
 
 class Schedule:
@@ -48,15 +85,37 @@ class Schedule:
 class LockstepVehicle:
     """Base of the SIL vehicles: `step(dt_s)` over the substep grid of h_us [us].
 
-    A subclass sets h_us / h_s, `_t_us` = `_next_tick_us` = 0 and `ticker` (who ticks, for
-    the error message) and implements `_read_inputs`, `_tick`, `_advance`, `_at_grid`.
+    A subclass sets h_us / h_s, `_t_us` = `_next_tick_us` = 0, `plant`, `battery`, `tracker`
+    and `ticker` (who ticks, for the error message) and implements `_read_inputs`, `_tick`,
+    `_advance`, `_at_grid`.
     """
 
     h_us: int
     h_s: float
     ticker = "firmware"
+    plant: DiffDrivePlant | AckermannPlant
+    battery: Battery
+    tracker: PlantTracker
     _t_us: int
     _next_tick_us: int
+
+    @property
+    def t_s(self) -> float:
+        """Sim time [s] (vehicle side, starts at 0)."""
+        return self._t_us * 1e-6
+
+    @property
+    def charging(self) -> bool:
+        """Docked for at least dock.charge_delay_s (what the vehicle reports as charging)."""
+        return self.tracker.charging
+
+    def _truth(self, state: FirmwareState) -> Truth:
+        """Ground truth now with the vehicle's firmware state."""
+        s = self.plant.s
+        tr = self.tracker
+        return Truth(self._t_us * 1e-6, s.x_m, s.y_m, s.yaw_rad, s.v_mps, s.omega_radps,
+                     s.left_mps, s.right_mps, s.steer_rad, tr.docked, s.press_m > 0.0,
+                     s.press_m, state, tr.charging, self.battery.voltage_v)
 
     def step(self, dt_s: float) -> None:
         """Advance dt_s [s] (> 0, whole microseconds): read the inputs, tick, send what is due."""

@@ -53,7 +53,7 @@ from firmware_sim.ahrs import Ahrs
 from firmware_sim.autopilot import Autopilot
 from firmware_sim.faults import FrameFaults
 from firmware_sim.firmware import FirmwareState
-from firmware_sim.lockstep import LockstepVehicle, PlantTracker, Schedule
+from firmware_sim.lockstep import LockstepVehicle, PlantTracker, Schedule, Truth
 from firmware_sim.mavlink_commands import CommandHandler
 from firmware_sim.mavlink_io import PacketFramer, PacketSink, Transport
 from firmware_sim.mavlink_telemetry import MESSAGE_IDS, StreamScheduler
@@ -61,7 +61,6 @@ from firmware_sim.plant import DiffDrivePlant, Dock, Floor
 from firmware_sim.rng import RandomStreams
 from firmware_sim.scenario import Scenario
 from firmware_sim.sensors import Battery, DockCamera, Encoders, Imu
-from firmware_sim.vehicle import Truth
 
 CAMERA_COMPONENT = mavlink.MAV_COMP_ID_CAMERA
 AUTOPILOT_COMPONENT = mavlink.MAV_COMP_ID_AUTOPILOT1
@@ -153,23 +152,10 @@ class MavlinkVehicle(LockstepVehicle):
 
     # ------------------------------------------------------------------ side API
     @property
-    def t_s(self) -> float:
-        """Sim time [s] (vehicle side, starts at 0)."""
-        return self._t_us * 1e-6
-
-    @property
-    def charging(self) -> bool:
-        """Docked for at least dock.charge_delay_s (BATTERY_STATUS charge state)."""
-        return self.tracker.charging
-
-    @property
     def truth(self) -> Truth:
         """Ground truth now (state WATCHDOG while the guided target has timed out)."""
-        s = self.plant.s
-        state = FirmwareState.WATCHDOG if self.autopilot.timed_out else FirmwareState.OK
-        return Truth(self._t_us * 1e-6, s.x_m, s.y_m, s.yaw_rad, s.v_mps, s.omega_radps,
-                     s.left_mps, s.right_mps, s.steer_rad, self.tracker.docked, s.press_m > 0.0,
-                     s.press_m, state, self.tracker.charging, self.battery.voltage_v)
+        return self._truth(FirmwareState.WATCHDOG if self.autopilot.timed_out
+                           else FirmwareState.OK)
 
     def stats(self) -> dict[str, int]:
         """Counters: packets, rejections by class, command handling, fault injection."""

@@ -45,7 +45,7 @@ from __future__ import annotations
 import math
 from collections import deque
 from collections.abc import Callable
-from typing import Any, NamedTuple
+from typing import Any
 
 import can
 
@@ -53,8 +53,8 @@ from bridge.bus import FastCopyMessage
 from bridge.fastpack import Packer
 from bridge.wire import Wire
 from firmware_sim.faults import FrameFaults
-from firmware_sim.firmware import Firmware, FirmwareState
-from firmware_sim.lockstep import LockstepVehicle, PlantTracker, Schedule
+from firmware_sim.firmware import Firmware
+from firmware_sim.lockstep import LockstepVehicle, PlantTracker, Schedule, Truth
 from firmware_sim.plant import AckermannPlant, DiffDrivePlant, Dock, Floor, PlantState
 from firmware_sim.rng import RandomStreams
 from firmware_sim.scenario import Scenario
@@ -63,40 +63,7 @@ from firmware_sim.sensors import Battery, DockCamera, Encoders, Imu, SteeringSen
 FrameTap = Callable[[float, int, bytes], None]
 """Callback (t_s, arb_id, data) for every frame the vehicle puts on the bus."""
 
-
-
-class Truth(NamedTuple):
-    """Ground truth at t_s [s]: reference-point pose in the dock frame and what the vehicle does.
-
-    An immutable named tuple (cheap to take every control tick), compared field by field.
-
-    x_m, y_m [m], yaw_rad [rad, [-pi, pi)]: pose_dock of the reference point (axle centre /
-    rear axle); v_mps [m/s] and omega_radps [rad/s]: body velocity of that point at t_s;
-    left_mps / right_mps [m/s]: ground speeds of the (rear) wheels at t_s; steer_rad [rad];
-    contact: the plate is touched; press_m [m]: press-in depth (<= 0: no contact);
-    docked: the docked condition holds; state: firmware state; charging; battery_v [V].
-    """
-
-    t_s: float
-    x_m: float
-    y_m: float
-    yaw_rad: float
-    v_mps: float
-    omega_radps: float
-    left_mps: float
-    right_mps: float
-    steer_rad: float
-    docked: bool
-    contact: bool
-    press_m: float
-    state: FirmwareState
-    charging: bool
-    battery_v: float
-
-    @property
-    def pose_dock(self) -> tuple[float, float, float]:
-        """(x_m, y_m, yaw_rad) in the dock frame."""
-        return (self.x_m, self.y_m, self.yaw_rad)
+__all__ = ["FrameTap", "Truth", "VehicleSim"]
 
 
 class VehicleSim(LockstepVehicle):
@@ -182,16 +149,6 @@ class VehicleSim(LockstepVehicle):
 
     # ------------------------------------------------------------------ side API
     @property
-    def t_s(self) -> float:
-        """Sim time [s] (vehicle side, starts at 0)."""
-        return self._t_us * 1e-6
-
-    @property
-    def charging(self) -> bool:
-        """Docked for at least dock.charge_delay_s (the VEH_STATUS Charging bit)."""
-        return self.tracker.charging
-
-    @property
     def state(self) -> PlantState:
         """The live (mutable) plant state; prefer `truth` outside tests."""
         return self.plant.s
@@ -199,11 +156,7 @@ class VehicleSim(LockstepVehicle):
     @property
     def truth(self) -> Truth:
         """Ground truth now (frozen snapshot; never sent on the wire)."""
-        s = self.plant.s
-        return Truth(self._t_us * 1e-6, s.x_m, s.y_m, s.yaw_rad, s.v_mps, s.omega_radps,
-                     s.left_mps, s.right_mps, s.steer_rad, self.tracker.docked, s.press_m > 0.0,
-                     s.press_m, self.firmware.state, self.tracker.charging,
-                     self.battery.voltage_v)
+        return self._truth(self.firmware.state)
 
     # ------------------------------------------------------------------ lockstep
     def _read_inputs(self) -> None:
