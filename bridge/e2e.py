@@ -26,20 +26,32 @@ primitive (Hamming distance 3 here): 198 of the 41,664 3-bit patterns (0.48 %) p
 
 Alive counter: 4 bits, 0..15, +1 per frame and message, 15 wraps to 0 (unlike
 Profile 1 we use the value 15 too). The receiver compares each frame's counter
-with the last accepted one, delta = (received - last) mod 16:
+with the last *accepted* one, delta = (received - last) mod 16:
 
     delta == 0                         REPEATED        (duplicate / stuck sender)
     delta == 1                         OK
-    2 <= delta <= MAX_DELTA_COUNTER    OK_SOME_LOST    (up to MAX_DELTA_COUNTER - 1 lost)
-    otherwise                          WRONG_SEQUENCE  (burst loss, reordering, replay)
+    2 <= delta <= MaxDeltaCounter      OK_SOME_LOST    (up to MaxDeltaCounter - 1 lost)
+    otherwise                          WRONG_SEQUENCE  (old / reordered / replayed frame,
+                                                        or more than MaxDeltaCounter - 1 lost)
 
-MAX_DELTA_COUNTER = 3, so up to 2 consecutive lost frames are accepted as
-OK_SOME_LOST. The first frame of a message after start or reset is OK. After a
-WRONG_SEQUENCE the receiver resynchronises on that frame's counter (so a
-sender restart costs one frame, and a single replayed old frame costs at most
-two). Only OK and OK_SOME_LOST frames carry data to the application (ACCEPTED).
-A 4-bit counter cannot tell a frame 14 positions old from 2 lost frames; E2E is
-protection against faults, not against an attacker.
+MaxDeltaCounter (`max_delta_counter`, AUTOSAR's MaxDeltaCounterInit) is configurable, 1..15;
+the default MAX_DELTA_COUNTER = 7 accepts up to 6 consecutive lost frames (at 20 % random
+loss a run of 7 has probability 1.3e-5 per frame) and still recognises every frame up to 8
+positions old as WRONG_SEQUENCE (delta 8..15). A 4-bit counter cannot tell a frame k
+positions old from 16 - k lost frames; the window splits the 15 non-zero deltas between the
+two, and E2E is protection against faults, not against an attacker.
+
+A rejected frame never moves the reference: a WRONG_SEQUENCE frame (an old or reordered
+frame) does not resynchronise the receiver, so the next good frame is judged against the
+last accepted one (a lost-frame gap or a late old frame costs no good frame), and a second
+copy of an old frame is REPEATED. The WRONG_SEQUENCE frame is remembered as a
+resynchronisation candidate instead: a following frame within MaxDeltaCounter of it (and not
+of the last accepted one) is accepted as OK_SOME_LOST and becomes the reference. That is the
+recovery after a gap of more than MaxDeltaCounter - 1 lost frames or a sender restart (one
+frame is lost; like Profile 1's SyncCounter with one frame). Two frames in forward order are
+needed to move the reference, so a single replayed or late frame never does. The first frame
+of a message after start or reset is OK. Only OK and OK_SOME_LOST frames carry data to the
+application (ACCEPTED); every class is counted.
 
 No controller import: firmware_sim uses this module too.
 """
@@ -61,8 +73,9 @@ CRC_XOR_OUT = 0xFF
 """Final xor value (both CRC-8H2F and SAE J1850)."""
 COUNTER_MODULO = 16
 """Alive counter range: 0..15, wraps to 0."""
-MAX_DELTA_COUNTER = 3
-"""Largest counter step still accepted (as OK_SOME_LOST): up to 2 frames lost."""
+MAX_DELTA_COUNTER = 7
+"""Default MaxDeltaCounter: largest counter step accepted (OK_SOME_LOST), up to 6 frames lost;
+steps 8..15 (frames up to 8 positions old) are WRONG_SEQUENCE."""
 CRC_BYTE = 0
 """Index of the CRC byte in the frame."""
 COUNTER_BYTE = 1
@@ -200,6 +213,8 @@ class E2EReceiver:
         self._poly = poly
         self._crc_table = _table(poly)
         self._last: dict[int, int] = {}
+        self._candidate: dict[int, int] = {}
+        """Counter of the newest WRONG_SEQUENCE frame per data ID (resynchronisation)."""
         self.counts: dict[E2EStatus, int] = {s: 0 for s in E2EStatus}
         """Frames seen per status since construction."""
         self.counts_by_id: dict[int, dict[E2EStatus, int]] = {
@@ -217,8 +232,10 @@ class E2EReceiver:
         """Forget the last counter of `data_id` (or of all IDs): the next frame is OK."""
         if data_id is None:
             self._last.clear()
+            self._candidate.clear()
         else:
             self._last.pop(data_id, None)
+            self._candidate.pop(data_id, None)
 
     def check(self, data_id: int, frame: bytes | bytearray) -> E2EStatus:
         """Classify one frame, update the counter state and the counts; never raises."""
@@ -233,23 +250,35 @@ class E2EReceiver:
             if frame[0] != _crc_over_payload(c0, self._crc_table, frame) ^ CRC_XOR_OUT:
                 status = _CRC_ERROR
             else:
-                counter = frame[1] & 0x0F
-                last = self._last.get(data_id)
-                self._last[data_id] = counter  # WRONG_SEQUENCE resynchronises on it too
-                if last is None:
-                    status = _OK
-                else:
-                    delta = (counter - last) % COUNTER_MODULO
-                    if delta == 1:
-                        status = _OK
-                    elif delta == 0:
-                        status = _REPEATED
-                    elif delta <= self._max_delta:
-                        status = _OK_SOME_LOST
-                    else:
-                        status = _WRONG_SEQUENCE
+                status = self._sequence(data_id, frame[1] & 0x0F)
         self.counts[status] += 1
         per_id[status] += 1
+        return status
+
+    def _sequence(self, data_id: int, counter: int) -> E2EStatus:
+        """Alive-counter status of a CRC-valid frame; moves the reference only if accepted."""
+        last = self._last.get(data_id)
+        if last is None:
+            self._last[data_id] = counter
+            return _OK
+        delta = (counter - last) % COUNTER_MODULO
+        if delta == 1:
+            status = _OK
+        elif delta == 0:
+            return _REPEATED
+        elif delta <= self._max_delta:
+            status = _OK_SOME_LOST
+        else:
+            cand = self._candidate.get(data_id)
+            step = COUNTER_MODULO if cand is None else (counter - cand) % COUNTER_MODULO
+            if step == 0:
+                return _REPEATED  # a copy of the previous (rejected) frame
+            if step > self._max_delta:
+                self._candidate[data_id] = counter
+                return _WRONG_SEQUENCE
+            status = _OK_SOME_LOST  # in sequence after the candidate: resynchronised
+        self._last[data_id] = counter
+        self._candidate.pop(data_id, None)
         return status
 
 

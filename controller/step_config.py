@@ -60,7 +60,8 @@ class ControllerConfig:
     steer_limit_rad: float = number(math.radians(30.0), 0.01, 1.5, "rad", "car steering limit")
     max_wheel_speed_mps: float = number(1.0, 0.01, 50.0, "m/s", "wheel mixer saturation")
     accel_limit_mps2: float = number(1.0, 0.01, 50.0, "m/s^2", "command slew limit")
-    status_max_age_s: float = number(0.5, 0.01, 60.0, "s", "older vehicle status is a fault")
+    status_max_age_s: float = number(
+        1.0, 0.01, 60.0, "s", "older vehicle status is a fault (10 periods of 10 Hz VEH_STATUS)")
     stop_on_battery_low: bool = flag(
         True, "a vehicle reporting a low battery (and not charging) is a fault: safe stop")
     dock_seen_max_age_s: float = number(0.3, 0.01, 60.0, "s", "detection this recent is 'seen'")

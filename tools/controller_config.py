@@ -12,6 +12,10 @@ the emulator alone also knows the true deviations). The [controller] table may s
     [controller.estimator]                      any field of controller.estimator.EstimatorParams
     [controller.mission]                        any scalar field of controller.mission.MissionParams
 
+Stream ages of a CAN vehicle default to STALE_AFTER_PERIODS periods of each stream's nominal
+rate from [sensors.*] (VEH_STATUS at 10 Hz: 1.0 s; ODOM, IMU, STEER_FB at 100 Hz: 0.1 s); an
+autopilot's are AUTOPILOT_STREAM_AGES_S. [controller] / [controller.estimator] override them.
+
 Unknown keys and bad values are refused with an error naming the key, the value and what is
 expected.
 """
@@ -71,6 +75,26 @@ def _pursuit_for(vehicle: Any) -> Any:
                    steer_limit_rad=math.radians(vehicle.steer_limit_deg))
 
 
+STALE_AFTER_PERIODS = 10
+"""A CAN stream is stale after this many periods of its nominal rate without a valid frame:
+a gap that 20 % random loss reaches with probability 0.2**10 = 1e-7 per frame."""
+MIN_STREAM_AGE_S = 0.1
+"""Floor of a CAN stream's max age [s] (ten control ticks at 100 Hz; a stream faster than the
+loop is not held to a tighter age than the loop can see)."""
+
+
+def can_stream_ages_s(sensors: Any) -> tuple[dict[str, float], float]:
+    """(estimator max ages, status max age) [s] of a CAN vehicle: STALE_AFTER_PERIODS periods
+    of each stream's nominal rate ([sensors.*].rate_hz), at least MIN_STREAM_AGE_S."""
+    def age(rate_hz: float) -> float:
+        return max(STALE_AFTER_PERIODS / rate_hz, MIN_STREAM_AGE_S)
+
+    est = {"max_age_odometry_s": age(sensors.encoder.rate_hz),
+           "max_age_imu_s": age(sensors.imu.rate_hz),
+           "max_age_steering_s": age(sensors.steer.rate_hz)}
+    return est, age(sensors.status.rate_hz)
+
+
 AUTOPILOT_STREAM_AGES_S = {"max_age_imu_s": 0.5, "max_age_body_velocity_s": 0.5,
                            "max_age_wheel_distance_s": 0.5}
 """Stream ages of an autopilot (MAVLink) vehicle [s]: its ATTITUDE and LOCAL_POSITION_NED come
@@ -101,11 +125,12 @@ def controller_config_from_scenario(
     if not (math.isfinite(staging_d) and 0.2 <= staging_d <= 5.0):
         raise ConfigError(f"controller.staging_distance_m={staging_d!r}: expected 0.2..5.0 m")
     autopilot = output == "twist"
+    can_ages, can_status_age = can_stream_ages_s(scenario.sensors)
     est = _build(EstimatorParams, "controller.estimator",
                  **{"wheel_radius_m": v.wheel_radius_m, "track_width_m": v.track_width_m,
                     "ticks_per_rev": v.ticks_per_rev,
                     "wheelbase_m": v.wheelbase_m if vehicle_type == "ackermann" else 0.0,
-                    **(AUTOPILOT_STREAM_AGES_S if autopilot else {}),
+                    **(AUTOPILOT_STREAM_AGES_S if autopilot else can_ages),
                     **est_table})
     # final approach keeps |v| above the wheel-motor deadband (with margin)
     approach = MissionParams().approach
@@ -127,8 +152,7 @@ def controller_config_from_scenario(
         "estimator": est,
         "mission": mission,
     }
-    if autopilot:
-        kwargs["status_max_age_s"] = AUTOPILOT_STATUS_MAX_AGE_S
+    kwargs["status_max_age_s"] = AUTOPILOT_STATUS_MAX_AGE_S if autopilot else can_status_age
     kwargs.update(table)
     if isinstance(kwargs.get("required_streams"), list):  # TOML arrays are lists
         kwargs["required_streams"] = tuple(kwargs["required_streams"])

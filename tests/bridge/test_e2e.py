@@ -80,48 +80,105 @@ def test_sender_counters_wrap_per_id() -> None:
 
 def test_receiver_classification_table() -> None:
     r = E2EReceiver({ID: 8})
+    assert e2e.MAX_DELTA_COUNTER == 7
     assert r.check(ID, frame(3)) is E2EStatus.OK  # first frame
     assert r.check(ID, frame(4)) is E2EStatus.OK
     assert r.check(ID, frame(4)) is E2EStatus.REPEATED
     assert r.check(ID, frame(6)) is E2EStatus.OK_SOME_LOST  # 1 lost
-    assert r.check(ID, frame(9)) is E2EStatus.OK_SOME_LOST  # 2 lost
-    assert r.check(ID, frame(13)) is E2EStatus.WRONG_SEQUENCE  # 3 lost: too many
-    assert r.check(ID, frame(14)) is E2EStatus.OK  # resynchronised on 13
-    assert r.check(ID, frame(15)) is E2EStatus.OK
-    assert r.check(ID, frame(0)) is E2EStatus.OK  # wrap 15 -> 0
-    assert r.check(ID, frame(15)) is E2EStatus.WRONG_SEQUENCE  # old frame (reordered)
+    assert r.check(ID, frame(13)) is E2EStatus.OK_SOME_LOST  # 6 lost: still accepted
+    assert r.check(ID, frame(5)) is E2EStatus.WRONG_SEQUENCE  # 7 lost: too many
+    assert r.check(ID, frame(6)) is E2EStatus.OK_SOME_LOST  # in sequence after 5: resync
+    assert r.check(ID, frame(7)) is E2EStatus.OK
+    assert r.check(ID, frame(15)) is E2EStatus.WRONG_SEQUENCE  # 8 positions old (= 8 steps)
+    assert r.check(ID, frame(8)) is E2EStatus.OK  # judged against 7, not the rejected 15
+    assert r.check(ID, frame(7)) is E2EStatus.WRONG_SEQUENCE  # old frame (reordered)
+    assert r.check(ID, frame(7)) is E2EStatus.REPEATED  # its duplicate
     bad = bytearray(frame(0))
     bad[3] ^= 0x10
     assert r.check(ID, bytes(bad)) is E2EStatus.CRC_ERROR
     assert r.check(ID, frame(0)[:7]) is E2EStatus.WRONG_LENGTH
     assert r.check(0x7FF, frame(0)) is E2EStatus.UNKNOWN_ID
-    assert r.counts == {E2EStatus.OK: 5, E2EStatus.REPEATED: 1, E2EStatus.OK_SOME_LOST: 2,
-                        E2EStatus.WRONG_SEQUENCE: 2, E2EStatus.CRC_ERROR: 1,
+    assert r.counts == {E2EStatus.OK: 4, E2EStatus.REPEATED: 2, E2EStatus.OK_SOME_LOST: 3,
+                        E2EStatus.WRONG_SEQUENCE: 3, E2EStatus.CRC_ERROR: 1,
                         E2EStatus.WRONG_LENGTH: 1, E2EStatus.UNKNOWN_ID: 1}
-    assert sum(r.counts_by_id[ID].values()) == 12
+    assert sum(r.counts_by_id[ID].values()) == 14
     r.reset()
     assert r.check(ID, frame(9)) is E2EStatus.OK
+
+
+@pytest.mark.parametrize("max_delta", [3, 7, 12])
+def test_a_gap_of_k_lost_frames_is_accepted_up_to_max_delta_counter(max_delta: int) -> None:
+    """k lost frames: OK_SOME_LOST for k < MaxDeltaCounter, and the frame after the gap is
+    accepted (never rejected because of the gap); beyond it WRONG_SEQUENCE, then resync."""
+    for lost in range(1, 14):  # 14, 15 lost: the frame after lands on delta 0 (wrap)
+        r = E2EReceiver({ID: 8}, max_delta_counter=max_delta)
+        assert r.check(ID, frame(0)) is E2EStatus.OK
+        after = (lost + 1) % 16
+        got = r.check(ID, frame(after))
+        nxt = r.check(ID, frame((after + 1) % 16))
+        if lost + 1 <= max_delta:
+            assert (got, nxt) == (E2EStatus.OK_SOME_LOST, E2EStatus.OK)
+        else:
+            assert (got, nxt) == (E2EStatus.WRONG_SEQUENCE, E2EStatus.OK_SOME_LOST)
+        assert r.check(ID, frame((after + 2) % 16)) is E2EStatus.OK
+
+
+@pytest.mark.parametrize("max_delta", [3, 7, 12])
+def test_repeats_and_old_frames_are_rejected_and_do_not_move_the_reference(
+        max_delta: int) -> None:
+    """A repeat is REPEATED; a frame up to 15 - MaxDeltaCounter positions old is
+    WRONG_SEQUENCE, its copies REPEATED; the next fresh frame is OK."""
+    for age in range(1, 16 - max_delta):
+        r = E2EReceiver({ID: 8}, max_delta_counter=max_delta)
+        for c in range(16):
+            r.check(ID, frame(c))
+        assert r.check(ID, frame(15)) is E2EStatus.REPEATED
+        old = (15 - age) % 16
+        assert r.check(ID, frame(old)) is E2EStatus.WRONG_SEQUENCE
+        assert r.check(ID, frame(old)) is E2EStatus.REPEATED
+        assert r.check(ID, frame(0)) is E2EStatus.OK
+        assert r.counts[E2EStatus.WRONG_SEQUENCE] == 1
+        assert r.counts[E2EStatus.REPEATED] == 2
+
+
+def _model(steps: list[int], max_delta: int) -> list[E2EStatus]:
+    """Reference of the counter rule: judged against the last accepted counter; a rejected
+    frame is only a resynchronisation candidate (see bridge/e2e.py)."""
+    out = []
+    last, cand, c = 0, None, 0
+    for step in steps:
+        c = (c + step) % 16
+        d = (c - last) % 16
+        if d == 0:
+            out.append(E2EStatus.REPEATED)
+        elif d <= max_delta:
+            out.append(E2EStatus.OK if d == 1 else E2EStatus.OK_SOME_LOST)
+            last, cand = c, None
+        elif cand is not None and (c - cand) % 16 == 0:
+            out.append(E2EStatus.REPEATED)
+        elif cand is not None and (c - cand) % 16 <= max_delta:
+            out.append(E2EStatus.OK_SOME_LOST)
+            last, cand = c, None
+        else:
+            out.append(E2EStatus.WRONG_SEQUENCE)
+            cand = c
+    return out
 
 
 @settings(max_examples=60, deadline=None)
 @given(st.lists(st.integers(0, 15), min_size=1, max_size=60),
        st.integers(1, 15))
 def test_receiver_follows_the_counter_rule(steps: list[int], max_delta: int) -> None:
-    """Property: status depends only on (counter - last) mod 16; the state follows every frame."""
+    """Property: status depends only on the counter's step from the last accepted frame (and
+    from a pending candidate); only accepted frames move the reference."""
     r = E2EReceiver({ID: 8}, max_delta_counter=max_delta)
     c = 0
     assert r.check(ID, frame(c)) is E2EStatus.OK
+    got = []
     for step in steps:
         c = (c + step) % 16
-        got = r.check(ID, frame(c))
-        if step == 0:
-            assert got is E2EStatus.REPEATED
-        elif step == 1:
-            assert got is E2EStatus.OK
-        elif step <= max_delta:
-            assert got is E2EStatus.OK_SOME_LOST
-        else:
-            assert got is E2EStatus.WRONG_SEQUENCE
+        got.append(r.check(ID, frame(c)))
+    assert got == _model(steps, max_delta)
     assert sum(r.counts.values()) == len(steps) + 1
 
 
