@@ -97,6 +97,7 @@ from typing import NamedTuple
 import numpy as np
 
 from controller.ekf import IB, IC, ID, IPSI, IV, IW, IX, IY, NX, GatedEkf
+from controller.estimator_delay import DelayCompensation
 from controller.estimator_health import Counters, FaultMonitor, StreamClock
 from controller.estimator_motion import TICK_MODULO, predict_arc, tick_delta
 from controller.estimator_params import CHI2_QUANTILES, SPEED_STREAMS, EstimatorParams
@@ -230,6 +231,8 @@ class DockEstimator:
         self.health = FaultMonitor(p)
         self.rates = RateFusion(p, self.ekf, self.clock, self.health, self.counts)
         self.fixes = PoseFixes(p, self.ekf, self.track, self.clock, self.counts)
+        self.delay = DelayCompensation(p.vehicle_clock_synchronised, p.max_transport_delay_s)
+        self._observe_delay = p.compensate_transport_delay
         self._half_track_m = 0.5 * p.track_width_m
         self.reset()
 
@@ -245,6 +248,7 @@ class DockEstimator:
         self.health.reset()
         self.rates.reset()
         self.fixes.reset()
+        self.delay.reset()
         self._t: float | None = None
 
     def set_dock_ned(self, dock: DockNed | None) -> None:
@@ -302,6 +306,8 @@ class DockEstimator:
     def add_odometry(self, sample: WheelOdometry) -> bool:
         """Wheel tick deltas since the previous sample -> (v, omega) update; True if applied."""
         self.predict_to(sample.t_s)
+        if self._observe_delay:
+            self.delay.observe(sample.t_s, sample.t_vehicle_s)
         return self.rates.odometry(sample)
 
     def add_wheel_distance(self, sample: WheelDistanceSample) -> bool:
@@ -363,6 +369,8 @@ class DockEstimator:
         """Apply a speed, a gyro and a steering sample of one receive time as one update."""
         self.predict_to(speed.t_s)
         if isinstance(speed, WheelOdometry):
+            if self._observe_delay:
+                self.delay.observe(speed.t_s, speed.t_vehicle_s)
             self.rates.odometry(speed, imu, steer)
         elif isinstance(speed, WheelDistanceSample):
             self.rates.wheel_distance(speed, imu, steer)

@@ -129,6 +129,14 @@ class EstimatorParams:
     # latency compensation and odometry gaps
     compensate_latency: bool = flag(True, "compensate the dock pose latency")
     max_latency_s: float = number(0.3, 0.0, 2.0, "s", "longest latency compensated")
+    compensate_transport_delay: bool = flag(
+        True, "predict the pose over the transport delay measured from ODOM's vehicle time "
+        "(controller.estimator_delay)")
+    vehicle_clock_synchronised: bool = flag(
+        False, "the vehicle time runs on the controller's time base (lockstep SIL, a "
+        "time-synchronised ECU); otherwise its offset is the smallest delay seen")
+    max_transport_delay_s: float = number(0.15, 0.0, 1.0, "s",
+                                          "longest transport delay compensated per direction")
     history_capacity: int = integer(1024, 8, 1_000_000, "entries of the dead-reckoning track")
     max_odom_gap_s: float = number(0.5, 1e-4, 60.0, "s",
                                    "a longer gap between speed samples restarts their "

@@ -202,9 +202,10 @@ class DockingController:
         if self._dock_pending:
             self._start_when_streams_arrived(meas)
         vstate = status.state if status is not None else VehicleState.OK
+        delay = self.estimator.delay
         out = self.mission.update(
-            t_s,
-            est.pose_dock if est.initialised and self._in_range(est) else None,
+            t_s,  # the pose predicted over the loop delay (controller.estimator_delay)
+            delay.predict(est.pose_dock) if est.initialised and self._in_range(est) else None,
             dock_seen=est.dock_age_s <= cfg.dock_seen_max_age_s,
             dock_stable=est.dock_streak >= cfg.dock_stable_count,
             vehicle_state=vstate,
@@ -214,6 +215,7 @@ class DockingController:
         )
         if vstate != VehicleState.OK and not kind:
             kind = FaultKind.VEHICLE
+        delay.record_command(out.twist.v_mps, out.twist.omega_radps, dt_s)
         cmd = self.output.command(out, est, dt_s)
         if t_s >= self._next_heartbeat:
             self._next_heartbeat = t_s + cfg.heartbeat_period_s - 1e-9

@@ -105,11 +105,14 @@ AUTOPILOT_STATUS_MAX_AGE_S = 1.5
 
 
 def controller_config_from_scenario(
-    scenario: Any, *, rate_hz: float | None = None, output: str | None = None
+    scenario: Any, *, rate_hz: float | None = None, output: str | None = None,
+    vehicle_clock_synchronised: bool = False,
 ) -> ControllerConfig:
     """ControllerConfig for `scenario` (nominal geometry + its [controller] table) [SI units].
 
-    rate_hz / output (e.g. "twist" for a MAVLink wire) override the table when given.
+    rate_hz / output (e.g. "twist" for a MAVLink wire) override the table when given;
+    vehicle_clock_synchronised: the vehicle's time runs on the controller's clock (lockstep
+    SIL), the default of [controller.estimator] vehicle_clock_synchronised.
     """
     table = dict(scenario.controller or {})
     est_table = dict(table.pop("estimator", {}) or {})
@@ -130,6 +133,7 @@ def controller_config_from_scenario(
                  **{"wheel_radius_m": v.wheel_radius_m, "track_width_m": v.track_width_m,
                     "ticks_per_rev": v.ticks_per_rev,
                     "wheelbase_m": v.wheelbase_m if vehicle_type == "ackermann" else 0.0,
+                    "vehicle_clock_synchronised": vehicle_clock_synchronised,
                     **(AUTOPILOT_STREAM_AGES_S if autopilot else can_ages),
                     **est_table})
     # final approach keeps |v| above the wheel-motor deadband (with margin)

@@ -192,7 +192,8 @@ def run_sil(
     if wire not in WIRES:
         raise ValueError(f"wire={wire!r}: expected one of {WIRES}")
     cfg = controller_config_from_scenario(scenario, rate_hz=rate_hz,
-                                          output="twist" if wire == "mavlink" else None)
+                                          output="twist" if wire == "mavlink" else None,
+                                          vehicle_clock_synchronised=not realtime)
     wall = MonotonicClock()
     clock = wall if realtime else SimClock()
     vehicle, link, release = _open_wire(wire, scenario, seed, clock, bus, can_log_path)
