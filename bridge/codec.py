@@ -265,7 +265,7 @@ class FrameDecoder:
     def decode(self, arb_id: int, data: bytes | bytearray,
                t_s: float) -> tuple[int, Any] | None:
         """(stream index, typed value received at t_s [s]) of an accepted frame, else None."""
-        status = self.e2e.check(arb_id, data)
+        status = self.e2e.check(arb_id, data, t_s)
         if status is not _E2E_OK and status is not _E2E_OK_SOME_LOST:
             return None
         route = self._routes.get(arb_id)

@@ -49,7 +49,16 @@ resynchronisation candidate instead: a following frame within MaxDeltaCounter of
 of the last accepted one) is accepted as OK_SOME_LOST and becomes the reference. That is the
 recovery after a gap of more than MaxDeltaCounter - 1 lost frames or a sender restart (one
 frame is lost; like Profile 1's SyncCounter with one frame). Two frames in forward order are
-needed to move the reference, so a single replayed or late frame never does. The first frame
+needed to move the reference, so a single replayed or late frame never does.
+
+Time-aware tolerance (optional): AUTOSAR E2E Profile 1 raises the allowed delta by one for
+every receive cycle that brought no new data, so a long gap is not mistaken for an old frame.
+Given each data ID's nominal cycle time (`cycle_times_s`, the DBC's GenMsgCycleTime) and the
+frames' receive times (`check(..., t_s)`), a counter step larger than MaxDeltaCounter is
+accepted (OK_SOME_LOST) when the time since the last accepted frame explains it: delta <=
+elapsed / cycle + LATE_SLACK_CYCLES. An old or reordered frame arrives right after newer
+ones, so the elapsed time does not explain its large step: still WRONG_SEQUENCE. Without a
+receive time the rule is the counter window alone. The first frame
 of a message after start or reset is OK. Only OK and OK_SOME_LOST frames carry data to the
 application (ACCEPTED); every class is counted.
 
@@ -58,6 +67,7 @@ No controller import: firmware_sim uses this module too.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Iterable, Mapping
 from enum import IntEnum
 
@@ -76,6 +86,8 @@ COUNTER_MODULO = 16
 MAX_DELTA_COUNTER = 7
 """Default MaxDeltaCounter: largest counter step accepted (OK_SOME_LOST), up to 6 frames lost;
 steps 8..15 (frames up to 8 positions old) are WRONG_SEQUENCE."""
+LATE_SLACK_CYCLES = 0.5
+"""Receive-time jitter [cycles] allowed when the elapsed time explains a counter step."""
 CRC_BYTE = 0
 """Index of the CRC byte in the frame."""
 COUNTER_BYTE = 1
@@ -200,14 +212,22 @@ class E2EReceiver:
     """
 
     def __init__(self, expected_lengths: Mapping[int, int],
-                 max_delta_counter: int = MAX_DELTA_COUNTER, poly: int = CRC_POLY) -> None:
-        """Configure known IDs/lengths and the largest accepted counter step (1..15)."""
+                 max_delta_counter: int = MAX_DELTA_COUNTER, poly: int = CRC_POLY,
+                 cycle_times_s: Mapping[int, float] | None = None) -> None:
+        """Configure known IDs/lengths, the largest accepted counter step (1..15) and the
+        nominal cycle time [s] per ID (the time-aware tolerance; none: counter rule only)."""
         if not 1 <= max_delta_counter < COUNTER_MODULO:
             raise ValueError(f"max_delta_counter = {max_delta_counter!r}: "
                              f"expected 1..{COUNTER_MODULO - 1}")
         for data_id, length in expected_lengths.items():
             if not 2 <= length <= 8:
                 raise ValueError(f"expected_lengths[{data_id:#x}] = {length!r}: expected 2..8")
+        cycles = dict(cycle_times_s or {})
+        for data_id, cycle in cycles.items():
+            if not (isinstance(cycle, int | float) and cycle > 0 and math.isfinite(cycle)):
+                raise ValueError(f"cycle_times_s[{data_id:#x}] = {cycle!r}: expected > 0 s")
+        self._cycle_s = cycles
+        self._last_t: dict[int, float] = {}
         self._lengths = dict(expected_lengths)
         self._max_delta = max_delta_counter
         self._poly = poly
@@ -233,12 +253,16 @@ class E2EReceiver:
         if data_id is None:
             self._last.clear()
             self._candidate.clear()
+            self._last_t.clear()
         else:
             self._last.pop(data_id, None)
             self._candidate.pop(data_id, None)
+            self._last_t.pop(data_id, None)
 
-    def check(self, data_id: int, frame: bytes | bytearray) -> E2EStatus:
-        """Classify one frame, update the counter state and the counts; never raises."""
+    def check(self, data_id: int, frame: bytes | bytearray,
+              t_s: float | None = None) -> E2EStatus:
+        """Classify one frame (received at t_s [s], optional), update the counter state and
+        the counts; never raises."""
         cfg = self._cfg.get(data_id)
         if cfg is None:
             self.counts[_UNKNOWN_ID] += 1
@@ -250,36 +274,46 @@ class E2EReceiver:
             if frame[0] != _crc_over_payload(c0, self._crc_table, frame) ^ CRC_XOR_OUT:
                 status = _CRC_ERROR
             else:
-                status = self._sequence(data_id, frame[1] & 0x0F)
+                status = self._sequence(data_id, frame[1] & 0x0F, t_s)
         self.counts[status] += 1
         per_id[status] += 1
         return status
 
-    def _sequence(self, data_id: int, counter: int) -> E2EStatus:
+    def _sequence(self, data_id: int, counter: int, t_s: float | None) -> E2EStatus:
         """Alive-counter status of a CRC-valid frame; moves the reference only if accepted."""
         last = self._last.get(data_id)
         if last is None:
-            self._last[data_id] = counter
-            return _OK
-        delta = (counter - last) % COUNTER_MODULO
-        if delta == 1:
             status = _OK
-        elif delta == 0:
-            return _REPEATED
-        elif delta <= self._max_delta:
-            status = _OK_SOME_LOST
         else:
-            cand = self._candidate.get(data_id)
-            step = COUNTER_MODULO if cand is None else (counter - cand) % COUNTER_MODULO
-            if step == 0:
-                return _REPEATED  # a copy of the previous (rejected) frame
-            if step > self._max_delta:
-                self._candidate[data_id] = counter
-                return _WRONG_SEQUENCE
-            status = _OK_SOME_LOST  # in sequence after the candidate: resynchronised
+            delta = (counter - last) % COUNTER_MODULO
+            if delta == 1:
+                status = _OK
+            elif delta == 0:
+                return _REPEATED
+            elif delta <= self._max_delta or self._gap_explains(data_id, delta, t_s):
+                status = _OK_SOME_LOST
+            else:
+                cand = self._candidate.get(data_id)
+                step = COUNTER_MODULO if cand is None else (counter - cand) % COUNTER_MODULO
+                if step == 0:
+                    return _REPEATED  # a copy of the previous (rejected) frame
+                if step > self._max_delta:
+                    self._candidate[data_id] = counter
+                    return _WRONG_SEQUENCE
+                status = _OK_SOME_LOST  # in sequence after the candidate: resynchronised
         self._last[data_id] = counter
         self._candidate.pop(data_id, None)
+        if t_s is not None:
+            self._last_t[data_id] = t_s
         return status
+
+    def _gap_explains(self, data_id: int, delta: int, t_s: float | None) -> bool:
+        """True if the time since the last accepted frame covers a counter step of delta."""
+        cycle = self._cycle_s.get(data_id)
+        t_last = self._last_t.get(data_id)
+        if t_s is None or cycle is None or t_last is None:
+            return False
+        return delta <= (t_s - t_last) / cycle + LATE_SLACK_CYCLES
 
 
 _OK = E2EStatus.OK

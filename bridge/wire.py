@@ -409,7 +409,9 @@ class WireReceiver:
         self.wire = wire
         lengths = (wire.ids_sent_by(sender) if sender is not None
                    else {s.arb_id: s.length for s in wire.messages.values()})
-        self.e2e = E2EReceiver(lengths, max_delta_counter=max_delta_counter, poly=poly)
+        self.e2e = E2EReceiver(lengths, max_delta_counter=max_delta_counter, poly=poly,
+                               cycle_times_s={i: wire.message_by_id(i).cycle_time_s
+                                              for i in lengths})
         self._names = {i: wire.message_by_id(i).name for i in lengths}
 
     @property
@@ -417,9 +419,11 @@ class WireReceiver:
         """Frames seen per E2E status."""
         return self.e2e.counts
 
-    def receive(self, arb_id: int, data: bytes | bytearray) -> RxResult:
-        """Classify one frame; decode it if OK / OK_SOME_LOST; never raises on bad frames."""
-        status = self.e2e.check(arb_id, data)
+    def receive(self, arb_id: int, data: bytes | bytearray,
+                t_s: float | None = None) -> RxResult:
+        """Classify one frame (received at t_s [s], optional: the time-aware E2E tolerance);
+        decode it if OK / OK_SOME_LOST; never raises on bad frames."""
+        status = self.e2e.check(arb_id, data, t_s)
         name = self._names.get(arb_id)
         if status not in ACCEPTED or name is None:
             return RxResult(status, name, None)

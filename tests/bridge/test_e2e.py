@@ -141,6 +141,33 @@ def test_repeats_and_old_frames_are_rejected_and_do_not_move_the_reference(
         assert r.counts[E2EStatus.REPEATED] == 2
 
 
+@pytest.mark.parametrize("lost", [1, 6, 7, 10, 13])
+def test_with_receive_times_a_gap_the_elapsed_time_explains_is_accepted(lost: int) -> None:
+    """Time-aware tolerance (Profile 1's MaxDeltaCounter growing per empty cycle): k lost
+    frames of a 10 ms message, the next one arriving (k + 1) cycles later, is OK_SOME_LOST
+    whatever k; a frame one position old arriving right after is still WRONG_SEQUENCE."""
+    r = E2EReceiver({ID: 8}, cycle_times_s={ID: 0.01})
+    for c in range(3):
+        assert r.check(ID, frame(c), 0.01 * c) in ACCEPTED
+    t = 0.02 + 0.01 * (lost + 1)
+    after = (2 + lost + 1) % 16
+    assert r.check(ID, frame(after), t) is E2EStatus.OK_SOME_LOST
+    assert r.check(ID, frame((after - 1) % 16), t + 0.001) is E2EStatus.WRONG_SEQUENCE
+    assert r.check(ID, frame((after + 1) % 16), t + 0.01) is E2EStatus.OK
+    # without receive times the counter window alone decides
+    plain = E2EReceiver({ID: 8}, cycle_times_s={ID: 0.01})
+    for c in range(3):
+        plain.check(ID, frame(c))
+    want = E2EStatus.OK_SOME_LOST if lost + 1 <= e2e.MAX_DELTA_COUNTER else (
+        E2EStatus.WRONG_SEQUENCE)
+    assert plain.check(ID, frame(after)) is want
+
+
+def test_cycle_time_errors_name_the_id() -> None:
+    with pytest.raises(ValueError, match=r"cycle_times_s\[0x200\] = 0"):
+        E2EReceiver({ID: 8}, cycle_times_s={ID: 0})
+
+
 def _model(steps: list[int], max_delta: int) -> list[E2EStatus]:
     """Reference of the counter rule: judged against the last accepted counter; a rejected
     frame is only a resynchronisation candidate (see bridge/e2e.py)."""

@@ -32,3 +32,22 @@ def test_bad_keys_and_values_name_the_key_the_value_and_the_range(table, text) -
     with pytest.raises(ConfigError) as info:
         controller_config_from_scenario(scenario_from_dict({"controller": table}))
     assert text in str(info.value)
+
+
+def test_can_stream_ages_are_ten_periods_of_each_streams_rate() -> None:
+    """VEH_STATUS at 10 Hz: 1.0 s; ODOM / IMU / STEER_FB at 100 Hz: 0.1 s; a slower stream
+    gets a longer age; the [controller] tables still override; MAVLink keeps its own."""
+    cfg = controller_config_from_scenario(scenario_from_dict({}))
+    est = cfg.estimator
+    assert cfg.status_max_age_s == pytest.approx(1.0)
+    assert (est.max_age_odometry_s, est.max_age_imu_s, est.max_age_steering_s) == (
+        pytest.approx(0.1), pytest.approx(0.1), pytest.approx(0.1))
+    slow = controller_config_from_scenario(scenario_from_dict(
+        {"sensors": {"status": {"rate_hz": 2.0}, "imu": {"rate_hz": 50.0}}}))
+    assert slow.status_max_age_s == pytest.approx(5.0)
+    assert slow.estimator.max_age_imu_s == pytest.approx(0.2)
+    fixed = controller_config_from_scenario(scenario_from_dict(
+        {"controller": {"status_max_age_s": 0.7, "estimator": {"max_age_imu_s": 0.3}}}))
+    assert fixed.status_max_age_s == 0.7 and fixed.estimator.max_age_imu_s == 0.3
+    twist = controller_config_from_scenario(scenario_from_dict({}), output="twist")
+    assert twist.status_max_age_s == 1.5 and twist.estimator.max_age_imu_s == 0.5
