@@ -12,9 +12,10 @@ stage (controller.output_stage). The output is ALWAYS a Twist, whatever the vehi
 Phases (controller.types.Phase), all positions in the dock frame (vehicle reference point: axle
 centre for a diff drive, rear axle for a car; docked = (0, 0, 0), staging default (-0.7, 0, 0)):
 
+    IDLE --adopt_docked()--> DOCKED (a vehicle already on the dock: contact + pose in tolerance)
     IDLE --dock()--> NAVIGATE --staging reached--> WAIT_DETECTION --stable detection-->
     FINAL_APPROACH --contact, or pose within tolerance (position AND heading) for N ticks-->
-    DOCKED (holds zero) --undock()--> UNDOCK (back out to staging) --> IDLE
+    DOCKED (holds zero) --undock()--> UNDOCK (back out to staging, held undock_settle_s) --> IDLE
 
     failed approach (timeout, lateral/heading error at the dock entry line, overshoot, no
     stable detection, dock lost for too long) --> RETRY (back to staging) --> WAIT_DETECTION ...
@@ -36,6 +37,9 @@ centre for a diff drive, rear axle for a car; docked = (0, 0, 0), staging defaul
 
 Commands: dock() when DOCKED or docking is a no-op (accepted, reason says why); undock() when
 not DOCKED is refused (CommandResult accepted=False), never raised; cancel() -> IDLE.
+adopt_docked(pose, contact_docked=...) in IDLE takes a vehicle found on the dock as DOCKED
+(IDLE -> DOCKED) when it reports dock contact and the estimate is within the docked
+tolerances, so that undock() can back it out; refused with the reason otherwise.
 
 Vehicles: what differs (to staging, scanning, final approach law, backing out) is one
 VehicleBehaviour (controller.mission_types), chosen once from MissionParams.vehicle:
@@ -58,6 +62,7 @@ from controller.docking_car import (
 )
 from controller.docking_diffdrive import DiffDriveBehaviour, dock_axis_twist
 from controller.mission_checks import (
+    adopt_refusal,
     approach_failure,
     check_tick_inputs,
     within_docked_tolerance,
@@ -141,6 +146,7 @@ class DockingMission:
         self._clear_since: float | None = None
         self._lost_since: float | None = None
         self._stable_since: float | None = None
+        self._at_staging_since: float | None = None
         self._docked_count = 0
 
     # ----------------------------------------------------------------------- properties
@@ -199,6 +205,27 @@ class DockingMission:
         self._enter(Phase.UNDOCK, "undock() requested")
         self._phase_t0 = None
         return CommandResult(True, "undocking started")
+
+    def adopt_docked(
+        self, pose_dock: Pose2D | None, *, contact_docked: bool, missing: str = ""
+    ) -> CommandResult:
+        """Start in DOCKED: a vehicle found on the dock (IDLE -> DOCKED), so that undock() backs
+        it out. Accepted in IDLE when no stream is missing (missing: the required streams not
+        received yet, "" if none), the vehicle reports dock contact (or charging) and the
+        measured pose_dock (None: none yet) is within the docked tolerances; refused with the
+        reason otherwise. A no-op when already DOCKED."""
+        ph = self._phase
+        if ph == Phase.DOCKED:
+            return CommandResult(True, "already docked: adopt_docked() is a no-op")
+        if ph != Phase.IDLE:
+            return CommandResult(False, f"adopt refused: not idle (phase {ph.name})")
+        why = adopt_refusal(pose_dock, contact_docked, missing, self.params)
+        if why:
+            return CommandResult(False, f"adopt refused: {why}")
+        self._retries = 0
+        self._enter(Phase.DOCKED, "adopted: dock contact, estimate within the docked tolerance")
+        self._phase_t0 = None
+        return CommandResult(True, "adopted as docked")
 
     def cancel(self) -> CommandResult:
         """Stop whatever the mission is doing and go IDLE (zero twist)."""
@@ -277,6 +304,7 @@ class DockingMission:
         self._reason = reason
         self._lost_since = None
         self._stable_since = None
+        self._at_staging_since = None
         self._docked_count = 0
         self._clear_since = None
         self.behaviour.reset(phase)
@@ -500,9 +528,18 @@ class DockingMission:
         move = self.behaviour.back_out(tick.t_s, pose, tick.speed_mps, self._last_v, retry)
         if move.failure:
             self._fail(move.failure)
-        elif move.done:
-            if retry:
-                self._enter(Phase.WAIT_DETECTION, "staging regained")
-            else:
-                self._enter(Phase.IDLE, "undocked: staging reached")
+        elif not move.done:
+            self._at_staging_since = None
+        elif retry:
+            self._enter(Phase.WAIT_DETECTION, "staging regained")
+        elif self._settled_at_staging(tick.t_s):
+            self._enter(Phase.IDLE, "undocked: staging reached")
         return move
+
+    def _settled_at_staging(self, t_s: float) -> bool:
+        """UNDOCK: the staging pose held for undock_settle_s while commanding zero (a vehicle
+        still turning when it got there coasts on: if that takes it out of the tolerance, the
+        behaviour drives again and the settle restarts)."""
+        if self._at_staging_since is None:
+            self._at_staging_since = t_s
+        return t_s - self._at_staging_since >= self.params.undock_settle_s
