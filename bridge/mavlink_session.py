@@ -10,12 +10,17 @@
     dockpilot does not fight a pilot). shutdown(): STOPPING (HOLD, then disarm unless
     stay_armed) -> STOPPED.
 
-Commands (COMMAND_LONG) go one at a time with a bounded COMMAND_ACK wait and retries; a
-refusal is reported by its MAV_RESULT name. The mode is confirmed from HEARTBEAT.custom_mode
-and arming from HEARTBEAT.base_mode, never from the ACK alone. Telemetry: a stream-group
-request for WHEEL_DISTANCE (ArduPilot sends it only so) first, because a later group request
-resets per-message intervals; then MAV_CMD_SET_MESSAGE_INTERVAL per message (capped at
-25 Hz, ArduPilot denies more); re-requested when a stream goes quiet.
+Commands (COMMAND_LONG) go one at a time; one whose COMMAND_ACK does not come within
+ack_timeout_s is sent again with `confirmation` + 1 (as ground stations do), up to
+ack_attempts sends; a refusal is reported by its MAV_RESULT name. The mode is confirmed from
+HEARTBEAT.custom_mode and arming from HEARTBEAT.base_mode, never from the ACK alone.
+Telemetry (bridge.mavlink_streams.StreamKeeper): a stream-group request for WHEEL_DISTANCE
+(ArduPilot sends it only so) first, because a group request resets per-message intervals;
+then MAV_CMD_SET_MESSAGE_INTERVAL per message (capped at 25 Hz, ArduPilot denies more); any
+stream whose messages stop arriving is asked for again, during the start-up and later.
+A HEARTBEAT overdue by hb_request_after_s is asked for (MAV_CMD_REQUEST_MESSAGE) every
+hb_request_every_s, so a lost packet or two does not declare a live vehicle lost; the vehicle
+is LOST only when no HEARTBEAT at all came for lost_after_s (docs/mavlink_link.md).
 """
 
 from __future__ import annotations
@@ -27,6 +32,8 @@ from typing import Any, NamedTuple
 
 from pymavlink.dialects.v20 import ardupilotmega as mav
 
+from bridge.mavlink_streams import StreamKeeper, StreamRequest, members_reset_by
+
 ROVER_MODES = {0: "MANUAL", 1: "ACRO", 3: "STEERING", 4: "HOLD", 5: "LOITER", 6: "FOLLOW",
                7: "SIMPLE", 8: "DOCK", 9: "CIRCLE", 10: "AUTO", 11: "RTL", 12: "SMART_RTL",
                15: "GUIDED", 16: "INITIALISING"}
@@ -34,8 +41,6 @@ ROVER_MODES = {0: "MANUAL", 1: "ACRO", 3: "STEERING", 4: "HOLD", 5: "LOITER", 6:
 GUIDED = 15
 HOLD = 4
 ARMED_FLAG = mav.MAV_MODE_FLAG_SAFETY_ARMED
-MAX_STREAM_HZ = 25.0
-"""ArduPilot accepts SET_MESSAGE_INTERVAL up to 25 Hz for ATTITUDE / LOCAL_POSITION_NED."""
 _NOT_AUTOPILOT_TYPES = {mav.MAV_TYPE_GCS, mav.MAV_TYPE_ONBOARD_CONTROLLER, mav.MAV_TYPE_CAMERA,
                         mav.MAV_TYPE_GIMBAL, mav.MAV_TYPE_ADSB}
 _RESULT_NAMES = {k: v.name for k, v in mav.enums["MAV_RESULT"].items()}
@@ -61,8 +66,15 @@ class SessionConfig(NamedTuple):
 
     heartbeat_timeout_s: float = 10.0
     lost_after_s: float = 3.0
-    ack_timeout_s: float = 1.0
+    ack_timeout_s: float = 0.5
+    ack_attempts: int = 10
+    """Sends of one COMMAND_LONG without a COMMAND_ACK before it counts as unanswered (a
+    stream request: `attempts`; the stream keeper asks again later anyway)."""
     attempts: int = 3
+    """Confirmation rounds (mode / arming not seen in the HEARTBEAT) and TEMPORARILY_REJECTED
+    retries."""
+    hb_request_after_s: float = 1.5
+    hb_request_every_s: float = 0.25
     confirm_timeout_s: float = 3.0
     position_timeout_s: float = 30.0
     stay_armed: bool = False
@@ -81,6 +93,8 @@ class _Command(NamedTuple):
     params: tuple[float, ...]
     label: str
     fatal: bool
+    stream: str = ""
+    """The telemetry stream a SET_MESSAGE_INTERVAL asks for ("" for other commands)."""
 
 
 def mode_name(custom_mode: int) -> str:
@@ -119,9 +133,16 @@ class Session:
         self._rounds = 0
         self.refusals: list[str] = []
         self.position_seen = False
-        self._last_seen: dict[str, float] = {}
-        self._next_rerequest = -math.inf
+        self.streams = StreamKeeper(self._wanted_streams())
+        self._next_hb_request = -math.inf
+        self.heartbeat_requests = 0
         self.been_active = False
+
+    def _wanted_streams(self) -> tuple[tuple[str, float], ...]:
+        """(message, rate [Hz]) of every stream to keep, WHEEL_DISTANCE (a group) first."""
+        wd = (("WHEEL_DISTANCE", self.cfg.wheel_distance_hz),) \
+            if self.cfg.wheel_distance_hz > 0 else ()
+        return wd + tuple(self.cfg.streams_hz)
 
     # ------------------------------------------------------------------ inputs
     def on_heartbeat(self, m: Any, src_system: int, src_component: int, now: float) -> bool:
@@ -141,8 +162,8 @@ class Session:
         if self.state is State.WAIT_HEARTBEAT:
             self._event(f"vehicle found: system {src_system} component {src_component}, "
                         f"{mode_name(self.custom_mode)}, {'armed' if self.armed else 'disarmed'}")
-            self._request_streams()
             self._enter(State.WAIT_POSITION, now)
+            self._keep_streams(now)
         elif self.state is State.LOST:
             self._event("vehicle HEARTBEAT back")
             self._resume_or_hold(now)
@@ -169,6 +190,8 @@ class Session:
             self._queue.insert(0, p)
             return
         name = _RESULT_NAMES.get(m.result, f"MAV_RESULT {m.result}")
+        if p.stream:
+            self.streams.refuse(p.stream)
         if p.fatal and self.state in (State.SET_GUIDED, State.ARMING):
             self._fail(f"vehicle refused {p.label}: {name}", "refused", now)
         else:
@@ -177,7 +200,7 @@ class Session:
 
     def on_message(self, name: str, now: float) -> None:
         """Any other message of the target (for quiet-stream detection)."""
-        self._last_seen[name] = now
+        self.streams.seen(name, now)
         if name == "LOCAL_POSITION_NED":
             self.position_seen = True
 
@@ -211,6 +234,9 @@ class Session:
                                          f"{self.cfg.lost_after_s:g} s")
             self._pending = None
             return
+        self._ask_heartbeat(now)
+        if st is not State.STOPPING:
+            self._keep_streams(now)
         self._pump_commands(now)
         if st is State.SET_GUIDED:
             self._tick_mode(now, GUIDED, "GUIDED", State.ARMING)
@@ -225,8 +251,6 @@ class Session:
             self._tick_arm(now)
         elif st is State.STOPPING:
             self._tick_stop(now)
-        elif st is State.ACTIVE:
-            self._rerequest_quiet(now)
 
     def _tick_mode(self, now: float, mode: int, label: str, then: State) -> None:
         """Ask for `mode` until HEARTBEAT.custom_mode confirms it, then enter `then`."""
@@ -280,10 +304,10 @@ class Session:
         if p is not None:
             if now - self._pending_sent < self.cfg.ack_timeout_s:
                 return
-            if self._pending_attempt >= self.cfg.attempts:
+            if self._pending_attempt >= (self.cfg.attempts if p.stream else self.cfg.ack_attempts):
                 self._pending = None
                 if p.fatal and self.state in (State.SET_GUIDED, State.ARMING):
-                    self._fail(f"no COMMAND_ACK for {p.label} after {self.cfg.attempts} "
+                    self._fail(f"no COMMAND_ACK for {p.label} after {self.cfg.ack_attempts} "
                                "attempts", "refused", now)
                 else:
                     self.refusals.append(f"{p.label}: no COMMAND_ACK")
@@ -299,30 +323,48 @@ class Session:
             self.target_system or 0, self.target_component or 0, p.command,
             self._pending_attempt - 1, *p.params))
 
-    def _request_streams(self) -> None:
-        """Stream group for WHEEL_DISTANCE first (it resets intervals), then per message."""
-        if self.cfg.wheel_distance_hz > 0:
-            self._send(mav.MAVLink_request_data_stream_message(
-                self.target_system or 0, self.target_component or 0,
-                mav.MAV_DATA_STREAM_EXTRA3, round(min(self.cfg.wheel_distance_hz,
-                                                      MAX_STREAM_HZ)), 1))
-        for name, hz in self.cfg.streams_hz:
-            msgid = getattr(mav, f"MAVLINK_MSG_ID_{name}")
-            interval_us = 1e6 / min(hz, MAX_STREAM_HZ)
-            self._queue.append(_Command(mav.MAV_CMD_SET_MESSAGE_INTERVAL,
-                                        (msgid, interval_us, 0, 0, 0, 0, 0),
-                                        f"{name} at {min(hz, MAX_STREAM_HZ):g} Hz", False))
-
-    def _rerequest_quiet(self, now: float) -> None:
-        """Ask again for the streams when one has gone quiet for 2 s (at most every 5 s)."""
-        if now < self._next_rerequest or self._queue or self._pending is not None:
+    def _keep_streams(self, now: float) -> None:
+        """(Re-)request every wanted stream that is quiet (bridge.mavlink_streams)."""
+        busy = frozenset(c.stream for c in (*self._queue, self._pending) if c is not None
+                         and c.stream)
+        due = self.streams.due(now, busy)
+        if not due:
             return
-        names = [n for n, _ in self.cfg.streams_hz if n != "BATTERY_STATUS"]
-        quiet = [n for n in names if now - self._last_seen.get(n, -math.inf) > 2.0]
-        if quiet:
-            self._next_rerequest = now + 5.0
-            self._event("streams quiet (" + ", ".join(quiet) + "): requested again")
-            self._request_streams()
+        if any(self.streams.requests[r.name] > 1 for r in due):
+            self._event("streams quiet (" + ", ".join(r.name for r in due)
+                        + "): requested again")
+        names = {r.name for r in due}
+        for r in due:
+            if r.group is not None:
+                self._send(mav.MAVLink_request_data_stream_message(
+                    self.target_system or 0, self.target_component or 0, r.group,
+                    round(r.hz), 1))
+                # the group request reset its members' intervals: ask for those again
+                for member in members_reset_by(r.group):
+                    if member not in names and member in self.streams.hz \
+                            and member not in busy and member not in self.streams.refused:
+                        self.streams.asked_before(member, now)
+                        self._queue_interval(StreamRequest(member, self.streams.hz[member], None))
+            else:
+                self._queue_interval(r)
+
+    def _queue_interval(self, r: StreamRequest) -> None:
+        """Queue MAV_CMD_SET_MESSAGE_INTERVAL for stream r (not fatal if refused)."""
+        msgid = getattr(mav, f"MAVLINK_MSG_ID_{r.name}")
+        self._queue.append(_Command(mav.MAV_CMD_SET_MESSAGE_INTERVAL,
+                                    (msgid, 1e6 / r.hz, 0, 0, 0, 0, 0),
+                                    f"{r.name} at {r.hz:g} Hz", False, r.name))
+
+    def _ask_heartbeat(self, now: float) -> None:
+        """Ask for a HEARTBEAT (MAV_CMD_REQUEST_MESSAGE 0) while one is overdue."""
+        late = now - self.last_hb_s
+        if late < self.cfg.hb_request_after_s or now < self._next_hb_request:
+            return
+        self._next_hb_request = now + self.cfg.hb_request_every_s
+        self.heartbeat_requests += 1
+        self._send(mav.MAVLink_command_long_message(
+            self.target_system or 0, self.target_component or 0, mav.MAV_CMD_REQUEST_MESSAGE,
+            0, mav.MAVLINK_MSG_ID_HEARTBEAT, 0, 0, 0, 0, 0, 0))
 
     # ------------------------------------------------------------------ transitions
     def _resume_or_hold(self, now: float) -> None:

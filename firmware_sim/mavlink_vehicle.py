@@ -356,8 +356,9 @@ class MavlinkVehicle:
         if msg_id == mavlink.MAVLINK_MSG_ID_AUTOPILOT_VERSION:
             return msgs.autopilot_version(self.system_id)
         for name, mid in MESSAGE_IDS.items():
-            if mid == msg_id:
-                return self._build(name, t_us)
+            if mid == msg_id:  # a heartbeat-loss fault silences requested HEARTBEATs too
+                return None if name == "HEARTBEAT" and not self._heartbeat_on(t_us) \
+                    else self._build(name, t_us)
         return None
 
     def _send(self, msg: Any, t_us: int, camera: bool = False) -> None:

@@ -18,12 +18,12 @@ from tests.bridge.mavlink_fake_rover import FakeRover
 PERIOD_S = 0.02
 
 
-def _pair(**rover_kw):
+def _pair(session: SessionConfig | None = None, **rover_kw):
     pipe = BytePipe()
     clock = SimClock()
     rover = FakeRover(pipe.a, **rover_kw)
     link = open_link("mavlink:pipe", clock_now=clock.now, pipe=pipe.b,
-                     session=SessionConfig(heartbeat_timeout_s=5.0))
+                     session=session or SessionConfig(heartbeat_timeout_s=5.0))
     return clock, rover, link
 
 
@@ -138,12 +138,16 @@ def test_wrong_command_type_is_a_caller_bug() -> None:
 
 
 def test_quiet_streams_are_requested_again() -> None:
-    clock, rover, link = _pair()
+    # only the streams the fake rover has (it sends no BATTERY_STATUS / WHEEL_DISTANCE)
+    clock, rover, link = _pair(SessionConfig(
+        heartbeat_timeout_s=5.0, wheel_distance_hz=0.0,
+        streams_hz=(("ATTITUDE", 25.0), ("LOCAL_POSITION_NED", 25.0), ("SYS_STATUS", 5.0))))
     _run(clock, rover, link, 3.0)
+    assert not any("streams quiet" in e for e in link.events)
     rover.streaming = False  # e.g. the autopilot rebooted its telemetry port
     out = _run(clock, rover, link, 4.0)
-    assert any("streams quiet" in e for e in link.events)
-    assert rover.streaming and out[-1][2].imu
+    assert any("streams quiet" in e and "ATTITUDE" in e for e in link.events)
+    assert rover.streaming and any(meas.imu for _, _, meas in out[-10:])
 
 
 def test_signed_link_talks_to_a_signed_rover() -> None:
