@@ -238,6 +238,7 @@ class Session:
         if st is not State.STOPPING:
             self._keep_streams(now)
         self._pump_commands(now)
+        st = self.state  # a command that went unanswered may have failed the start-up
         if st is State.SET_GUIDED:
             self._tick_mode(now, GUIDED, "GUIDED", State.ARMING)
         elif st is State.WAIT_POSITION:
