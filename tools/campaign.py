@@ -140,8 +140,11 @@ def run_case(job: CaseJob) -> dict[str, Any]:
 
 
 def faulted_run(job: CaseJob, spec: str, scenario_edit: Any = None,
-                max_time_s: float | None = None) -> tuple[Any, Observer, Any]:
-    """Run case `job` with fault SPEC (and an optional scenario edit): (result, obs, scenario)."""
+                max_time_s: float | None = None, *, mavlink: Any = None,
+                on_open: Any = None, probe: Any = None) -> tuple[Any, Observer, Any]:
+    """Run case `job` with fault SPEC (and an optional scenario edit): (result, obs, scenario).
+    mavlink: tools.sil.MavlinkOptions (signing, a byte-pipe attacker); on_open(vehicle, link)
+    and probe(t_s, meas, out, truth) as run_sil's (probe called after the Observer)."""
     from firmware_sim.scenario import with_faults
     from tools.sil import run_sil
 
@@ -151,8 +154,14 @@ def faulted_run(job: CaseJob, spec: str, scenario_edit: Any = None,
     if spec:
         scenario = with_faults(scenario, spec)
     obs = Observer()
+
+    def both(t_s: float, meas: Any, out: Any, truth: Any) -> None:
+        obs(t_s, meas, out, truth)
+        probe(t_s, meas, out, truth)
+
     r = run_sil(scenario, seed=sim_seed, max_time_s=max_time_s or job.max_time_s, record=False,
-                probe=obs, wire=job.wire)
+                probe=obs if probe is None else both, wire=job.wire, on_open=on_open,
+                mavlink=mavlink)
     return r, obs, scenario
 
 

@@ -26,7 +26,7 @@ import uuid
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import Any, NamedTuple
 
 import numpy as np
 
@@ -121,19 +121,30 @@ def _record(tel: Any, truth: Any) -> dict[str, Any]:
 
 
 def _open_wire(wire: str, scenario: Scenario, seed: int, clock: Any, bus: str,
-               raw_log_path: str | Path | None) -> tuple[Any, Any, Callable[[], None]]:
+               raw_log_path: str | Path | None,
+               mavlink: MavlinkOptions | None = None) -> tuple[Any, Any, Callable[[], None]]:
     """(vehicle emulator, controller-side link, release()) of a lockstep run on `wire`."""
     raw = str(raw_log_path) if raw_log_path else None
     if wire == "mavlink":
         from bridge.byte_pipe import BytePipe
+        from bridge.mavlink_signing import Signer
         from firmware_sim.mavlink_vehicle import MavlinkVehicle, signing_time_unix_s
 
+        def unix_s() -> float:
+            return signing_time_unix_s(clock.now())
+
+        opts = mavlink or MavlinkOptions()
         pipe = BytePipe()
-        vehicle = MavlinkVehicle(scenario, seed, pipe.a)
+        ends: tuple[Any, Any] = (pipe.a, pipe.b)
+        if opts.tamper is not None:  # e.g. tools.mavlink_attack (campaign row 7d)
+            ends = opts.tamper(pipe.a, pipe.b, unix_s)
+        key = opts.signing_key
+        vehicle = MavlinkVehicle(scenario, seed, ends[0], signing_key=key)
         # the run's own clock stamps the .tlog (and signing), as the emulator's side does
-        link = open_link("mavlink:pipe", clock_now=clock.now, pipe=pipe.b, tlog_path=raw,
+        link = open_link("mavlink:pipe", clock_now=clock.now, pipe=ends[1], tlog_path=raw,
                          fiducial_dock=Pose2D(scenario.dock.fiducial_x_m, 0.0, 0.0),
-                         unix_time_s=lambda: signing_time_unix_s(clock.now()))
+                         unix_time_s=unix_s,
+                         signer=None if key is None else Signer(key, unix_time_s=unix_s))
         return vehicle, link, lambda: None
     channel = f"dockpilot-sil-{uuid.uuid4().hex[:12]}"
     vbus = open_bus(f"can:{bus}:{channel}")
@@ -154,6 +165,14 @@ def _open_wire(wire: str, scenario: Scenario, seed: int, clock: Any, bus: str,
     return VehicleSim(scenario, vbus, seed), link, vbus.shutdown
 
 
+class MavlinkOptions(NamedTuple):
+    """MAVLink-wire extras of a lockstep run: signing on both ends, a byte-pipe tamperer
+    (tamper(vehicle_end, controller_end, unix_time_s) -> the two ends to use instead)."""
+
+    signing_key: bytes | None = None
+    tamper: Callable[[Any, Any, Callable[[], float]], tuple[Any, Any]] | None = None
+
+
 def run_sil(
     scenario: Scenario,
     *,
@@ -172,6 +191,7 @@ def run_sil(
     cycles: int = 0,
     probe: Callable[[float, Any, Any, Any], None] | None = None,
     on_open: Callable[[Any, Any], None] | None = None,
+    mavlink: MavlinkOptions | None = None,
 ) -> SilResult:
     """Run one lockstep docking run of `scenario` [seeded]; stop hold_after_dock_s after docking.
 
@@ -185,6 +205,7 @@ def run_sil(
     (tools.fault_bus.BusOffBus). probe(t_s, measurements, step_output, truth), if given, sees
     every tick (the fault campaign's observers); on_open(vehicle, link) is called once both
     exist (the soak's queue and counter checks). Mission events are kept only when record.
+    mavlink: MavlinkOptions (signing key, byte-pipe tamperer) of a wire="mavlink" run.
     live_port (realtime only): also serve the log's channels to Foxglove (tools.foxglove_live).
     """
     if bus not in SIL_BUSES:
@@ -195,7 +216,8 @@ def run_sil(
                                           output="twist" if wire == "mavlink" else None)
     wall = MonotonicClock()
     clock = wall if realtime else SimClock()
-    vehicle, link, release = _open_wire(wire, scenario, seed, clock, bus, can_log_path)
+    vehicle, link, release = _open_wire(wire, scenario, seed, clock, bus, can_log_path,
+                                        mavlink)
     ctrl = DockingController(cfg)
     if wire == "mavlink":
         ctrl.estimator.set_dock_ned(dock_ned_from_scenario(scenario))
