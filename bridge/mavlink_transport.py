@@ -21,6 +21,7 @@ import os
 import select
 import socket
 import time
+from collections.abc import Callable
 from typing import Any, NamedTuple, Protocol
 from urllib.parse import parse_qsl
 
@@ -110,8 +111,77 @@ class _SocketErrors:
         self.errors += 1
         self.last_error = f"{type(exc).__name__}: {exc}"
 
+    def _drain(self, recv_one: Callable[[], bytes | None],
+               on_error: Callable[[OSError], None]) -> bytes:
+        """Call recv_one() until it would block or returns None; the chunks joined."""
+        chunks = []
+        while True:
+            try:
+                data = recv_one()
+            except (BlockingIOError, InterruptedError):
+                break
+            except OSError as exc:
+                on_error(exc)
+                break
+            if data is None:
+                break
+            chunks.append(data)
+        return b"".join(chunks)
 
-class TcpTransport(_SocketErrors):
+    def _guarded_send(self, send: Callable[[], object],
+                      on_error: Callable[[OSError], None]) -> bool:
+        """send() once: True if it went out; a full buffer is counted, other errors go to
+        on_error (False either way, never raised)."""
+        try:
+            send()
+            return True
+        except (BlockingIOError, InterruptedError) as exc:  # buffer full: the peer resyncs
+            self._fail(exc)
+            return False
+        except OSError as exc:
+            on_error(exc)
+            return False
+
+
+class _StreamSocket(_SocketErrors):
+    """A connected, non-blocking stream socket (or none): drain, send, drop on error."""
+
+    def __init__(self) -> None:
+        super().__init__()
+        self._sock: socket.socket | None = None
+
+    def _recv_all(self, closed_text: str) -> bytes:
+        """Every byte the socket holds now; a closed or failed connection is dropped."""
+
+        def recv_one() -> bytes | None:
+            if self._sock is None:
+                return None
+            data = self._sock.recv(_READ_SIZE)
+            if not data:
+                self._drop(ConnectionError(closed_text))
+                return None
+            return data
+
+        return self._drain(recv_one, self._drop)
+
+    def _send_all(self, data: bytes) -> bool:
+        """Send data on the connected socket (False if none, full or failed)."""
+        sock = self._sock
+        if sock is None:
+            return False
+        return self._guarded_send(lambda: sock.sendall(data), self._drop)
+
+    def _drop(self, exc: BaseException) -> None:
+        self._fail(exc)
+        self._close_sock()
+
+    def _close_sock(self) -> None:
+        if self._sock is not None:
+            self._sock.close()
+            self._sock = None
+
+
+class TcpTransport(_StreamSocket):
     """TCP client. The first connection blocks (bounded); a lost one is re-opened in the
     background (non-blocking connect, at most once per second), so the loop never waits."""
 
@@ -121,8 +191,7 @@ class TcpTransport(_SocketErrors):
         """Connect to host:port (OSError naming the address if it cannot be reached)."""
         super().__init__()
         self.address = (host, port)
-        self._sock: socket.socket | None = socket.create_connection(self.address,
-                                                                    timeout=connect_timeout_s)
+        self._sock = socket.create_connection(self.address, timeout=connect_timeout_s)
         self._sock.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
         self._sock.setblocking(False)
         self._connecting = False
@@ -156,51 +225,22 @@ class TcpTransport(_SocketErrors):
         """Bytes available now (b"" if none or disconnected)."""
         if not self._ready():
             return b""
-        chunks = []
-        while self._sock is not None:
-            try:
-                data = self._sock.recv(_READ_SIZE)
-            except (BlockingIOError, InterruptedError):
-                break
-            except OSError as exc:
-                self._drop(exc)
-                break
-            if not data:
-                self._drop(ConnectionError("connection closed by the peer"))
-                break
-            chunks.append(data)
-        return b"".join(chunks)
+        return self._recv_all("connection closed by the peer")
 
     def write(self, data: bytes) -> bool:
         """Send data (False while disconnected or when the send buffer is full)."""
-        if not self._ready():
-            return False
-        assert self._sock is not None
-        try:
-            self._sock.sendall(data)
-            return True
-        except (BlockingIOError, InterruptedError) as exc:  # buffer full: the peer resyncs
-            self._fail(exc)
-            return False
-        except OSError as exc:
-            self._drop(exc)
-            return False
+        return self._ready() and self._send_all(data)
 
     def _drop(self, exc: BaseException) -> None:
-        self._fail(exc)
-        if self._sock is not None:
-            self._sock.close()
-            self._sock = None
+        super()._drop(exc)
         self._connecting = False
 
     def close(self) -> None:
         """Close the socket."""
-        if self._sock is not None:
-            self._sock.close()
-            self._sock = None
+        self._close_sock()
 
 
-class TcpInTransport(_SocketErrors):
+class TcpInTransport(_StreamSocket):
     """TCP server for one client at a time (accepted on read)."""
 
     def __init__(self, host: str, port: int) -> None:
@@ -212,7 +252,6 @@ class TcpInTransport(_SocketErrors):
         self._listen.listen(1)
         self._listen.setblocking(False)
         self.port = self._listen.getsockname()[1]
-        self._sock: socket.socket | None = None
 
     def read(self) -> bytes:
         """Accept a waiting client if none yet; then bytes available now."""
@@ -226,46 +265,15 @@ class TcpInTransport(_SocketErrors):
                 return b""
             self._sock.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
             self._sock.setblocking(False)
-        chunks = []
-        while self._sock is not None:
-            try:
-                data = self._sock.recv(_READ_SIZE)
-            except (BlockingIOError, InterruptedError):
-                break
-            except OSError as exc:
-                self._drop(exc)
-                break
-            if not data:
-                self._drop(ConnectionError("client disconnected"))
-                break
-            chunks.append(data)
-        return b"".join(chunks)
+        return self._recv_all("client disconnected")
 
     def write(self, data: bytes) -> bool:
         """Send to the connected client (False if none)."""
-        if self._sock is None:
-            return False
-        try:
-            self._sock.sendall(data)
-            return True
-        except (BlockingIOError, InterruptedError) as exc:  # buffer full: the peer resyncs
-            self._fail(exc)
-            return False
-        except OSError as exc:
-            self._drop(exc)
-            return False
-
-    def _drop(self, exc: BaseException) -> None:
-        self._fail(exc)
-        if self._sock is not None:
-            self._sock.close()
-            self._sock = None
+        return self._send_all(data)
 
     def close(self) -> None:
         """Close the client and the listening socket."""
-        if self._sock is not None:
-            self._sock.close()
-            self._sock = None
+        self._close_sock()
         self._listen.close()
 
 
@@ -288,31 +296,26 @@ class UdpTransport(_SocketErrors):
 
     def read(self) -> bytes:
         """Datagrams received now, concatenated (MAVLink framing does not need the borders)."""
-        chunks = []
-        while True:
-            try:
-                data, addr = self._sock.recvfrom(_READ_SIZE)
-            except (BlockingIOError, InterruptedError):
-                break
-            except OSError as exc:
-                if exc.errno != errno.ECONNREFUSED:
-                    self._fail(exc)
-                break
+
+        def recv_one() -> bytes:
+            data, addr = self._sock.recvfrom(_READ_SIZE)
             if self._listen:
                 self._peer = addr
-            chunks.append(data)
-        return b"".join(chunks)
+            return data
+
+        return self._drain(recv_one, self._udp_error)
+
+    def _udp_error(self, exc: OSError) -> None:
+        """A receive error is counted, except the ICMP 'refused' of a peer not yet there."""
+        if exc.errno != errno.ECONNREFUSED:
+            self._fail(exc)
 
     def write(self, data: bytes) -> bool:
         """Send one datagram (udpin: to the last sender; False before anyone has sent)."""
-        if self._peer is None:
+        peer = self._peer
+        if peer is None:
             return False
-        try:
-            self._sock.sendto(data, self._peer)
-            return True
-        except OSError as exc:
-            self._fail(exc)
-            return False
+        return self._guarded_send(lambda: self._sock.sendto(data, peer), self._fail)
 
     def close(self) -> None:
         """Close the socket."""
