@@ -8,8 +8,9 @@ seeded case, then each (row, case) with its fault, judged twice (the fault happe
 intended reaction happened) plus the row's bars. Prints one row per fault: runs, docked, safe
 stops with their reasons, worst final lateral / heading error, docking time relative to the
 same seeds without the fault, pass/fail. `--json`: {"passed": bool, "rows": [...]}. Exit 0
-when every row passed, 1 otherwise, 2 on bad input. Rows not built yet (MAVLink) are listed
-as NOT RUN and fail the campaign.
+when every row passed, 1 otherwise, 2 on bad input. Rows listed in
+tools.campaign_rows.PENDING_ROWS (none at present) are reported as NOT RUN and fail the
+campaign. Row 7d runs the MAVLink SIL with signing on and tools.mavlink_attack in its pipe.
 """
 
 from __future__ import annotations
@@ -35,7 +36,7 @@ _NUMBERS = re.compile(r"[-+]?\d+(\.\d+)?")
 def configure(p: argparse.ArgumentParser) -> None:
     """Add the `dockpilot faults` arguments to parser p."""
     p.add_argument("--runs", type=int, default=None, metavar="N",
-                   help="runs per row (default: each row's own, 100 for rows 1 and 8, 20 else)")
+                   help="runs per row (default: each row's own, 100 for rows 1, 7c and 8, 20 else)")
     p.add_argument("--reduced", action="store_true",
                    help="a few runs per row (the reduced campaign of the test suite)")
     p.add_argument("--rows", default=None, metavar="KEYS",
