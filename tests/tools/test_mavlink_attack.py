@@ -4,19 +4,19 @@
 from __future__ import annotations
 
 from firmware_sim.scenario import load_scenario
-from tools.campaign_rows import SIGNING_KEY_7D, _ForgeWatch
+from tools.campaign_forged import SIGNING_KEY_7D, ForgeWatch
 from tools.mavlink_attack import Attacker
 from tools.sil import MavlinkOptions, run_sil
 
 
-def _attacked_run(key: bytes | None) -> tuple[_ForgeWatch, Attacker, object]:
+def _attacked_run(key: bytes | None) -> tuple[ForgeWatch, Attacker, object]:
     attackers: list[Attacker] = []
 
     def tamper(vehicle_end, controller_end, unix_time_s):
         attackers.append(Attacker(0, unix_time_s))
         return attackers[0].wrap(vehicle_end, controller_end)
 
-    watch = _ForgeWatch()
+    watch = ForgeWatch()
     r = run_sil(load_scenario(None), seed=3, max_time_s=6.0, record=False, wire="mavlink",
                 on_open=watch.open, probe=watch, mavlink=MavlinkOptions(key, tamper))
     return watch, attackers[0], r
