@@ -171,15 +171,18 @@ def test_an_overdue_heartbeat_is_asked_for_then_the_vehicle_is_lost() -> None:
     assert not _commands(sent, mav.MAV_CMD_REQUEST_MESSAGE)
     s.on_heartbeat(_heartbeat(), 1, 1, t)
     t_last = t
+    first_ask_s = None
     while s.state is not State.FAILED and t < 10.0:  # no HEARTBEAT any more
         t = round(t + 0.05, 2)
         s.tick(t)
+        if first_ask_s is None and _commands(sent, mav.MAV_CMD_REQUEST_MESSAGE):
+            first_ask_s = t
     asks = _commands(sent, mav.MAV_CMD_REQUEST_MESSAGE)
     assert asks and all(m.param1 == mav.MAVLINK_MSG_ID_HEARTBEAT for m in asks)
-    first_ask_s = t_last + s.cfg.hb_request_after_s
+    assert first_ask_s is not None
+    assert s.cfg.hb_request_after_s <= first_ask_s - t_last < s.cfg.hb_request_after_s + 0.1
     expected = int((s.cfg.lost_after_s - s.cfg.hb_request_after_s) / s.cfg.hb_request_every_s)
     assert len(asks) >= expected
-    assert first_ask_s <= t
     assert "vehicle lost during start-up" in s.failure  # lost after lost_after_s all the same
 
 
