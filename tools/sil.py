@@ -191,205 +191,253 @@ def _initialise_from_nav_prior(ctrl: DockingController, scenario: Scenario, seed
         max(prior.std_m, 1e-3), max(math.radians(prior.std_deg), 1e-3))
 
 
-def run_sil(
-    scenario: Scenario,
-    *,
-    seed: int = 0,
-    rate_hz: float | None = None,
-    max_time_s: float = 90.0,
-    hold_after_dock_s: float = 1.0,
-    record: bool = True,
-    log_path: str | Path | None = None,
-    can_log_path: str | Path | None = None,
-    on_tick: Callable[[float], None] | None = None,
-    realtime: bool = False,
-    bus: str = "lockstep",
-    wire: str = "can",
-    live_port: int | None = None,
-    cycles: int = 0,
-    probe: Callable[[float, Any, Any, Any], None] | None = None,
-    on_open: Callable[[Any, Any], None] | None = None,
-    mavlink: MavlinkOptions | None = None,
-) -> SilResult:
-    """Run one lockstep docking run of `scenario` [seeded]; stop hold_after_dock_s after docking.
+@dataclass(frozen=True)
+class SilOptions:
+    """How one lockstep run is made (the keyword arguments of run_sil)."""
 
-    realtime=True paces the same run on the MonotonicClock (SCHED_FIFO requested if permitted).
-    bus: "lockstep" (bridge.bus.LockstepBus: python-can's virtual-bus delivery without the
-    thread locks and deep copies a single-threaded lockstep run does not need) or "virtual"
-    (python-can's own virtual bus); both give the identical run. wire: "can" or "mavlink"
-    (then can_log_path is the raw .tlog of the MAVLink traffic). cycles=N >= 1 runs N
-    dock/undock cycles (tools.cycles.CycleDriver) instead of one docking. A scenario that starts
-    on the dock ([start] at = "docked") is adopted as DOCKED and undocked to the staging pose
-    (tools.undock; with cycles, as the first cycle). A scenario bus-off
-    (faults.busoff) on CAN also makes the controller's sends raise and error frames arrive
-    (tools.fault_bus.BusOffBus). probe(t_s, measurements, step_output, truth), if given, sees
-    every tick (the fault campaign's observers); on_open(vehicle, link) is called once both
-    exist (the soak's queue and counter checks). Mission events are kept only when record.
-    mavlink: MavlinkOptions (signing key, byte-pipe tamperer) of a wire="mavlink" run.
-    live_port (realtime only): also serve the log's channels to Foxglove (tools.foxglove_live).
+    seed: int = 0
+    rate_hz: float | None = None
+    """Control rate [Hz]; None: the scenario's."""
+    max_time_s: float = 90.0
+    hold_after_dock_s: float = 1.0
+    """The run ends this long after docking (and each cycle holds this long docked)."""
+    record: bool = True
+    """Keep the per-tick records and mission events (always, with log_path)."""
+    log_path: str | Path | None = None
+    can_log_path: str | Path | None = None
+    """Raw wire log: candump of the CAN traffic, or the .tlog of the MAVLink traffic."""
+    on_tick: Callable[[float], None] | None = None
+    realtime: bool = False
+    """Pace the same run on the MonotonicClock (SCHED_FIFO requested if permitted)."""
+    bus: str = "lockstep"
+    """"lockstep" (bridge.bus.LockstepBus: python-can's virtual-bus delivery without the thread
+    locks and deep copies a single-threaded run does not need) or "virtual" (python-can's own
+    virtual bus); both give the identical run."""
+    wire: str = "can"
+    """"can" or "mavlink"."""
+    live_port: int | None = None
+    """Realtime only: also serve the log's channels to Foxglove (tools.foxglove_live)."""
+    cycles: int = 0
+    """N >= 1: N dock/undock cycles (tools.cycles.CycleDriver) instead of one docking."""
+    probe: Callable[[float, Any, Any, Any], None] | None = None
+    """probe(t_s, measurements, step_output, truth) every tick (the campaign's observers)."""
+    on_open: Callable[[Any, Any], None] | None = None
+    """on_open(vehicle, link) once both exist (the soak's queue and counter checks)."""
+    mavlink: MavlinkOptions | None = None
+    """Signing key, byte-pipe tamperer of a wire="mavlink" run."""
+
+    def __post_init__(self) -> None:
+        if self.bus not in SIL_BUSES:
+            raise ValueError(f"bus={self.bus!r}: expected one of {SIL_BUSES}")
+        if self.wire not in WIRES:
+            raise ValueError(f"wire={self.wire!r}: expected one of {WIRES}")
+
+
+def run_sil(scenario: Scenario, **options: Any) -> SilResult:
+    """Run one lockstep docking run of `scenario`; `options` are SilOptions' fields.
+
+    The run stops hold_after_dock_s after docking, when the mission aborts, after max_time_s,
+    or when the cycle / undock driver says so. A scenario that starts on the dock ([start]
+    at = "docked") is adopted as DOCKED and undocked to the staging pose (tools.undock; with
+    cycles, as the first cycle). A scenario bus-off (faults.busoff) on CAN also makes the
+    controller's sends raise and error frames arrive (tools.fault_bus.BusOffBus).
     """
-    if bus not in SIL_BUSES:
-        raise ValueError(f"bus={bus!r}: expected one of {SIL_BUSES}")
-    if wire not in WIRES:
-        raise ValueError(f"wire={wire!r}: expected one of {WIRES}")
-    cfg = controller_config_from_scenario(scenario, rate_hz=rate_hz,
-                                          output="twist" if wire == "mavlink" else None,
-                                          vehicle_clock_synchronised=not realtime)
-    wall = MonotonicClock()
-    clock = wall if realtime else SimClock()
-    vehicle, link, release = _open_wire(wire, scenario, seed, clock, bus, can_log_path,
-                                        mavlink)
-    ctrl = DockingController(cfg)
-    if wire == "mavlink":
-        ctrl.estimator.set_dock_ned(dock_ned_from_scenario(scenario))
-    start_docked = scenario.start.at == "docked"
-    if not start_docked:  # on the dock: the dock sensor (or the local position) gives the pose
-        _initialise_from_nav_prior(ctrl, scenario, seed)
-        ctrl.request_dock()
-    if on_open is not None:
-        on_open(vehicle, link)
-    driver: Any = None
-    undock = None
-    if cycles:
-        from tools.cycles import CycleDriver
+    return _SilRun(scenario, SilOptions(**options)).run()
 
-        driver = CycleDriver(ctrl, cycles, hold_s=hold_after_dock_s, start_docked=start_docked)
-    elif start_docked:
-        from tools.undock import UndockDriver
 
-        undock = UndockDriver(ctrl, wait_s=10.0)
+class _SilRun:
+    """One lockstep run: the rig (vehicle, link, controller, drivers), its tick, its result."""
 
-    # Real time: the tick enqueues each record for the log's writer thread. Lockstep: the
-    # records are kept in memory and handed to the writer after the run, so its JSON encoding
-    # does not compete with the simulation for the interpreter.
-    log_config = {"scenario": scenario.source, "seed": seed, "controller": cfg.to_dict()}
-    writer = None
-    if log_path is not None:
-        record = True
-    if realtime and (log_path is not None or live_port is not None):
+    def __init__(self, scenario: Scenario, opts: SilOptions) -> None:
+        self.scenario = scenario
+        self.opts = opts
+        self.cfg = controller_config_from_scenario(
+            scenario, rate_hz=opts.rate_hz, output="twist" if opts.wire == "mavlink" else None,
+            vehicle_clock_synchronised=not opts.realtime)
+        self.wall = MonotonicClock()
+        self.clock = self.wall if opts.realtime else SimClock()
+        self.vehicle, self.link, self._release = _open_wire(
+            opts.wire, scenario, opts.seed, self.clock, opts.bus, opts.can_log_path, opts.mavlink)
+        self.ctrl = self._open_controller()
+        if opts.on_open is not None:
+            opts.on_open(self.vehicle, self.link)
+        self.driver: Any = None
+        self.undock: Any = None
+        start_docked = scenario.start.at == "docked"
+        if opts.cycles:
+            from tools.cycles import CycleDriver
+
+            self.driver = CycleDriver(self.ctrl, opts.cycles, hold_s=opts.hold_after_dock_s,
+                                      start_docked=start_docked)
+        elif start_docked:
+            from tools.undock import UndockDriver
+
+            self.undock = UndockDriver(self.ctrl, wait_s=10.0)
+        self.record = opts.record or opts.log_path is not None
+        self.log_config = {"scenario": scenario.source, "seed": opts.seed,
+                           "controller": self.cfg.to_dict()}
+        self.writer = self._open_live_writer()
+        self.compute = LoopStats(self.cfg.rate_hz)
+        self.raw: list[tuple[Any, Any]] = []
+        self.events: list[dict[str, Any]] = []
+        self.period_s = 1.0 / self.cfg.rate_hz
+        self.docked_at_s: float | None = None
+        self.done = False
+
+    def _open_controller(self) -> DockingController:
+        """The controller, given the dock (MAVLink) and the navigation prior unless docked."""
+        ctrl = DockingController(self.cfg)
+        if self.opts.wire == "mavlink":
+            ctrl.estimator.set_dock_ned(dock_ned_from_scenario(self.scenario))
+        if self.scenario.start.at != "docked":  # docked: the dock sensor gives the pose
+            _initialise_from_nav_prior(ctrl, self.scenario, self.opts.seed)
+            ctrl.request_dock()
+        return ctrl
+
+    def _open_live_writer(self) -> Any:
+        """Real time: a log writer thread fed every tick. Lockstep: None, the records are
+        kept in memory and written after the run (JSON encoding does not compete with it)."""
+        opts = self.opts
+        if not opts.realtime or (opts.log_path is None and opts.live_port is None):
+            return None
         from tools.foxglove_live import announce
         from tools.mcap_log import McapLogWriter
 
-        writer = McapLogWriter(log_path, log_config, live_port=live_port)
+        writer = McapLogWriter(opts.log_path, self.log_config, live_port=opts.live_port)
         announce(writer.live_port)
+        return writer
 
-    compute = LoopStats(cfg.rate_hz)
-    raw: list[tuple[Any, Any]] = []
-    events: list[dict[str, Any]] = []
-    period = 1.0 / cfg.rate_hz
-    state = {"docked_at": None, "done": False}
-
-    def tick(t_s: float, dt_s: float) -> None:
+    def tick(self, t_s: float, dt_s: float) -> None:
+        """One control period: vehicle step, link read, controller step, link write."""
+        vehicle, link, writer = self.vehicle, self.link, self.writer
         if t_s > 0.0:
-            vehicle.step(period)
+            vehicle.step(self.period_s)
         meas = link.read(t_s)
-        w0 = wall.now()
-        out = ctrl.step(meas, t_s, dt_s)
-        compute.record(0.0, wall.now() - w0, False)
+        w0 = self.wall.now()
+        out = self.ctrl.step(meas, t_s, dt_s)
+        self.compute.record(0.0, self.wall.now() - w0, False)
         for cmd in out.commands:
             link.write(cmd)
         tel = out.telemetry
         truth = vehicle.truth
         if writer is not None:
             writer.put("/tick", _record(tel, truth))
-        if record:
-            raw.append((tel, truth))  # turned into records after the run
+        if self.record:
+            self.raw.append((tel, truth))  # turned into records after the run
         for ev in out.events:
             e = {"t_s": t_s, **ev}
-            if record:
-                events.append(e)
+            if self.record:
+                self.events.append(e)
             if writer is not None:
                 writer.put("/event", e)
-        if tel.phase == Phase.DOCKED and state["docked_at"] is None:
-            state["docked_at"] = t_s
-        if driver is not None:
-            state["done"] = driver.after_tick(t_s, tel.phase, tel.mission.reason, truth)
-        elif undock is not None:
-            state["done"] = undock.after_tick(t_s, tel.phase, tel.mission.reason,
-                                              tel.estimate.v_mps)
-        elif state["docked_at"] is not None and t_s - state["docked_at"] >= hold_after_dock_s:
-            state["done"] = True
-        elif tel.phase == Phase.ABORTED:
-            state["done"] = True
-        if on_tick is not None:
-            on_tick(t_s)
-        if probe is not None:
-            probe(t_s, meas, out, truth)
+        self.done = self._finished(t_s, tel, truth)
+        if self.opts.on_tick is not None:
+            self.opts.on_tick(t_s)
+        if self.opts.probe is not None:
+            self.opts.probe(t_s, meas, out, truth)
 
-    runner = FixedRateRunner(clock, cfg.rate_hz, tick, realtime=realtime)
-    w_start = wall.now()
-    try:
-        stats = runner.run(duration_s=max_time_s, stop_when=lambda: state["done"])
-    finally:
-        wall_time = wall.now() - w_start
-        link_stats = link.stats()
-        busoff_bus = getattr(link, "bus", None)
+    def _finished(self, t_s: float, tel: Any, truth: Any) -> bool:
+        """Whether the run ends after this tick (docked and held, aborted, driver done)."""
+        if tel.phase == Phase.DOCKED and self.docked_at_s is None:
+            self.docked_at_s = t_s
+        if self.driver is not None:
+            return self.driver.after_tick(t_s, tel.phase, tel.mission.reason, truth)
+        if self.undock is not None:
+            return self.undock.after_tick(t_s, tel.phase, tel.mission.reason, tel.estimate.v_mps)
+        held = (self.docked_at_s is not None
+                and t_s - self.docked_at_s >= self.opts.hold_after_dock_s)
+        return held or tel.phase == Phase.ABORTED
+
+    def run(self) -> SilResult:
+        """Run until finished or max_time_s; close everything; the result."""
+        runner = FixedRateRunner(self.clock, self.cfg.rate_hz, self.tick,
+                                 realtime=self.opts.realtime)
+        w_start = self.wall.now()
+        try:
+            stats = runner.run(duration_s=self.opts.max_time_s, stop_when=lambda: self.done)
+        finally:
+            wall_time_s = self.wall.now() - w_start
+            link_stats = self._close()
+        p0 = self.wall.now()
+        ticks = [_record(tel, truth) for tel, truth in self.raw]
+        if self.opts.log_path is not None and not self.opts.realtime:
+            write_log(self.opts.log_path, self.log_config, ticks, self.events)
+        post_time_s = self.wall.now() - p0
+        return self._result(stats.summary(), ticks, wall_time_s, post_time_s, link_stats)
+
+    def _close(self) -> dict[str, Any]:
+        """Close link, bus and writer; the link's counters (plus a bus-off bus's)."""
+        link_stats = self.link.stats()
+        busoff_bus = getattr(self.link, "bus", None)
         if hasattr(busoff_bus, "send_errors"):  # tools.fault_bus.BusOffBus
             link_stats.update(busoff_send_errors=busoff_bus.send_errors,
                               busoff_error_frames=busoff_bus.error_frames)
-        link.close()
-        release()
-        if writer is not None:
-            writer.close()
-    p0 = wall.now()
-    ticks = [_record(tel, truth) for tel, truth in raw]
-    if log_path is not None and not realtime:
-        write_log(log_path, log_config, ticks, events)
-    post_time = wall.now() - p0
+        self.link.close()
+        self._release()
+        if self.writer is not None:
+            self.writer.close()
+        return link_stats
 
-    truth = vehicle.truth
-    summary = ctrl.summary()
-    est_err = [
-        math.hypot(r["est"]["x_m"] - r["truth"]["x_m"], r["est"]["y_m"] - r["truth"]["y_m"])
-        for r in ticks if r["phase"] == Phase.FINAL_APPROACH.name and r["est"]["valid"]
-    ]
-    rms = math.sqrt(sum(e * e for e in est_err) / len(est_err)) if est_err else math.nan
-    sim_time = vehicle.t_s
-    loop = stats.summary()
-    comp = compute.summary()
-    docked, reason = summary["docked"], summary["reason"]
-    if driver is not None:
-        bad = [r for r in driver.records if not (r["docked"] and r["undocked"])]
-        docked = len(driver.records) == cycles and not bad
-        reason = bad[0]["reason"] if bad else ("" if docked else "cycles not finished")
-    undock_result: dict[str, Any] = {}
-    if undock is not None:
-        from tools.undock import staging_error
+    def _outcome(self, summary: dict[str, Any], truth: Any) -> tuple[bool, str, dict[str, Any]]:
+        """(docked, reason, undock result) of the mission, the cycles or the undock."""
+        docked, reason = summary["docked"], summary["reason"]
+        if self.driver is not None:
+            bad = [r for r in self.driver.records if not (r["docked"] and r["undocked"])]
+            docked = len(self.driver.records) == self.opts.cycles and not bad
+            reason = bad[0]["reason"] if bad else ("" if docked else "cycles not finished")
+        undock_result: dict[str, Any] = {}
+        if self.undock is not None:
+            from tools.undock import staging_error
 
-        undock_result = undock.result()
-        undock_result["staging_error_m"], undock_result["staging_heading_error_deg"] = (
-            staging_error(Pose2D(truth.x_m, truth.y_m, truth.yaw_rad),
-                          cfg.mission.staging_pose_dock))
-        reason = undock_result["reason"]
-    return SilResult(
-        docked=docked,
-        reason=reason,
-        final_position_error_m=math.hypot(truth.x_m, truth.y_m),
-        final_lateral_error_m=abs(truth.y_m),
-        final_heading_error_deg=abs(math.degrees(truth.yaw_rad)),
-        final_x_m=truth.x_m,
-        time_to_dock_s=state["docked_at"],
-        direction_changes=summary["direction_changes"],
-        retries=summary["retries"],
-        sim_time_s=sim_time,
-        wall_time_s=wall_time,
-        speedup=sim_time / wall_time if wall_time > 0 else math.inf,
-        post_time_s=post_time,
-        lateness_p99_us=float(loop["lateness_p99_us"]),
-        tick_compute_p99_us=float(comp["tick_compute_p99_us"]),
-        tick_compute_max_us=float(comp["tick_compute_max_us"]),
-        outliers_rejected=summary["outliers_rejected"],
-        outliers_injected=vehicle.camera.outliers_injected,
-        est_error_final_approach_rms_m=rms,
-        est_error_final_approach_max_m=max(est_err) if est_err else math.nan,
-        phase_times_s=summary["phase_times_s"],
-        safe_stops=summary["safe_stops"],
-        seed=seed,
-        vehicle=scenario.vehicle.type,
-        ticks=ticks,
-        events=events,
-        cycles=driver.records if driver is not None else [],
-        undock=undock_result,
-        vehicle_stats=vehicle.stats(),
-        link_stats=link_stats,
-    )
+            undock_result = self.undock.result()
+            undock_result["staging_error_m"], undock_result["staging_heading_error_deg"] = (
+                staging_error(Pose2D(truth.x_m, truth.y_m, truth.yaw_rad),
+                              self.cfg.mission.staging_pose_dock))
+            reason = undock_result["reason"]
+        return docked, reason, undock_result
+
+    def _result(self, loop: dict[str, Any], ticks: list[dict[str, Any]], wall_time_s: float,
+                post_time_s: float, link_stats: dict[str, Any]) -> SilResult:
+        """The SilResult of the finished run."""
+        vehicle = self.vehicle
+        truth = vehicle.truth
+        summary = self.ctrl.summary()
+        docked, reason, undock_result = self._outcome(summary, truth)
+        est_err = [
+            math.hypot(r["est"]["x_m"] - r["truth"]["x_m"], r["est"]["y_m"] - r["truth"]["y_m"])
+            for r in ticks if r["phase"] == Phase.FINAL_APPROACH.name and r["est"]["valid"]
+        ]
+        rms = math.sqrt(sum(e * e for e in est_err) / len(est_err)) if est_err else math.nan
+        comp = self.compute.summary()
+        return SilResult(
+            docked=docked,
+            reason=reason,
+            final_position_error_m=math.hypot(truth.x_m, truth.y_m),
+            final_lateral_error_m=abs(truth.y_m),
+            final_heading_error_deg=abs(math.degrees(truth.yaw_rad)),
+            final_x_m=truth.x_m,
+            time_to_dock_s=self.docked_at_s,
+            direction_changes=summary["direction_changes"],
+            retries=summary["retries"],
+            sim_time_s=vehicle.t_s,
+            wall_time_s=wall_time_s,
+            speedup=vehicle.t_s / wall_time_s if wall_time_s > 0 else math.inf,
+            post_time_s=post_time_s,
+            lateness_p99_us=float(loop["lateness_p99_us"]),
+            tick_compute_p99_us=float(comp["tick_compute_p99_us"]),
+            tick_compute_max_us=float(comp["tick_compute_max_us"]),
+            outliers_rejected=summary["outliers_rejected"],
+            outliers_injected=vehicle.camera.outliers_injected,
+            est_error_final_approach_rms_m=rms,
+            est_error_final_approach_max_m=max(est_err) if est_err else math.nan,
+            phase_times_s=summary["phase_times_s"],
+            safe_stops=summary["safe_stops"],
+            seed=self.opts.seed,
+            vehicle=self.scenario.vehicle.type,
+            ticks=ticks,
+            events=self.events,
+            cycles=self.driver.records if self.driver is not None else [],
+            undock=undock_result,
+            vehicle_stats=vehicle.stats(),
+            link_stats=link_stats,
+        )
