@@ -29,7 +29,7 @@ import json
 import math
 import signal
 import sys
-from typing import Any
+from typing import Any, NamedTuple
 
 from tools import run_mavlink
 
@@ -109,16 +109,24 @@ def _report_events(link: Any) -> None:
         events.clear()
 
 
-def run(args: argparse.Namespace) -> int:
-    """Run `dockpilot run`; see the module docstring for exit codes."""
+class _Opened(NamedTuple):
+    """What `dockpilot run` opened from its arguments, before the controller exists."""
+
+    cfg: Any
+    link: Any
+    clock: Any
+    dock_ned: Any
+    prior_pose: tuple[float, float, float]
+    """Navigation prior (x_m, y_m, yaw_rad): --start-pose, else the scenario's [start]."""
+    mavlink: bool
+
+
+def _open(args: argparse.Namespace) -> _Opened | int:
+    """Scenario, controller config and link from the arguments; 2 (printed) on bad input."""
     from bridge.links import open_link
     from controller.clock import MonotonicClock
-    from controller.runner import FixedRateRunner
-    from controller.step import DockingController
-    from controller.types import Phase, Pose2D
     from firmware_sim.scenario import ScenarioError, load_scenario
     from tools.controller_config import ConfigError, controller_config_from_scenario
-    from tools.undock import UndockDriver
     from tools.usage import finite_float
 
     finite_float("--wait-s", args.wait_s, 0.1, 3600.0, allow_none=False)
@@ -130,10 +138,10 @@ def run(args: argparse.Namespace) -> int:
         cfg = controller_config_from_scenario(scenario, rate_hz=args.rate,
                                               output="twist" if mavlink else None)
         if args.start_pose:
-            x, y, yaw = _parse_pose(args.start_pose)
+            pose = _parse_pose(args.start_pose)
         else:
             st = scenario.start
-            x, y, yaw = st.x_m, st.y_m, math.radians(st.yaw_deg)
+            pose = (st.x_m, st.y_m, math.radians(st.yaw_deg))
         clock = MonotonicClock()
         if mavlink:
             opts, dock_ned = run_mavlink.link_options(args, scenario)
@@ -148,70 +156,114 @@ def run(args: argparse.Namespace) -> int:
         print(f"{PROG}: error: cannot open link {args.link!r}: {' '.join(str(exc).split())}",
               file=sys.stderr)
         return 2
+    return _Opened(cfg, link, clock, dock_ned, pose, mavlink)
 
-    ctrl = DockingController(cfg)
-    if dock_ned is not None:
-        ctrl.estimator.set_dock_ned(dock_ned)
+
+def _controller(args: argparse.Namespace, opened: _Opened) -> tuple[Any, Any]:
+    """(DockingController asked to dock or undock, UndockDriver or None)."""
+    from controller.step import DockingController
+    from controller.types import Pose2D
+    from tools.undock import UndockDriver
+
+    ctrl = DockingController(opened.cfg)
+    if opened.dock_ned is not None:
+        ctrl.estimator.set_dock_ned(opened.dock_ned)
     # MAVLink: the local pose initialises it; --undock: the dock pose (or the local pose) does
-    if args.start_pose or not (mavlink or args.undock):
-        ctrl.initialise_pose(Pose2D(x, y, yaw), args.prior_std, math.radians(5.0))
-    undock = UndockDriver(ctrl, args.wait_s) if args.undock else None
-    if undock is None:
-        ctrl.request_dock()
-    writer = None
-    if args.log or args.foxglove is not None:
-        from tools.foxglove_live import announce
-        from tools.mcap_log import McapLogWriter
+    if args.start_pose or not (opened.mavlink or args.undock):
+        ctrl.initialise_pose(Pose2D(*opened.prior_pose), args.prior_std, math.radians(5.0))
+    if args.undock:
+        return ctrl, UndockDriver(ctrl, args.wait_s)
+    ctrl.request_dock()
+    return ctrl, None
 
-        try:
-            writer = McapLogWriter(args.log, {"link": args.link, "controller": cfg.to_dict()},
-                                   live_port=args.foxglove)
-        except ValueError as exc:  # e.g. the --foxglove port is taken
-            link.close()
-            print(f"dockpilot run: error: {exc}", file=sys.stderr)
-            return 2
-        announce(writer.live_port)
-    state: dict[str, Any] = {"t_docked": None, "t0": None, "done": False, "silent": ""}
-    required = tuple(cfg.streams_required)
-    heard: set[str] = set()
 
-    def tick(t_s: float, dt_s: float) -> None:
-        if state["t0"] is None:
-            state["t0"] = t_s
-        meas = link.read(t_s)
-        if len(heard) < len(required):
-            heard.update(n for n in required if math.isfinite(meas.ages_s.get(n, math.inf)))
-            if len(heard) < len(required) and t_s - state["t0"] >= args.wait_s:
-                missing = ", ".join(n for n in required if n not in heard)
-                state["silent"] = (f"no vehicle answered within {args.wait_s:g} s on "
-                                   f"{args.link}: never received {missing}")
-                state["done"] = True
-                return
-        out = ctrl.step(meas, t_s, dt_s)
+def _open_writer(args: argparse.Namespace, opened: _Opened) -> tuple[Any, int]:
+    """(MCAP / Foxglove writer or None, 0); (None, 2) printed when it cannot be opened."""
+    if not (args.log or args.foxglove is not None):
+        return None, 0
+    from tools.foxglove_live import announce
+    from tools.mcap_log import McapLogWriter
+
+    try:
+        writer = McapLogWriter(args.log, {"link": args.link, "controller": opened.cfg.to_dict()},
+                               live_port=args.foxglove)
+    except ValueError as exc:  # e.g. the --foxglove port is taken
+        print(f"{PROG}: error: {exc}", file=sys.stderr)
+        return None, 2
+    announce(writer.live_port)
+    return writer, 0
+
+
+class _RunLoop:
+    """The real-time tick: read, give up on silence, step, write, log, end when finished."""
+
+    def __init__(self, args: argparse.Namespace, ctrl: Any, link: Any, writer: Any,
+                 undock: Any) -> None:
+        self.args, self.ctrl, self.link, self.writer, self.undock = (
+            args, ctrl, link, writer, undock)
+        self.required = tuple(ctrl.config.streams_required)
+        self.heard: set[str] = set()
+        self.t0_s: float | None = None
+        self.docked_after_s: float | None = None
+        """Time from the first tick to DOCKED [s]."""
+        self.silent = ""
+        """Why the run gave up on a silent vehicle ('' if it did not)."""
+        self.done = False
+
+    def tick(self, t_s: float, dt_s: float) -> None:
+        """One control period."""
+        if self.t0_s is None:
+            self.t0_s = t_s
+        meas = self.link.read(t_s)
+        if len(self.heard) < len(self.required) and self._gave_up(t_s, meas):
+            self.done = True
+            return
+        out = self.ctrl.step(meas, t_s, dt_s)
         for cmd in out.commands:
-            link.write(cmd)
+            self.link.write(cmd)
         tel = out.telemetry
-        if writer is not None:
-            writer.put("/tick", tel.to_record())
+        if self.writer is not None:
+            self.writer.put("/tick", tel.to_record())
             for ev in out.events:
-                writer.put("/event", {"t_s": t_s, **ev})
-        if undock is not None:  # adopt the docked vehicle, undock, stop at staging
-            state["done"] = undock.after_tick(t_s, tel.phase, tel.mission.reason,
-                                              tel.estimate.v_mps)
-            for ev in out.events:
-                print(f"{PROG}: {ev['event']}", file=sys.stderr, flush=True)
-        elif tel.phase == Phase.DOCKED and state["t_docked"] is None:
-            state["t_docked"] = t_s - state["t0"]
-            state["done"] = True
-        elif tel.phase == Phase.ABORTED:
-            state["done"] = True
-        _report_events(link)
-        if getattr(link, "failure", ""):
-            state["done"] = True
+                self.writer.put("/event", {"t_s": t_s, **ev})
+        self.done = self._finished(t_s, tel, out.events)
+        _report_events(self.link)
+        if getattr(self.link, "failure", ""):
+            self.done = True
 
-    runner = FixedRateRunner(clock, cfg.rate_hz, tick, realtime=args.realtime)
+    def _gave_up(self, t_s: float, meas: Any) -> bool:
+        """Note the streams heard; True (with the reason) once --wait-s passed without all."""
+        required, heard = self.required, self.heard
+        heard.update(n for n in required if math.isfinite(meas.ages_s.get(n, math.inf)))
+        if len(heard) == len(required) or t_s - self.t0_s < self.args.wait_s:
+            return False
+        missing = ", ".join(n for n in required if n not in heard)
+        self.silent = (f"no vehicle answered within {self.args.wait_s:g} s on "
+                       f"{self.args.link}: never received {missing}")
+        return True
+
+    def _finished(self, t_s: float, tel: Any, events: Any) -> bool:
+        """Docked (or undocked at staging), aborted: the run ends after this tick."""
+        from controller.types import Phase
+
+        if self.undock is not None:  # adopt the docked vehicle, undock, stop at staging
+            for ev in events:
+                print(f"{PROG}: {ev['event']}", file=sys.stderr, flush=True)
+            return self.undock.after_tick(t_s, tel.phase, tel.mission.reason, tel.estimate.v_mps)
+        if tel.phase == Phase.DOCKED and self.docked_after_s is None:
+            self.docked_after_s = t_s - self.t0_s
+            return True
+        return tel.phase == Phase.ABORTED
+
+
+def _run_until_done(runner: Any, loop: _RunLoop, mavlink: bool) -> tuple[Any, dict, list[str]]:
+    """(loop stats, mission summary, signals that stopped it): run, hold, exit sequence.
+
+    SIGINT / SIGTERM stop the runner (then the same exit sequence runs); the link and the
+    writer are closed whatever happens.
+    """
     previous = {s: signal.getsignal(s) for s in (signal.SIGINT, signal.SIGTERM)}
-    interrupted = []
+    interrupted: list[str] = []
 
     def _stop(signum: int, _frame: Any) -> None:
         interrupted.append(signal.Signals(signum).name)
@@ -219,12 +271,13 @@ def run(args: argparse.Namespace) -> int:
 
     for s in previous:
         signal.signal(s, _stop)
+    link = loop.link
     try:
-        stats = runner.run(duration_s=args.max_time, stop_when=lambda: state["done"])
+        stats = runner.run(duration_s=loop.args.max_time, stop_when=lambda: loop.done)
         # hold the vehicle still for a moment after docking: zero commands, then close
-        if state["t_docked"] is not None:
+        if loop.docked_after_s is not None:
             runner.run(duration_s=0.3)
-        summary = ctrl.summary()  # the docking run's, before the exit sequence below
+        summary = loop.ctrl.summary()  # the docking run's, before the exit sequence below
         if mavlink:  # zero twist, HOLD, disarm (unless --stay-armed), acknowledged
             link.shutdown()
             runner.run(duration_s=6.0, stop_when=lambda: link.shutdown_done)
@@ -232,9 +285,64 @@ def run(args: argparse.Namespace) -> int:
         for s, h in previous.items():
             signal.signal(s, h)
         link.close()
-        if writer is not None:
-            writer.close()
-    loop = stats.summary()
+        if loop.writer is not None:
+            loop.writer.close()
+    return stats, summary, interrupted
+
+
+def _docking_result(loop: _RunLoop, summary: dict[str, Any], stats: Any,
+                    interrupted: list[str]) -> dict[str, Any]:
+    """The JSON result of a docking run."""
+    loop_summary = stats.summary()
+    return {
+        "docked": summary["docked"],
+        "reason": loop.silent or summary["reason"] or (
+            "interrupted by " + interrupted[0] if interrupted
+            else ("" if summary["docked"] else "timed out")),
+        "time_to_dock_s": loop.docked_after_s,
+        "retries": summary["retries"],
+        "direction_changes": summary["direction_changes"],
+        "lateness_p99_us": loop_summary["lateness_p99_us"],
+        "tick_compute_p99_us": loop_summary["tick_compute_p99_us"],
+        "ticks": loop_summary["ticks"], "overruns": loop_summary["overruns"],
+        "skipped": loop_summary["skipped"], "realtime": loop_summary["realtime"],
+        "est_final_position_error_m": summary.get("est_final_position_error_m"),
+        "est_final_lateral_error_m": summary.get("est_final_lateral_error_m"),
+        "est_final_heading_error_deg": summary.get("est_final_heading_error_deg"),
+        "safe_stops": summary["safe_stops"],
+        "link": loop.link.stats(),
+    }
+
+
+def _print_docking(args: argparse.Namespace, result: dict[str, Any], stats: Any) -> None:
+    """The human-readable outcome of a docking run."""
+    status = "DOCKED" if result["docked"] else f"NOT DOCKED ({result['reason']})"
+    print(f"dockpilot run over {args.link}: {status}")
+    if result["time_to_dock_s"] is not None:
+        print(f"  time to dock {result['time_to_dock_s']:.2f} s, retries {result['retries']}")
+    if result["est_final_lateral_error_m"] is not None:
+        lat_mm = result["est_final_lateral_error_m"] * 1e3
+        print(f"  estimated final error: lateral {lat_mm:.2f} mm, heading "
+              f"{result['est_final_heading_error_deg']:.3f} deg")
+    print("  " + stats.format().replace("\n", "\n  "))
+
+
+def run(args: argparse.Namespace) -> int:
+    """Run `dockpilot run`; see the module docstring for exit codes."""
+    from controller.runner import FixedRateRunner
+
+    opened = _open(args)
+    if isinstance(opened, int):
+        return opened
+    link = opened.link
+    ctrl, undock = _controller(args, opened)
+    writer, code = _open_writer(args, opened)
+    if code:
+        link.close()
+        return code
+    loop = _RunLoop(args, ctrl, link, writer, undock)
+    runner = FixedRateRunner(opened.clock, opened.cfg.rate_hz, loop.tick, realtime=args.realtime)
+    stats, summary, interrupted = _run_until_done(runner, loop, opened.mavlink)
     failure = getattr(link, "failure", "")
     if failure and link.session.failure_kind == "connect":
         print(f"{PROG}: error: {failure} on {args.link}", file=sys.stderr)
@@ -244,35 +352,10 @@ def run(args: argparse.Namespace) -> int:
         print(f"{PROG}: error: {failure}", file=sys.stderr)
         summary["reason"] = summary["link_failure"] = failure
     if undock is not None:
-        return _undock_result(args, undock, state["silent"], summary, stats, interrupted)
-    result = {
-        "docked": summary["docked"],
-        "reason": state["silent"] or summary["reason"] or (
-            "interrupted by " + interrupted[0] if interrupted
-            else ("" if summary["docked"] else "timed out")),
-        "time_to_dock_s": state["t_docked"],
-        "retries": summary["retries"],
-        "direction_changes": summary["direction_changes"],
-        "lateness_p99_us": loop["lateness_p99_us"],
-        "tick_compute_p99_us": loop["tick_compute_p99_us"],
-        "ticks": loop["ticks"], "overruns": loop["overruns"], "skipped": loop["skipped"],
-        "realtime": loop["realtime"],
-        "est_final_position_error_m": summary.get("est_final_position_error_m"),
-        "est_final_lateral_error_m": summary.get("est_final_lateral_error_m"),
-        "est_final_heading_error_deg": summary.get("est_final_heading_error_deg"),
-        "safe_stops": summary["safe_stops"],
-        "link": link.stats(),
-    }
+        return _undock_result(args, undock, loop.silent, summary, stats, interrupted)
+    result = _docking_result(loop, summary, stats, interrupted)
     if args.json:
         print(json.dumps(result, default=str))
     else:
-        status = "DOCKED" if result["docked"] else f"NOT DOCKED ({result['reason']})"
-        print(f"dockpilot run over {args.link}: {status}")
-        if result["time_to_dock_s"] is not None:
-            print(f"  time to dock {result['time_to_dock_s']:.2f} s, retries {result['retries']}")
-        if result["est_final_lateral_error_m"] is not None:
-            lat_mm = result["est_final_lateral_error_m"] * 1e3
-            print(f"  estimated final error: lateral {lat_mm:.2f} mm, heading "
-                  f"{result['est_final_heading_error_deg']:.3f} deg")
-        print("  " + stats.format().replace("\n", "\n  "))
+        _print_docking(args, result, stats)
     return 0 if result["docked"] else 1
