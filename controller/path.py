@@ -105,11 +105,13 @@ class Path:
         self._seg_len_list = self.seg_len_m.tolist()
         self._dx_list = self.dx_m.tolist()
         self._dy_list = self.dy_m.tolist()
-        self._abs_k_list = np.abs(self.curvature_1pm).tolist()
         self._k_list = self.curvature_1pm.tolist()
         self._yaw_list = self.seg_yaw_rad.tolist()
         self._seg2_m2 = self.seg_len_m**2
         self._seg2_list = self._seg2_m2.tolist()
+        self._n_segments = int(x.size - 1)
+        self._length_m = self._s_list[-1]
+        self._abs_k_max = _range_max_table(np.abs(self.curvature_1pm))
 
     # ----------------------------------------------------------------------- basics
     @property
@@ -120,12 +122,12 @@ class Path:
     @property
     def n_segments(self) -> int:
         """Number of segments (n_vertices - 1)."""
-        return int(self.x_m.size - 1)
+        return self._n_segments
 
     @property
     def length_m(self) -> float:
         """Total arc length [m]."""
-        return float(self.s_m[-1])
+        return self._length_m
 
     @property
     def start_yaw_rad(self) -> float:
@@ -177,7 +179,9 @@ class Path:
         """Largest |curvature| [1/m] over the vertices bracketing arc lengths [s0_m, s1_m]."""
         i0 = self.segment_at(s0_m)[0]
         i1 = self.segment_at(max(s0_m, s1_m))[0] + 1
-        return max(self._abs_k_list[i0 : i1 + 1])
+        level = (i1 - i0 + 1).bit_length() - 1  # two blocks of 2**level vertices cover i0..i1
+        maxima = self._abs_k_max[level]
+        return float(max(maxima[i0], maxima[i1 + 1 - (1 << level)]))
 
     # ----------------------------------------------------------------------- projection
     def project(self, x_m: float, y_m: float, start_index: int = 0,
@@ -189,7 +193,7 @@ class Path:
         """
         if not (math.isfinite(x_m) and math.isfinite(y_m)):
             raise ValueError(f"(x_m, y_m)=({x_m!r}, {y_m!r}): expected finite numbers")
-        last = self.n_segments - 1
+        last = self._n_segments - 1
         i0 = min(max(int(start_index), 0), last)
         i1 = last if end_index is None else min(max(int(end_index), i0), last)
         i, tk = self._nearest(x_m, y_m, i0, i1)
@@ -218,7 +222,7 @@ class Path:
         """Cross product of the unit direction of the segment next to vertex (i, tk) with the
         offset (rx, ry) [m]: the side of the path for a point in line with segment i."""
         j = i + 1 if tk >= 1.0 else i - 1
-        if not 0 <= j < self.n_segments:
+        if not 0 <= j < self._n_segments:
             return 0.0
         seg_len = self._seg_len_list[j]
         return (self._dx_list[j] * ry - self._dy_list[j] * rx) / seg_len
@@ -274,6 +278,18 @@ class Path:
         """Closest point (x_m, y_m) [m] of the whole path to the query point."""
         p = self.project(x_m, y_m)
         return (p.x_m, p.y_m)
+
+
+def _range_max_table(values: np.ndarray) -> list[np.ndarray]:
+    """Sparse table of range maxima: level k holds max(values[i : i + 2**k]) at index i, so
+    the maximum over any index range is that of two overlapping blocks of one level."""
+    levels = [values]
+    width = 1
+    while 2 * width <= values.size:
+        prev = levels[-1]
+        levels.append(np.maximum(prev[:-width], prev[width:]))
+        width *= 2
+    return levels
 
 
 def _vertex_curvature(x: np.ndarray, y: np.ndarray) -> np.ndarray:

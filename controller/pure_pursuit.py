@@ -40,6 +40,8 @@ import math
 from dataclasses import dataclass
 from typing import NamedTuple
 
+import numpy as np
+
 from controller.angles import wrap_angle
 from controller.params import number, validate
 from controller.path import Path, Projection
@@ -47,7 +49,7 @@ from controller.types import AckermannSetpoint, Pose2D
 
 _FAR_FACTOR = 1.25
 """Lookahead used when far off the path: _FAR_FACTOR * |cross-track| (if larger than l_d)."""
-_LOCAL_SEGMENTS = 8
+_LOCAL_SEGMENTS = 4
 """Segments from the previous projection searched first (a tick moves far less than that)."""
 
 
@@ -137,6 +139,10 @@ class PurePursuit:
         """Track `path` with `params` (defaults: PurePursuitParams())."""
         self.path = path
         self.params = params if params is not None else PurePursuitParams()
+        self._window_m = self.params.window_m
+        # last segment of the search window ahead of each vertex (path.segment_at's index)
+        ends = np.searchsorted(path.s_m, path.s_m + self._window_m, side="right") - 1
+        self._window_end: list[int] = np.clip(ends, 0, path.n_segments - 1).tolist()
         self.reset()
 
     def reset(self) -> None:
@@ -242,7 +248,7 @@ class PurePursuit:
             proj = path.project(x, y)
         else:
             s_from = path.vertex_s(i0)
-            end = path.segment_at(s_from + self.params.window_m)[0]
+            end = self._window_end[i0]
             local_end = min(i0 + _LOCAL_SEGMENTS - 1, end)
             proj = path.project(x, y, start_index=i0, end_index=local_end)
             if local_end < end and (proj.index == local_end or proj.distance_m
@@ -267,7 +273,7 @@ class PurePursuit:
         if prev is not None and (prev[0], prev[1]) > (j, t_min):
             j, t_min = prev[0], prev[1]
         last = path.n_segments - 1
-        s_limit = proj.s_m + self.params.window_m
+        s_limit = proj.s_m + self._window_m
         look2 = look * look
         while True:
             x0, y0, ddx, ddy = path.segment(j)

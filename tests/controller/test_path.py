@@ -112,6 +112,19 @@ def test_curvature_of_circles_and_of_the_scurve() -> None:
     assert straight.curvature_at(1.3) == 0.0
 
 
+@settings(max_examples=60, deadline=None)
+@given(st.integers(3, 200), st.integers(0, 2**32 - 1), st.floats(-1.0, 1.1), st.floats(0.0, 1.2))
+def test_max_abs_curvature_is_the_maximum_over_the_bracketing_vertices(
+    n: int, seed: int, f0: float, f1: float
+) -> None:
+    rng = np.random.default_rng(seed)
+    p = Path(np.cumsum(rng.uniform(0.01, 0.2, n)), rng.normal(0.0, 0.1, n))
+    s0, s1 = f0 * p.length_m, (f0 + f1) * p.length_m
+    i0 = p.segment_at(s0)[0]
+    i1 = p.segment_at(max(s0, s1))[0] + 1
+    assert p.max_abs_curvature(s0, s1) == float(np.max(np.abs(p.curvature_1pm[i0 : i1 + 1])))
+
+
 def test_standard_courses() -> None:
     c = circle_path(5.0)
     assert c.length_m == pytest.approx(2 * 2 * math.pi * 5.0, rel=1e-4)
