@@ -110,6 +110,9 @@ class Path:
         self._seg2_m2 = self.seg_len_m**2
         self._seg2_list = self._seg2_m2.tolist()
         self._n_segments = int(x.size - 1)
+        self._segments = list(zip(self._x_list, self._y_list, self._dx_list, self._dy_list,
+                                  self._seg2_list, strict=False))
+        """Per segment (x0_m, y0_m, dx_m, dy_m, squared length [m^2]): what a projection reads."""
         self._length_m = self._s_list[-1]
         self._abs_k_max = _range_max_table(np.abs(self.curvature_1pm))
 
@@ -151,7 +154,7 @@ class Path:
 
     def segment(self, i: int) -> tuple[float, float, float, float]:
         """Segment i as (x0_m, y0_m, dx_m, dy_m): its start vertex and its vector [m]."""
-        return (self._x_list[i], self._y_list[i], self._dx_list[i], self._dy_list[i])
+        return self._segments[i][:4]
 
     def segment_at(self, s_m: float) -> tuple[int, float]:
         """(segment index, t in [0, 1]) of arc length s_m [m], clamped to the path."""
@@ -197,11 +200,12 @@ class Path:
         i0 = min(max(int(start_index), 0), last)
         i1 = last if end_index is None else min(max(int(end_index), i0), last)
         i, tk = self._nearest(x_m, y_m, i0, i1)
-        cx = self._x_list[i] + tk * self._dx_list[i]
-        cy = self._y_list[i] + tk * self._dy_list[i]
+        x0, y0, dx, dy, _ = self._segments[i]
+        cx = x0 + tk * dx
+        cy = y0 + tk * dy
         seg_len = self._seg_len_list[i]
-        ux = self._dx_list[i] / seg_len
-        uy = self._dy_list[i] / seg_len
+        ux = dx / seg_len
+        uy = dy / seg_len
         rx, ry = x_m - cx, y_m - cy
         cross = ux * ry - uy * rx
         dist = math.hypot(rx, ry)
@@ -254,14 +258,11 @@ class Path:
 
     def _nearest_scalar(self, x_m: float, y_m: float, i0: int, i1: int) -> tuple[int, float]:
         """_nearest on plain floats, segment by segment."""
-        xs, ys, dxs, dys, seg2 = (self._x_list, self._y_list, self._dx_list, self._dy_list,
-                                  self._seg2_list)
         d2s: list[float] = []
         ts: list[float] = []
-        for i in range(i0, i1 + 1):
-            dx, dy = dxs[i], dys[i]
-            px, py = x_m - xs[i], y_m - ys[i]
-            t = (px * dx + py * dy) / seg2[i]
+        for x0, y0, dx, dy, seg2 in self._segments[i0 : i1 + 1]:
+            px, py = x_m - x0, y_m - y0
+            t = (px * dx + py * dy) / seg2
             if t < 0.0:
                 t = 0.0
             elif t > 1.0:

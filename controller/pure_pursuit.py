@@ -143,6 +143,12 @@ class PurePursuit:
         # last segment of the search window ahead of each vertex (path.segment_at's index)
         ends = np.searchsorted(path.s_m, path.s_m + self._window_m, side="right") - 1
         self._window_end: list[int] = np.clip(ends, 0, path.n_segments - 1).tolist()
+        k_max = path.max_abs_curvature(0.0, path.length_m)
+        self._v_curv_min_mps = (
+            math.sqrt(self.params.lat_accel_max_mps2 / k_max) if k_max > 0.0 else math.inf
+        )
+        """Curvature speed limit of the path's sharpest vertex [m/s]: a speed reference at or
+        below it is never cut by the curvature, so the window's curvature need not be read."""
         self.reset()
 
     def reset(self) -> None:
@@ -232,8 +238,11 @@ class PurePursuit:
     ) -> float:
         """|v| [m/s]: v_ref limited by the path curvature ahead and the end-of-path stop."""
         p = self.params
-        k_path = self.path.max_abs_curvature(s_m, s_m + look_m)
-        v_curv = math.sqrt(p.lat_accel_max_mps2 / k_path) if k_path > 0.0 else math.inf
+        v_curv = math.inf  # the same result as the window's limit when v_ref is below it
+        if v_ref > self._v_curv_min_mps:
+            k_path = self.path.max_abs_curvature(s_m, s_m + look_m)
+            if k_path > 0.0:
+                v_curv = math.sqrt(p.lat_accel_max_mps2 / k_path)
         v_end = math.sqrt(2.0 * p.decel_mps2 * max(remaining_m - 0.5 * p.goal_tolerance_m, 0.0))
         return min(v_ref, max(min(v_curv, v_end), p.speed_min_mps))
 

@@ -163,6 +163,25 @@ def test_speed_is_regulated_down_on_high_curvature() -> None:
     assert sp.longitudinal == 3.0 and not status.speed_limited
 
 
+@pytest.mark.parametrize("v_ref", [0.5, 0.9, 1.2, 2.0, 3.0])
+def test_regulated_speed_is_the_curvature_limit_over_the_lookahead_window(v_ref: float) -> None:
+    """Below the path's sharpest-vertex limit and above it: the command is the formula over
+    the lookahead window (max |curvature| there, end-of-path stop, floor)."""
+    path = scurve_path()
+    params = PurePursuitParams(lat_accel_max_mps2=0.25)
+    pp = PurePursuit(path, params)
+    for s in np.linspace(0.5, 60.0, 40):
+        x, y = path.point_at(float(s))
+        sp, status = pp.step(Pose2D(x, y, path.heading_at(float(s))), v_ref, v_ref)
+        s_m, look = status.progress_m, status.lookahead_m
+        k = path.max_abs_curvature(s_m, s_m + look)
+        v_curv = math.sqrt(params.lat_accel_max_mps2 / k) if k > 0.0 else math.inf
+        v_end = math.sqrt(2.0 * params.decel_mps2
+                          * max(status.remaining_m - 0.5 * params.goal_tolerance_m, 0.0))
+        expected = min(v_ref, max(min(v_curv, v_end), params.speed_min_mps))
+        assert sp.longitudinal == (0.0 if status.at_end else expected)
+
+
 def test_target_stays_ahead_of_the_projection_after_a_jump_forward() -> None:
     path = scurve_path()
     pp = PurePursuit(path)
