@@ -76,12 +76,8 @@ class Path:
             bad = int(np.flatnonzero(~(np.isfinite(x) & np.isfinite(y)))[0])
             raise ValueError(f"vertex {bad}=({x[bad]!r}, {y[bad]!r}): expected finite x_m, y_m")
         if x.size:
-            keep = [0]
-            for i in range(1, x.size):  # drop vertices within MIN_SEGMENT_M of the last kept
-                j = keep[-1]
-                if math.hypot(x[i] - x[j], y[i] - y[j]) >= MIN_SEGMENT_M:
-                    keep.append(i)
-            x, y = x[keep], y[keep]
+            keep = _kept_vertices(x, y)
+            x, y = x[keep], y[keep]  # a copy: the caller's arrays stay theirs
         if x.size < 2:
             raise ValueError(
                 f"{name}: {x.size} distinct vertices; expected at least 2 to make a path"
@@ -279,6 +275,19 @@ class Path:
         """Closest point (x_m, y_m) [m] of the whole path to the query point."""
         p = self.project(x_m, y_m)
         return (p.x_m, p.y_m)
+
+
+def _kept_vertices(x: np.ndarray, y: np.ndarray) -> np.ndarray | list[int]:
+    """Indices of the vertices kept: each at least MIN_SEGMENT_M [m] from the last kept one
+    (all of them, found at once, when every segment is clearly longer than that)."""
+    if np.all(np.hypot(np.diff(x), np.diff(y)) >= 2.0 * MIN_SEGMENT_M):
+        return np.arange(x.size)
+    keep = [0]
+    for i in range(1, x.size):
+        j = keep[-1]
+        if math.hypot(x[i] - x[j], y[i] - y[j]) >= MIN_SEGMENT_M:
+            keep.append(i)
+    return keep
 
 
 def _range_max_table(values: np.ndarray) -> list[np.ndarray]:

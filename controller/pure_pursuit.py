@@ -49,8 +49,9 @@ from controller.types import AckermannSetpoint, Pose2D
 
 _FAR_FACTOR = 1.25
 """Lookahead used when far off the path: _FAR_FACTOR * |cross-track| (if larger than l_d)."""
-_LOCAL_SEGMENTS = 4
-"""Segments from the previous projection searched first (a tick moves far less than that)."""
+_LOCAL_SEGMENTS = 3
+"""Segments from the previous projection searched first: a tick moves less than one (5 cm
+vertices); the best at the last of them sends the search over the whole window."""
 
 
 @dataclass(frozen=True, slots=True)
