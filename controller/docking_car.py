@@ -34,6 +34,8 @@ SHORT_LEAD_IN_PENALTY = 4.0
 _CORRIDOR_LATERAL_M = 0.3
 _CORRIDOR_HEADING_RAD = math.radians(30.0)
 """Between staging and the dock within these: backing out goes straight back (reverse leg)."""
+_JUMP_TURN_RAD = math.radians(3.0)
+"""Heading slack of the pose-jump check beyond what driving turns [rad]."""
 
 
 class CarLeg(IntEnum):
@@ -231,7 +233,7 @@ class CarBehaviour:
         reach = max(speed_mps, abs(last_v_mps)) * dt + self.params.car_replan_jump_m
         moved = math.hypot(pose.x_m - p0.x_m, pose.y_m - p0.y_m)
         turned = abs(wrap_angle(pose.yaw_rad - p0.yaw_rad))
-        max_turn = math.radians(3.0) + 2.0 * dt  # 2 rad/s is beyond any car here
+        max_turn = _JUMP_TURN_RAD + 2.0 * dt  # 2 rad/s is beyond any car here
         return moved > reach or turned > max_turn
 
     def _at_staging(self, pose: Pose2D) -> bool:

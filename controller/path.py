@@ -268,7 +268,9 @@ class Path:
             d2s.append(px * px + py * py)
             ts.append(t)
         bound = min(d2s) * (1.0 + _TIE_REL) + 1e-24
-        k = next(k for k, d2 in enumerate(d2s) if d2 <= bound)
+        k = 0
+        while d2s[k] > bound:  # the lowest index among the (near-)minima
+            k += 1
         return i0 + k, ts[k]
 
     def closest_point(self, x_m: float, y_m: float) -> tuple[float, float]:
