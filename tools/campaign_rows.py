@@ -22,6 +22,7 @@ from typing import Any, NamedTuple
 from bridge.wire import ErrorFlag
 from controller.types import Phase
 from tools.campaign import CaseJob, Observer, base_verdict, faulted_run, first_tick
+from tools.campaign_forged import judge_mavlink_forged
 
 LOSS_BARS = (0.005, 0.5)
 """Fault-free bars of a differential drive: final lateral error [m], heading error [deg]."""
@@ -409,15 +410,17 @@ ROWS: dict[str, Row] = {r.key: r for r in (
         "diffdrive", 20, 2, False, judge_mavlink_controller_silent, wire="mavlink"),
     Row("7c", "MAVLink: 20 % packet loss, both directions", ">= 99 % dock; no guided timeout",
         "diffdrive", 100, 2, True, judge_mavlink_loss, wire="mavlink"),
+    Row("7d", "MAVLink: forged (unsigned, wrong key) and replayed packets both ways, "
+        "signing on", "none acted on (counted refused by vehicle and controller; no mode, "
+        "arming, target or measurement changed); docks, lateral <= 5 mm, heading <= 0.5 deg",
+        "diffdrive", 20, 2, True, judge_mavlink_forged, wire="mavlink"),
     Row("8", "Ackermann: 20 % frame loss + 2 s dock blackout in the final approach",
         ">= 99 % dock; lateral <= 20 mm, heading <= 1 deg", "ackermann", 100, 2, True,
         judge_car),
 )}
 """The campaign rows by key."""
 
-PENDING_ROWS: tuple[tuple[str, str, str], ...] = (
-    ("7d", "MAVLink: forged and replayed packets with signing on", "none acted on"),
-)
+PENDING_ROWS: tuple[tuple[str, str, str], ...] = ()
 """Rows not run yet: (key, fault, criterion); reported as NOT RUN (a failing campaign row)."""
 
 
