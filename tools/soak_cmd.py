@@ -8,8 +8,10 @@ from the seed: 2 % frame loss and 0.5 % duplication throughout, and one fault ev
 on average (a 300 ms outage, a 0.5 s bus-off, a 2 s dock blackout, a 1 s frozen encoder or
 gyro). Checked at the end (exit 0 only if every check holds):
 
-- memory: tracemalloc's traced size grows by at most MEMORY_LIMIT_B after the warm-up (traced
-  from half-way through the warm-up, so buffers that only turn over do not count as growth);
+- memory: the live heap (tools.soak_memory.heap_reading: pymalloc blocks + malloc'd bytes, after
+  gc.collect()) at the end of the run exceeds the one at the end of the warm-up by at most
+  MEMORY_LIMIT_B; tracemalloc runs only in two windows (right after the warm-up, at the end)
+  that give the precise growth there and its top allocation sites (docs/reliability.md, Soak);
 - queue bounds: per tick at most MAX_FRAMES_PER_READ frames of a stream reach the controller,
   and the fault injector's in-flight queues stay below MAX_PENDING;
 - counter consistency: every frame the emulator offered is accounted for (lost, dropped,
@@ -22,22 +24,30 @@ gyro). Checked at the end (exit 0 only if every check holds):
 from __future__ import annotations
 
 import argparse
-import gc
 import json
 import math
 import sys
 import time
 import tracemalloc
-from typing import Any
+from collections.abc import Callable
+from typing import Any, NamedTuple
 
 import numpy as np
 
+from tools.soak_memory import HeapReading, TraceWindow, heap_reading, heap_reading_available
 from tools.usage import UsageError
 
 MEMORY_LIMIT_B = 1_000_000
-"""Allowed growth of traced memory after the warm-up [bytes]."""
+"""Allowed growth of the live heap after the warm-up [bytes]."""
 WARMUP_S = 120.0
 """Simulated warm-up before the memory baseline [s] (capped at a tenth of the run)."""
+TRACE_WINDOW_S = 60.0
+"""Length of each tracemalloc window [simulated s] (a twentieth of a shorter run), after a
+burn-in of half that length."""
+END_MARGIN_S = 0.5
+"""The final memory reading is taken this long before the run's end [simulated s]."""
+PENDING_PERIOD_S = 1.0
+"""How often the fault injector's in-flight queues are sampled [simulated s]."""
 MAX_FRAMES_PER_READ = 8
 """Frames of one stream a single read may deliver (100 Hz streams: 1 or 2 per 10 ms tick)."""
 MAX_PENDING = 64
@@ -66,41 +76,111 @@ def random_faults(seed: int, sim_time_s: float) -> tuple[str, list[tuple[float, 
     return ",".join(parts), events
 
 
-class SoakMonitor:
-    """run_sil hooks: per-tick queue bounds and the memory baseline after the warm-up."""
+Probe = Callable[[float, Any, Any, Any], None]
+"""run_sil's probe hook: (t_s, measurements, step_output, truth) every tick."""
 
-    def __init__(self, warmup_s: float) -> None:
-        self.warmup_s = warmup_s
+
+class MemoryPlan(NamedTuple):
+    """When the soak reads memory [simulated s]: the whole-run readings at warmup_s and end_s,
+    trace window 1 right after the warm-up and trace window 2 ending at end_s."""
+
+    warmup_s: float
+    end_s: float
+    burn_in_s: float
+    window_s: float
+
+    @classmethod
+    def for_run(cls, sim_time_s: float) -> MemoryPlan:
+        """The plan of a run of sim_time_s [s] (windows scaled down in short runs)."""
+        window_s = min(TRACE_WINDOW_S, sim_time_s / 20.0)
+        return cls(min(WARMUP_S, 0.1 * sim_time_s), sim_time_s - END_MARGIN_S,
+                   0.5 * window_s, window_s)
+
+    def events(self) -> list[tuple[float, str]]:
+        """(time [s], action) in time order."""
+        w, b, n, e = self.warmup_s, self.burn_in_s, self.window_s, self.end_s
+        return [(0.5 * w, "all_start"), (w, "heap_start"), (w, "w1_start"), (w + b, "w1_base"),
+                (w + b + n, "w1_end"), (e - b - n, "w2_start"), (e - n, "w2_base"),
+                (e, "w2_end"), (e, "heap_end")]
+
+
+class SoakMonitor:
+    """run_sil hooks: per-tick queue bounds; memory readings and trace windows on a schedule."""
+
+    def __init__(self, plan: MemoryPlan) -> None:
+        self.plan = plan
         self.vehicle: Any = None
         self.link: Any = None
         self.max_frames_per_read = 0
         self.max_pending = 0
-        self.memory_at_warmup_b: int | None = None
-        self.peak_after_warmup_b = 0
-        self.ticks = 0
+        self.heap: list[HeapReading] = []
+        self.whole_run_traced = not heap_reading_available()
+        self.windows = {"w1": TraceWindow("after warm-up"), "w2": TraceWindow("end of run")}
+        self._events = plan.events()
+        self._next_pending_s = 0.0
+        self._next_s = 0.0
 
     def open(self, vehicle: Any, link: Any) -> None:
         """on_open hook: keep the emulator and the link for the queue checks."""
         self.vehicle, self.link = vehicle, link
 
     def __call__(self, t_s: float, meas: Any, out: Any, truth: Any) -> None:
-        """probe hook: one tick's queue figures; start tracing memory at the warm-up."""
-        self.ticks += 1
+        """probe hook: this tick's frames per read; the scheduled work when it is due."""
         n = max(len(meas.odometry), len(meas.imu), len(meas.dock_pose), len(meas.status),
                 len(meas.steering))
         if n > self.max_frames_per_read:
             self.max_frames_per_read = n
-        if self.ticks % 100 == 0:
+        if t_s >= self._next_s:
+            self._due(t_s)
+
+    def _due(self, t_s: float) -> None:
+        """Sample the in-flight queues (every PENDING_PERIOD_S) and run due memory events."""
+        if t_s >= self._next_pending_s:
             p = max(self.vehicle.tx_faults.pending, self.vehicle.rx_faults.pending)
-            if p > self.max_pending:
-                self.max_pending = p
-            # tracing starts half-way through the warm-up, so the ring buffers and caches that
-            # turn over (random-number blocks, bounded deques) are traced before the baseline
-            if not tracemalloc.is_tracing() and t_s >= 0.5 * self.warmup_s:
-                tracemalloc.start()
-            if self.memory_at_warmup_b is None and t_s >= self.warmup_s:
-                gc.collect()  # live memory, not garbage waiting for the next full collection
-                self.memory_at_warmup_b = tracemalloc.get_traced_memory()[0]
+            self.max_pending = max(self.max_pending, p)
+            self._next_pending_s = t_s + PENDING_PERIOD_S
+        while self._events and t_s >= self._events[0][0]:
+            self._memory_event(self._events.pop(0)[1], t_s)
+        self._next_s = min(self._next_pending_s,
+                           self._events[0][0] if self._events else math.inf)
+
+    def _memory_event(self, action: str, t_s: float) -> None:
+        """One scheduled memory action (MemoryPlan.events)."""
+        if self.whole_run_traced:  # no cheap reading here: tracemalloc over the whole run
+            window = self.windows["w1"]
+            if action == "all_start":
+                window.name = "whole run"
+                window.start()
+            elif action == "heap_start":
+                window.baseline(t_s)
+            elif action == "heap_end":
+                window.end(t_s)
+        elif action.startswith("heap_"):
+            self.heap.append(heap_reading(t_s))
+        elif action != "all_start":
+            window = self.windows[action[:2]]
+            if action.endswith("_start"):
+                window.start()
+            elif action.endswith("_base"):
+                window.baseline(t_s)
+            else:
+                window.end(t_s)
+
+    def memory(self) -> dict[str, Any]:
+        """Growth after the warm-up [bytes] (None if the run ended early) and how it was read."""
+        windows = [w.result for w in self.windows.values() if w.result is not None]
+        if self.whole_run_traced:
+            growth = windows[0]["growth_b"] if windows else None
+            return {"method": "tracemalloc over the whole run (no mallinfo2 here)",
+                    "memory_growth_b": growth, "trace_windows": windows}
+        growth = blocks = None
+        if len(self.heap) == 2:
+            a, b = self.heap
+            growth, blocks = b.total_b - a.total_b, b.blocks - a.blocks
+        return {"method": "heap readings (pymalloc + mallinfo2) after gc.collect(), "
+                          "tracemalloc in two windows",
+                "memory_growth_b": growth, "memory_growth_blocks": blocks,
+                "heap_readings": [r._asdict() for r in self.heap], "trace_windows": windows}
 
 
 def counter_checks(vs: dict[str, Any], ls: dict[str, Any]) -> dict[str, bool]:
@@ -135,26 +215,35 @@ def judge_cycles(cycles: list[dict[str, Any]],
     return {"unsafe_stops": unsafe, "unexplained_failures": unexplained}
 
 
-def run_soak(sim_time_s: float, seed: int, vehicle: str = "diffdrive") -> dict[str, Any]:
-    """Run the soak and return its figures and checks (see the module docstring)."""
+def run_soak(sim_time_s: float, seed: int, vehicle: str = "diffdrive", *,
+             observer: Probe | None = None) -> dict[str, Any]:
+    """Run the soak and return its figures and checks (see the module docstring).
+
+    observer(t_s, measurements, step_output, truth), if given, also sees every tick, after the
+    soak's own monitor (the tests inject a deliberate leak with it).
+    """
     from firmware_sim.scenario import load_scenario, with_faults
     from tools.cycles import cycles_summary
     from tools.sil import run_sil
 
     spec, events = random_faults(seed, sim_time_s)
     scenario = with_faults(load_scenario(None, vehicle_type=vehicle), spec)
-    monitor = SoakMonitor(min(WARMUP_S, 0.1 * sim_time_s))
+    monitor = SoakMonitor(MemoryPlan.for_run(sim_time_s))
+    probe: Probe = monitor
+    if observer is not None:
+        def probe(t_s: float, meas: Any, out: Any, truth: Any) -> None:
+            monitor(t_s, meas, out, truth)
+            observer(t_s, meas, out, truth)
     w0, c0 = time.perf_counter(), time.process_time()
     try:
         r = run_sil(scenario, seed=seed, max_time_s=sim_time_s, record=False, cycles=10**9,
-                    probe=monitor, on_open=monitor.open)
-        growth = None
-        if monitor.memory_at_warmup_b is not None:
-            gc.collect()
-            growth = tracemalloc.get_traced_memory()[0] - monitor.memory_at_warmup_b
+                    probe=probe, on_open=monitor.open)
     finally:
-        tracemalloc.stop()
+        if tracemalloc.is_tracing():  # the run ended inside a trace window
+            tracemalloc.stop()
     wall, cpu = time.perf_counter() - w0, time.process_time() - c0
+    memory = monitor.memory()
+    growth = memory["memory_growth_b"]
     counters = counter_checks(r.vehicle_stats, r.link_stats)
     cycles = judge_cycles(r.cycles, events)
     checks = {
@@ -169,8 +258,8 @@ def run_soak(sim_time_s: float, seed: int, vehicle: str = "diffdrive") -> dict[s
     return {
         "passed": all(checks.values()), "sim_time_s": r.sim_time_s, "wall_time_s": wall,
         "cpu_time_s": cpu,
-        "seed": seed, "vehicle": vehicle, "fault_events": len(events),
-        "memory_growth_b": growth, "max_frames_per_read": monitor.max_frames_per_read,
+        "seed": seed, "vehicle": vehicle, "fault_events": len(events), **memory,
+        "max_frames_per_read": monitor.max_frames_per_read,
         "max_pending": monitor.max_pending, **cycles_summary(r.cycles), **cycles,
         "checks": checks, "vehicle_stats": r.vehicle_stats,
     }
@@ -204,6 +293,10 @@ def run(args: argparse.Namespace) -> int:
         print(f"  memory growth after warm-up "
               f"{'-' if growth is None else f'{growth / 1e3:.1f} kB'}; max frames per read "
               f"{res['max_frames_per_read']}; max in flight {res['max_pending']}")
+        for w in res["trace_windows"]:
+            sites = ", ".join(f"{s['site']} {s['growth_b']:+d} B" for s in w["top_sites"][:3])
+            print(f"  traced {w['window']} ({w['t0_s']:.0f}-{w['t1_s']:.0f} s): "
+                  f"{w['growth_b']:+d} B; top sites {sites}")
         for name, ok in res["checks"].items():
             if not ok:
                 print(f"  FAILED check: {name}", file=sys.stderr)
