@@ -6,7 +6,8 @@ One lockstep run (tools.sil.run_sil with cycles) of `--sim-time` seconds (defaul
 simulated hour at 100 Hz). The scenario keeps its sensor noise and gets random faults drawn
 from the seed: 2 % frame loss and 0.5 % duplication throughout, and one fault event per minute
 on average (a 300 ms outage, a 0.5 s bus-off, a 2 s dock blackout, a 1 s frozen encoder or
-gyro). Checked at the end (exit 0 only if every check holds):
+gyro). Each cycle charges DOCKED_HOLD_S on the dock before it undocks (the lowest battery
+voltage is reported). Checked at the end (exit 0 only if every check holds):
 
 - memory: the live heap (tools.soak_memory.heap_reading: pymalloc blocks + malloc'd bytes, after
   gc.collect()) at the end of the run exceeds the one at the end of the warm-up by at most
@@ -47,7 +48,11 @@ burn-in of half that length."""
 END_MARGIN_S = 0.5
 """The final memory reading is taken this long before the run's end [simulated s]."""
 PENDING_PERIOD_S = 1.0
-"""How often the fault injector's in-flight queues are sampled [simulated s]."""
+"""How often the fault injector's in-flight queues and the battery are sampled [simulated s]."""
+DOCKED_HOLD_S = 5.0
+"""Time on the dock (charging) before each undock [s]: the default battery charges 5x as fast
+as it drains, so 5 s recharge what about 25 s of driving used; a cycle drives about 15 s. With
+1 s the battery ran low after about 47 simulated minutes (docs/reliability.md, Soak)."""
 MAX_FRAMES_PER_READ = 8
 """Frames of one stream a single read may deliver (100 Hz streams: 1 or 2 per 10 ms tick)."""
 MAX_PENDING = 64
@@ -113,6 +118,7 @@ class SoakMonitor:
         self.link: Any = None
         self.max_frames_per_read = 0
         self.max_pending = 0
+        self.min_battery_v = math.inf
         self.heap: list[HeapReading] = []
         self.whole_run_traced = not heap_reading_available()
         self.windows = {"w1": TraceWindow("after warm-up"), "w2": TraceWindow("end of run")}
@@ -134,10 +140,12 @@ class SoakMonitor:
             self._due(t_s)
 
     def _due(self, t_s: float) -> None:
-        """Sample the in-flight queues (every PENDING_PERIOD_S) and run due memory events."""
+        """Sample the in-flight queues and the battery (every PENDING_PERIOD_S) and run the
+        memory events that are due."""
         if t_s >= self._next_pending_s:
             p = max(self.vehicle.tx_faults.pending, self.vehicle.rx_faults.pending)
             self.max_pending = max(self.max_pending, p)
+            self.min_battery_v = min(self.min_battery_v, self.vehicle.battery.voltage_v)
             self._next_pending_s = t_s + PENDING_PERIOD_S
         while self._events and t_s >= self._events[0][0]:
             self._memory_event(self._events.pop(0)[1], t_s)
@@ -237,7 +245,7 @@ def run_soak(sim_time_s: float, seed: int, vehicle: str = "diffdrive", *,
     w0, c0 = time.perf_counter(), time.process_time()
     try:
         r = run_sil(scenario, seed=seed, max_time_s=sim_time_s, record=False, cycles=10**9,
-                    probe=probe, on_open=monitor.open)
+                    hold_after_dock_s=DOCKED_HOLD_S, probe=probe, on_open=monitor.open)
     finally:
         if tracemalloc.is_tracing():  # the run ended inside a trace window
             tracemalloc.stop()
@@ -260,7 +268,8 @@ def run_soak(sim_time_s: float, seed: int, vehicle: str = "diffdrive", *,
         "cpu_time_s": cpu,
         "seed": seed, "vehicle": vehicle, "fault_events": len(events), **memory,
         "max_frames_per_read": monitor.max_frames_per_read,
-        "max_pending": monitor.max_pending, **cycles_summary(r.cycles), **cycles,
+        "max_pending": monitor.max_pending, "min_battery_v": monitor.min_battery_v,
+        **cycles_summary(r.cycles), **cycles,
         "checks": checks, "vehicle_stats": r.vehicle_stats,
     }
 
