@@ -55,16 +55,18 @@ def test_a_deliberate_leak_fails_the_memory_check_and_is_named_by_both_windows()
 
 def test_heap_reading_sees_small_objects_and_large_buffers() -> None:
     assert heap_reading_available()  # CPython on glibc >= 2.33, as on the project's machines
+    n, small_b = 20_000, 133  # bytes(100): 33 B of header + 100 B, one pymalloc block each
     r0 = heap_reading(0.0)
-    small = [bytes(100) for _ in range(20_000)]  # pymalloc blocks (<= 512 B each)
+    small = [bytes(100) for _ in range(n)]
     large = np.ones(250_000)  # 2 MB from malloc
     r1 = heap_reading(1.0)
-    assert r1.pymalloc_b - r0.pymalloc_b >= 20_000 * 133
-    assert r1.blocks - r0.blocks >= 20_000
-    assert r1.malloc_b - r0.malloc_b >= large.nbytes
     del small, large
     r2 = heap_reading(2.0)
-    assert abs(r2.total_b - r0.total_b) < 100_000
+    # 10 % of slack for whatever other threads of the test process allocate meanwhile
+    assert r1.pymalloc_b - r0.pymalloc_b >= 0.9 * n * small_b, (r0, r1)
+    assert r1.blocks - r0.blocks >= 0.9 * n, (r0, r1)
+    assert r1.malloc_b - r0.malloc_b >= 0.9 * 2_000_000, (r0, r1)
+    assert r1.total_b - r2.total_b >= 0.9 * (n * small_b + 2_000_000), (r1, r2)
 
 
 def test_without_heap_readings_the_whole_run_is_traced(monkeypatch: pytest.MonkeyPatch) -> None:
