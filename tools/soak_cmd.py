@@ -180,7 +180,8 @@ class SoakMonitor:
         if self.whole_run_traced:
             growth = windows[0]["growth_b"] if windows else None
             return {"method": "tracemalloc over the whole run (no mallinfo2 here)",
-                    "memory_growth_b": growth, "trace_windows": windows}
+                    "memory_growth_b": growth, "memory_growth_blocks": None,
+                    "heap_readings": [], "trace_windows": windows}
         growth = blocks = None
         if len(self.heap) == 2:
             a, b = self.heap
