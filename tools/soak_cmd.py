@@ -51,7 +51,7 @@ PENDING_PERIOD_S = 1.0
 """How often the fault injector's in-flight queues and the battery are sampled [simulated s]."""
 DOCKED_HOLD_S = 5.0
 """Time on the dock (charging) before each undock [s]: the default battery charges 5x as fast
-as it drains, so 5 s recharge what about 25 s of driving used; a cycle drives about 15 s. With
+as it drains, so 5 s recharge what about 25 s of driving used; a cycle drives about 11 s. With
 1 s the battery ran low after about 35 simulated minutes (docs/reliability.md, Soak)."""
 MAX_FRAMES_PER_READ = 8
 """Frames of one stream a single read may deliver (100 Hz streams: 1 or 2 per 10 ms tick)."""
