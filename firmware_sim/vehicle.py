@@ -9,7 +9,9 @@ Lockstep contract (used by the SIL runner and the tests)::
     vehicle.truth               # ground truth (side API, never on the wire)
 
 Time is integer microseconds. The firmware runs on a fixed grid of substeps
-h = sim.substep_s (default 10 ms, a 100 Hz ECU), independent of the caller:
+h = sim.substep_s (default 10 ms, a 100 Hz ECU), independent of the caller (the grid loop
+and the dock / charging / rim-speed tracking are firmware_sim.lockstep, shared with the
+MAVLink vehicle):
 
 - `step(dt_s)` first drains every frame waiting on the bus (bus.recv(timeout=0), or
   drain_frames() on a bridge.bus.LockstepBus) into the rx fault injector at the current
@@ -43,7 +45,7 @@ from __future__ import annotations
 import math
 from collections import deque
 from collections.abc import Callable
-from typing import Any, NamedTuple
+from typing import Any
 
 import can
 
@@ -51,7 +53,8 @@ from bridge.bus import FastCopyMessage
 from bridge.fastpack import Packer
 from bridge.wire import Wire
 from firmware_sim.faults import FrameFaults
-from firmware_sim.firmware import Firmware, FirmwareState
+from firmware_sim.firmware import Firmware
+from firmware_sim.lockstep import LockstepVehicle, PlantTracker, Schedule, Truth
 from firmware_sim.plant import AckermannPlant, DiffDrivePlant, Dock, Floor, PlantState
 from firmware_sim.rng import RandomStreams
 from firmware_sim.scenario import Scenario
@@ -60,71 +63,10 @@ from firmware_sim.sensors import Battery, DockCamera, Encoders, Imu, SteeringSen
 FrameTap = Callable[[float, int, bytes], None]
 """Callback (t_s, arb_id, data) for every frame the vehicle puts on the bus."""
 
+__all__ = ["FrameTap", "Truth", "VehicleSim"]
 
 
-class Truth(NamedTuple):
-    """Ground truth at t_s [s]: reference-point pose in the dock frame and what the vehicle does.
-
-    An immutable named tuple (cheap to take every control tick), compared field by field.
-
-    x_m, y_m [m], yaw_rad [rad, [-pi, pi)]: pose_dock of the reference point (axle centre /
-    rear axle); v_mps [m/s] and omega_radps [rad/s]: body velocity of that point at t_s;
-    left_mps / right_mps [m/s]: ground speeds of the (rear) wheels at t_s; steer_rad [rad];
-    contact: the plate is touched; press_m [m]: press-in depth (<= 0: no contact);
-    docked: the docked condition holds; state: firmware state; charging; battery_v [V].
-    """
-
-    t_s: float
-    x_m: float
-    y_m: float
-    yaw_rad: float
-    v_mps: float
-    omega_radps: float
-    left_mps: float
-    right_mps: float
-    steer_rad: float
-    docked: bool
-    contact: bool
-    press_m: float
-    state: FirmwareState
-    charging: bool
-    battery_v: float
-
-    @property
-    def pose_dock(self) -> tuple[float, float, float]:
-        """(x_m, y_m, yaw_rad) in the dock frame."""
-        return (self.x_m, self.y_m, self.yaw_rad)
-
-
-class _Schedule:
-    """Due times k * period (k >= 1) in integer microseconds, without drift."""
-
-    __slots__ = ("period_us", "k", "next_us", "_step_us")
-
-    def __init__(self, rate_hz: float) -> None:
-        self.period_us = 1e6 / rate_hz
-        self.k = 1
-        self.next_us = round(self.period_us)
-        # whole-microsecond period (100 Hz: 10000): k * period is exact, so next += period
-        self._step_us = self.next_us if self.period_us == self.next_us else 0
-
-    def due(self, t_us: int) -> bool:
-        """True (and advance) if the next due time is <= t_us."""
-        if t_us >= self.next_us:
-            self.advance()
-            return True
-        return False
-
-    def advance(self) -> None:
-        """Move on to the next due time."""
-        self.k += 1
-        if self._step_us:
-            self.next_us += self._step_us
-        else:
-            self.next_us = round(self.k * self.period_us)
-
-
-class VehicleSim:
+class VehicleSim(LockstepVehicle):
     """The SIL vehicle in lockstep: `step(dt_s)`, `t_s`, `truth`; frames on `bus`."""
 
     def __init__(
@@ -188,26 +130,17 @@ class VehicleSim:
         self._emit_odom = self._emitters["ODOM"]
         self._emit_imu = self._emitters["IMU"]
         self._emit_steer = self._emitters["STEER_FB"]
-        self._sched_odom = _Schedule(sens.encoder.rate_hz)
-        self._sched_imu = _Schedule(sens.imu.rate_hz)
-        self._sched_dock = _Schedule(sens.dock.rate_hz)
-        self._sched_steer = _Schedule(sens.steer.rate_hz)
-        self._sched_status = _Schedule(sens.status.rate_hz)
+        self._sched_odom = Schedule(sens.encoder.rate_hz)
+        self._sched_imu = Schedule(sens.imu.rate_hz)
+        self._sched_dock = Schedule(sens.dock.rate_hz)
+        self._sched_steer = Schedule(sens.steer.rate_hz)
+        self._sched_status = Schedule(sens.status.rate_hz)
         self._dock_latency_us = round(sens.dock.latency_s * 1e6)
         self._dock_pending: deque[tuple[int, int, dict[str, float]]] = deque()
         self._next_sensor_us = 0
         self._ctrl_ids = frozenset(self.wire.ids_sent_by("CTRL"))
-        self._docked = dock.docked(st.x_m, st.y_m, math.radians(st.yaw_deg), self.plant.s.press_m)
-        self._charge_delay_us = round(scenario.dock.charge_delay_s * 1e6)
-        # started docked ([start] at = "docked"): it has stood there for a while, charging
-        self._docked_since_us: int | None = (
-            None if not self._docked else -self._charge_delay_us if st.at == "docked" else 0)
-        self.charging = False
-        self._rim_per_rad = vp.wheel_radius_m / self.h_s  # angle change per tick -> rim speed
-        self._prev_left_rad = self._prev_right_rad = 0.0
-        self._rim_left = self._rim_right = 0.0
+        self.tracker = PlantTracker(scenario, self.plant.s, dock, self.battery, self.h_s)
         self._next_tick_us = 0
-        self._docked_press_m = scenario.dock.docked_press_m
         self.frames_sent = 0
         self.frames_received = 0
         self.tx_errors = 0
@@ -216,11 +149,6 @@ class VehicleSim:
 
     # ------------------------------------------------------------------ side API
     @property
-    def t_s(self) -> float:
-        """Sim time [s] (vehicle side, starts at 0)."""
-        return self._t_us * 1e-6
-
-    @property
     def state(self) -> PlantState:
         """The live (mutable) plant state; prefer `truth` outside tests."""
         return self.plant.s
@@ -228,37 +156,10 @@ class VehicleSim:
     @property
     def truth(self) -> Truth:
         """Ground truth now (frozen snapshot; never sent on the wire)."""
-        s = self.plant.s
-        return Truth(self._t_us * 1e-6, s.x_m, s.y_m, s.yaw_rad, s.v_mps, s.omega_radps,
-                     s.left_mps, s.right_mps, s.steer_rad, self._docked, s.press_m > 0.0,
-                     s.press_m, self.firmware.state, self.charging, self.battery.voltage_v)
+        return self._truth(self.firmware.state)
 
     # ------------------------------------------------------------------ lockstep
-    def step(self, dt_s: float) -> None:
-        """Advance dt_s [s] (> 0, whole microseconds): consume commands, tick, send frames."""
-        n_us = round(dt_s * 1e6) if math.isfinite(dt_s) else 0
-        if n_us < 1 or abs(n_us * 1e-6 - dt_s) > 1e-9 * max(1.0, dt_s):
-            raise ValueError(
-                f"dt_s = {dt_s!r}: expected a positive time in whole microseconds [s] "
-                f"(the firmware ticks every sim.substep_s = {self.h_s} s)"
-            )
-        self._drain_bus()
-        end_us = self._t_us + n_us
-        while True:
-            t_us = self._t_us
-            if t_us == self._next_tick_us:
-                self._tick(t_us)
-            grid_us = self._next_tick_us
-            if end_us >= grid_us:  # the whole rest of the substep (the usual case)
-                self._advance(grid_us - t_us, grid_us)
-                self._at_grid(grid_us)
-                if end_us == grid_us:
-                    return
-            else:  # the caller's step ends inside the substep: split the plant integration
-                self._advance(end_us - t_us, end_us)
-                return
-
-    def _drain_bus(self) -> None:
+    def _read_inputs(self) -> None:
         """Read every frame waiting on the bus into the rx fault injector (now)."""
         t_us = self._t_us
         ctrl = self._ctrl_ids
@@ -297,7 +198,7 @@ class VehicleSim:
         if rx.pending:
             for arb_id, data in rx.pop_due(t_us):
                 fw.receive(t_us, arb_id, data)
-        fw.tick(t_us, self._rim_left, self._rim_right)
+        fw.tick(t_us, self.tracker.rim_left_mps, self.tracker.rim_right_mps)
         self.plant.begin_substep()
         self._next_tick_us = t_us + self.h_us
 
@@ -309,31 +210,14 @@ class VehicleSim:
             self.plant.advance(fw.force_n, fw.target_steer_rad, fw.brake_decel_mps2,  # type: ignore[call-arg]
                                h_s)
         else:
-            self.plant.advance(fw.setpoint_left_mps, fw.setpoint_right_mps, h_s)  # type: ignore[call-arg]
+            self.plant.advance(fw.setpoint_left_mps, fw.setpoint_right_mps, h_s,  # type: ignore[call-arg]
+                               fw.brake_engaged)
         self._t_us = t_end_us
-        s = self.plant.s
-        if s.press_m >= self._docked_press_m or self._docked:
-            docked = self.dock.docked(s.x_m, s.y_m, s.yaw_rad, s.press_m)
-            if docked and not self._docked:
-                self._docked_since_us = t_end_us
-            elif not docked:
-                self._docked_since_us = None
-            self._docked = docked
-            self.charging = (
-                self._docked_since_us is not None
-                and t_end_us - self._docked_since_us >= self._charge_delay_us
-            )
-        self.battery.update(h_s, fw.motors_driving, self.charging)
+        self.tracker.advanced(t_end_us, h_s, fw.motors_driving)
 
     def _at_grid(self, t_us: int) -> None:
         """End of a substep at t_us [us]: encoder rim speeds, due sensor frames, tx release."""
-        s = self.plant.s
-        k = self._rim_per_rad
-        la, ra = s.left_angle_rad, s.right_angle_rad
-        self._rim_left = (la - self._prev_left_rad) * k
-        self._rim_right = (ra - self._prev_right_rad) * k
-        self._prev_left_rad = la
-        self._prev_right_rad = ra
+        self.tracker.at_grid()
         if t_us >= self._next_sensor_us:
             self._sample_sensors(t_us)
         if not self._direct_tx:
@@ -393,8 +277,8 @@ class VehicleSim:
             fw.note_sensor_fault()
         self._emit(t_us, "VEH_STATUS", {
             "State": int(fw.state),
-            "DockContact": int(self._docked),
-            "Charging": int(self.charging),
+            "DockContact": int(self.tracker.docked),
+            "Charging": int(self.tracker.charging),
             "BatteryVoltage": voltage,
             "ErrorFlags": fw.status_flags(self.battery.voltage_v < self.battery.low_v),
         })
