@@ -76,12 +76,8 @@ class Path:
             bad = int(np.flatnonzero(~(np.isfinite(x) & np.isfinite(y)))[0])
             raise ValueError(f"vertex {bad}=({x[bad]!r}, {y[bad]!r}): expected finite x_m, y_m")
         if x.size:
-            keep = [0]
-            for i in range(1, x.size):  # drop vertices within MIN_SEGMENT_M of the last kept
-                j = keep[-1]
-                if math.hypot(x[i] - x[j], y[i] - y[j]) >= MIN_SEGMENT_M:
-                    keep.append(i)
-            x, y = x[keep], y[keep]
+            keep = _kept_vertices(x, y)
+            x, y = x[keep], y[keep]  # a copy: the caller's arrays stay theirs
         if x.size < 2:
             raise ValueError(
                 f"{name}: {x.size} distinct vertices; expected at least 2 to make a path"
@@ -105,11 +101,16 @@ class Path:
         self._seg_len_list = self.seg_len_m.tolist()
         self._dx_list = self.dx_m.tolist()
         self._dy_list = self.dy_m.tolist()
-        self._abs_k_list = np.abs(self.curvature_1pm).tolist()
         self._k_list = self.curvature_1pm.tolist()
         self._yaw_list = self.seg_yaw_rad.tolist()
         self._seg2_m2 = self.seg_len_m**2
         self._seg2_list = self._seg2_m2.tolist()
+        self._n_segments = int(x.size - 1)
+        self._segments = list(zip(self._x_list, self._y_list, self._dx_list, self._dy_list,
+                                  self._seg2_list, strict=False))
+        """Per segment (x0_m, y0_m, dx_m, dy_m, squared length [m^2]): what a projection reads."""
+        self._length_m = self._s_list[-1]
+        self._abs_k_max = _range_max_table(np.abs(self.curvature_1pm))
 
     # ----------------------------------------------------------------------- basics
     @property
@@ -120,12 +121,12 @@ class Path:
     @property
     def n_segments(self) -> int:
         """Number of segments (n_vertices - 1)."""
-        return int(self.x_m.size - 1)
+        return self._n_segments
 
     @property
     def length_m(self) -> float:
         """Total arc length [m]."""
-        return float(self.s_m[-1])
+        return self._length_m
 
     @property
     def start_yaw_rad(self) -> float:
@@ -149,7 +150,7 @@ class Path:
 
     def segment(self, i: int) -> tuple[float, float, float, float]:
         """Segment i as (x0_m, y0_m, dx_m, dy_m): its start vertex and its vector [m]."""
-        return (self._x_list[i], self._y_list[i], self._dx_list[i], self._dy_list[i])
+        return self._segments[i][:4]
 
     def segment_at(self, s_m: float) -> tuple[int, float]:
         """(segment index, t in [0, 1]) of arc length s_m [m], clamped to the path."""
@@ -177,7 +178,9 @@ class Path:
         """Largest |curvature| [1/m] over the vertices bracketing arc lengths [s0_m, s1_m]."""
         i0 = self.segment_at(s0_m)[0]
         i1 = self.segment_at(max(s0_m, s1_m))[0] + 1
-        return max(self._abs_k_list[i0 : i1 + 1])
+        level = (i1 - i0 + 1).bit_length() - 1  # two blocks of 2**level vertices cover i0..i1
+        maxima = self._abs_k_max[level]
+        return float(max(maxima[i0], maxima[i1 + 1 - (1 << level)]))
 
     # ----------------------------------------------------------------------- projection
     def project(self, x_m: float, y_m: float, start_index: int = 0,
@@ -189,15 +192,16 @@ class Path:
         """
         if not (math.isfinite(x_m) and math.isfinite(y_m)):
             raise ValueError(f"(x_m, y_m)=({x_m!r}, {y_m!r}): expected finite numbers")
-        last = self.n_segments - 1
+        last = self._n_segments - 1
         i0 = min(max(int(start_index), 0), last)
         i1 = last if end_index is None else min(max(int(end_index), i0), last)
         i, tk = self._nearest(x_m, y_m, i0, i1)
-        cx = self._x_list[i] + tk * self._dx_list[i]
-        cy = self._y_list[i] + tk * self._dy_list[i]
+        x0, y0, dx, dy, _ = self._segments[i]
+        cx = x0 + tk * dx
+        cy = y0 + tk * dy
         seg_len = self._seg_len_list[i]
-        ux = self._dx_list[i] / seg_len
-        uy = self._dy_list[i] / seg_len
+        ux = dx / seg_len
+        uy = dy / seg_len
         rx, ry = x_m - cx, y_m - cy
         cross = ux * ry - uy * rx
         dist = math.hypot(rx, ry)
@@ -218,7 +222,7 @@ class Path:
         """Cross product of the unit direction of the segment next to vertex (i, tk) with the
         offset (rx, ry) [m]: the side of the path for a point in line with segment i."""
         j = i + 1 if tk >= 1.0 else i - 1
-        if not 0 <= j < self.n_segments:
+        if not 0 <= j < self._n_segments:
             return 0.0
         seg_len = self._seg_len_list[j]
         return (self._dx_list[j] * ry - self._dy_list[j] * rx) / seg_len
@@ -250,14 +254,11 @@ class Path:
 
     def _nearest_scalar(self, x_m: float, y_m: float, i0: int, i1: int) -> tuple[int, float]:
         """_nearest on plain floats, segment by segment."""
-        xs, ys, dxs, dys, seg2 = (self._x_list, self._y_list, self._dx_list, self._dy_list,
-                                  self._seg2_list)
         d2s: list[float] = []
         ts: list[float] = []
-        for i in range(i0, i1 + 1):
-            dx, dy = dxs[i], dys[i]
-            px, py = x_m - xs[i], y_m - ys[i]
-            t = (px * dx + py * dy) / seg2[i]
+        for x0, y0, dx, dy, seg2 in self._segments[i0 : i1 + 1]:
+            px, py = x_m - x0, y_m - y0
+            t = (px * dx + py * dy) / seg2
             if t < 0.0:
                 t = 0.0
             elif t > 1.0:
@@ -267,13 +268,40 @@ class Path:
             d2s.append(px * px + py * py)
             ts.append(t)
         bound = min(d2s) * (1.0 + _TIE_REL) + 1e-24
-        k = next(k for k, d2 in enumerate(d2s) if d2 <= bound)
+        k = 0
+        while d2s[k] > bound:  # the lowest index among the (near-)minima
+            k += 1
         return i0 + k, ts[k]
 
     def closest_point(self, x_m: float, y_m: float) -> tuple[float, float]:
         """Closest point (x_m, y_m) [m] of the whole path to the query point."""
         p = self.project(x_m, y_m)
         return (p.x_m, p.y_m)
+
+
+def _kept_vertices(x: np.ndarray, y: np.ndarray) -> np.ndarray | list[int]:
+    """Indices of the vertices kept: each at least MIN_SEGMENT_M [m] from the last kept one
+    (all of them, found at once, when every segment is clearly longer than that)."""
+    if np.all(np.hypot(np.diff(x), np.diff(y)) >= 2.0 * MIN_SEGMENT_M):
+        return np.arange(x.size)
+    keep = [0]
+    for i in range(1, x.size):
+        j = keep[-1]
+        if math.hypot(x[i] - x[j], y[i] - y[j]) >= MIN_SEGMENT_M:
+            keep.append(i)
+    return keep
+
+
+def _range_max_table(values: np.ndarray) -> list[np.ndarray]:
+    """Sparse table of range maxima: level k holds max(values[i : i + 2**k]) at index i, so
+    the maximum over any index range is that of two overlapping blocks of one level."""
+    levels = [values]
+    width = 1
+    while 2 * width <= values.size:
+        prev = levels[-1]
+        levels.append(np.maximum(prev[:-width], prev[width:]))
+        width *= 2
+    return levels
 
 
 def _vertex_curvature(x: np.ndarray, y: np.ndarray) -> np.ndarray:

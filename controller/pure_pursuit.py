@@ -40,6 +40,8 @@ import math
 from dataclasses import dataclass
 from typing import NamedTuple
 
+import numpy as np
+
 from controller.angles import wrap_angle
 from controller.params import number, validate
 from controller.path import Path, Projection
@@ -47,8 +49,9 @@ from controller.types import AckermannSetpoint, Pose2D
 
 _FAR_FACTOR = 1.25
 """Lookahead used when far off the path: _FAR_FACTOR * |cross-track| (if larger than l_d)."""
-_LOCAL_SEGMENTS = 8
-"""Segments from the previous projection searched first (a tick moves far less than that)."""
+_LOCAL_SEGMENTS = 3
+"""Segments from the previous projection searched first: a tick moves less than one (5 cm
+vertices); the best at the last of them sends the search over the whole window."""
 
 
 @dataclass(frozen=True, slots=True)
@@ -137,6 +140,16 @@ class PurePursuit:
         """Track `path` with `params` (defaults: PurePursuitParams())."""
         self.path = path
         self.params = params if params is not None else PurePursuitParams()
+        self._window_m = self.params.window_m
+        # last segment of the search window ahead of each vertex (path.segment_at's index)
+        ends = np.searchsorted(path.s_m, path.s_m + self._window_m, side="right") - 1
+        self._window_end: list[int] = np.clip(ends, 0, path.n_segments - 1).tolist()
+        k_max = path.max_abs_curvature(0.0, path.length_m)
+        self._v_curv_min_mps = (
+            math.sqrt(self.params.lat_accel_max_mps2 / k_max) if k_max > 0.0 else math.inf
+        )
+        """Curvature speed limit of the path's sharpest vertex [m/s]: a speed reference at or
+        below it is never cut by the curvature, so the window's curvature need not be read."""
         self.reset()
 
     def reset(self) -> None:
@@ -226,8 +239,11 @@ class PurePursuit:
     ) -> float:
         """|v| [m/s]: v_ref limited by the path curvature ahead and the end-of-path stop."""
         p = self.params
-        k_path = self.path.max_abs_curvature(s_m, s_m + look_m)
-        v_curv = math.sqrt(p.lat_accel_max_mps2 / k_path) if k_path > 0.0 else math.inf
+        v_curv = math.inf  # the same result as the window's limit when v_ref is below it
+        if v_ref > self._v_curv_min_mps:
+            k_path = self.path.max_abs_curvature(s_m, s_m + look_m)
+            if k_path > 0.0:
+                v_curv = math.sqrt(p.lat_accel_max_mps2 / k_path)
         v_end = math.sqrt(2.0 * p.decel_mps2 * max(remaining_m - 0.5 * p.goal_tolerance_m, 0.0))
         return min(v_ref, max(min(v_curv, v_end), p.speed_min_mps))
 
@@ -242,7 +258,7 @@ class PurePursuit:
             proj = path.project(x, y)
         else:
             s_from = path.vertex_s(i0)
-            end = path.segment_at(s_from + self.params.window_m)[0]
+            end = self._window_end[i0]
             local_end = min(i0 + _LOCAL_SEGMENTS - 1, end)
             proj = path.project(x, y, start_index=i0, end_index=local_end)
             if local_end < end and (proj.index == local_end or proj.distance_m
@@ -267,7 +283,7 @@ class PurePursuit:
         if prev is not None and (prev[0], prev[1]) > (j, t_min):
             j, t_min = prev[0], prev[1]
         last = path.n_segments - 1
-        s_limit = proj.s_m + self.params.window_m
+        s_limit = proj.s_m + self._window_m
         look2 = look * look
         while True:
             x0, y0, ddx, ddy = path.segment(j)
