@@ -6,7 +6,7 @@ import math
 
 import numpy as np
 import pytest
-from hypothesis import given, settings
+from hypothesis import example, given, settings
 from hypothesis import strategies as st
 
 from controller.angles import angle_diff
@@ -154,6 +154,8 @@ def test_the_chosen_word_is_the_shortest_feasible_one(start: Pose2D, goal: Pose2
 
 @settings(max_examples=100, deadline=None)
 @given(poses, poses, radii)
+# a full loop with 3e-9 m slivers at both ends: found by hypothesis, fixed in sample_xy
+@example(Pose2D(0.0, 3.0, 0.0), Pose2D(0.0, 3.0, -5.960464477539063e-08), 0.2)
 def test_sampled_curvature_never_exceeds_one_over_r(start: Pose2D, goal: Pose2D,
                                                     r: float) -> None:
     best = dubins_shortest(start, goal, r)
