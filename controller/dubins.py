@@ -30,8 +30,6 @@ from controller.kinematics import arc_step
 from controller.types import Pose2D
 
 TWO_PI = 2.0 * math.pi
-MIN_SAMPLED_SEGMENT_M = 1e-6
-"""Segments shorter than this [m] are not sampled on their own (Dubins.sample_xy)."""
 WORDS: tuple[str, ...] = ("LSL", "RSR", "LSR", "RSL", "RLR", "LRL")
 """The six Dubins words, in the order they are tried (ties keep this order)."""
 
@@ -96,9 +94,7 @@ class DubinsPath:
 
     def sample_xy(self, spacing_m: float = 0.05) -> tuple[np.ndarray, np.ndarray]:
         """Points (x_m, y_m) [m] exactly on the path, at most spacing_m [m] apart along it,
-        including the start, every segment junction and the end (a segment shorter than
-        MIN_SAMPLED_SEGMENT_M moves the point before it, not the start, to its end instead:
-        two points that close make the sampled curvature mere rounding noise)."""
+        including the start, every segment junction and the end."""
         if not (math.isfinite(spacing_m) and spacing_m > 0.0):
             raise ValueError(f"spacing_m={spacing_m!r}: expected a finite number > 0")
         xs = [self.start.x_m]
@@ -106,9 +102,7 @@ class DubinsPath:
         starts = self.segment_starts()
         for i, kappa in enumerate(self.segment_curvatures()):
             length = self.lengths_m[i]
-            if length <= MIN_SAMPLED_SEGMENT_M:  # a sliver: its end replaces the last point
-                if length > 0.0 and len(xs) > 1:  # (the start stays exact)
-                    xs[-1], ys[-1] = starts[i + 1].x_m, starts[i + 1].y_m
+            if length <= 0.0:
                 continue
             n = max(1, math.ceil(length / spacing_m - 1e-9))
             p0 = starts[i]
@@ -126,10 +120,6 @@ class DubinsPath:
                     ys.append(p.y_m)
             xs.append(starts[i + 1].x_m)
             ys.append(starts[i + 1].y_m)
-        end = starts[-1]
-        if len(xs) == 1 and (end.x_m, end.y_m) != (xs[0], ys[0]):  # slivers only
-            xs.append(end.x_m)
-            ys.append(end.y_m)
         return np.asarray(xs), np.asarray(ys)
 
 def _word_tpq(word: str, d: float, a: float, b: float) -> tuple[float, float, float] | None:

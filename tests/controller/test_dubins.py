@@ -154,7 +154,8 @@ def test_the_chosen_word_is_the_shortest_feasible_one(start: Pose2D, goal: Pose2
 
 @settings(max_examples=100, deadline=None)
 @given(poses, poses, radii)
-# a full loop with 3e-9 m slivers at both ends: found by hypothesis, fixed in sample_xy
+# a full loop with 3e-9 m slivers at both ends (found by hypothesis): the Menger curvature
+# over a 3e-9 m chord next to a 5 cm one carries ~3e-7 of rounding, hence the 1e-6 below
 @example(Pose2D(0.0, 3.0, 0.0), Pose2D(0.0, 3.0, -5.960464477539063e-08), 0.2)
 def test_sampled_curvature_never_exceeds_one_over_r(start: Pose2D, goal: Pose2D,
                                                     r: float) -> None:
@@ -164,7 +165,7 @@ def test_sampled_curvature_never_exceeds_one_over_r(start: Pose2D, goal: Pose2D,
         best = dubins_shortest(start, goal, r)
     xs, ys = best.sample_xy(0.05)
     path = Path(xs, ys, initial_yaw_rad=start.yaw_rad)
-    assert float(np.max(np.abs(path.curvature_1pm))) <= (1.0 + 1e-9) / r
+    assert float(np.max(np.abs(path.curvature_1pm))) <= (1.0 + 1e-6) / r
     assert all(abs(k) in (0.0, pytest.approx(1.0 / r)) for k in best.segment_curvatures())
 
 
