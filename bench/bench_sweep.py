@@ -26,7 +26,7 @@ from tools.executor import ExecutorSpec, run_indexed
 from tools.sweep_cmd import make_jobs, run_one
 
 TARGET_RATIO = 1.8
-QUICK, FULL = (1, 8), (3, 16)  # (rounds, runs per sweep)
+QUICK, FULL = (1, 8), (3, 32)  # (rounds, runs per sweep)
 
 
 def _cpu_s() -> float:

@@ -23,6 +23,7 @@ gives identical results for the same jobs. Typical use in a command:
 from __future__ import annotations
 
 import argparse
+import gc
 import os
 import re
 import sys
@@ -153,7 +154,22 @@ def run_indexed(
 
 def _run_pool(fn: Callable[[Any], Any], jobs: Sequence[Any], workers: int,
               done: Callable[[int, Any], None]) -> None:
-    """Run the jobs on a local process pool, reporting each as it finishes."""
+    """Run the jobs on a local process pool, reporting each as it finishes.
+
+    The parent's objects are frozen out of the collector while the workers fork (gc.freeze),
+    so a worker's collections do not walk, and copy-on-write, the heap it inherited.
+    """
+    gc.collect()
+    gc.freeze()
+    try:
+        _run_frozen_pool(fn, jobs, workers, done)
+    finally:
+        gc.unfreeze()
+
+
+def _run_frozen_pool(fn: Callable[[Any], Any], jobs: Sequence[Any], workers: int,
+                     done: Callable[[int, Any], None]) -> None:
+    """_run_pool's pool itself."""
     with ProcessPoolExecutor(max_workers=min(workers, len(jobs))) as pool:
         index_of = {pool.submit(fn, job): i for i, job in enumerate(jobs)}
         try:
