@@ -16,9 +16,13 @@ pool's own cost, the part of the scaling that load does not blur.
 from __future__ import annotations
 
 import argparse
+import json
 import os
 import statistics
+import subprocess
+import sys
 import time
+from pathlib import Path
 from typing import Any
 
 from firmware_sim.scenario import default_scenario
@@ -70,8 +74,19 @@ def measure(rounds: int, runs: int) -> list[dict[str, Any]]:
 
 
 def results(quick: bool) -> list[dict[str, Any]]:
-    """Rows for `make bench`: runs/s with 2 workers over 1 (target), CPU per run (info)."""
-    return measure(*(QUICK if quick else FULL))
+    """Rows for `make bench`: runs/s with 2 workers over 1 (target), CPU per run (info).
+
+    Measured in a fresh interpreter, as a user's `dockpilot sweep` runs: inside the suite's
+    process the benchmarks before it leave a heap that every forked worker inherits (the
+    pool's runs then cost 1.2x the in-process ones; docs/performance.md).
+    """
+    cmd = [sys.executable, "-m", "bench.bench_sweep", "--json"] + (["--quick"] if quick else [])
+    done = subprocess.run(cmd, capture_output=True, text=True, check=False,
+                          cwd=Path(__file__).resolve().parent.parent)
+    if done.returncode not in (0, 1):
+        raise RuntimeError(f"bench.bench_sweep failed ({done.returncode}): {done.stderr[-500:]}")
+    rows: list[dict[str, Any]] = json.loads(done.stdout)
+    return rows
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -79,10 +94,14 @@ def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(prog="bench_sweep")
     ap.add_argument("--quick", action="store_true",
                     help=f"{QUICK[0]} round of {QUICK[1]} runs instead of {FULL[0]} of {FULL[1]}")
+    ap.add_argument("--json", action="store_true", help="print the rows as one JSON list")
     args = ap.parse_args(argv)
     rounds, runs = QUICK if args.quick else FULL
     load_before = os.getloadavg()[0]
     row, cpu = measure(rounds, runs)
+    if args.json:
+        print(json.dumps([row, cpu]))
+        return 0 if row["meets"] else 1
     load_after = os.getloadavg()[0]
     print(f"sweep scaling, {rounds} rounds of {runs} runs; load average {load_before:.1f} -> "
           f"{load_after:.1f} on {os.cpu_count()} CPUs")
