@@ -8,6 +8,7 @@ Events are given as strings, e.g. `dock_blackout = "13:2"` (a window START:DURAT
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 from firmware_sim.schema_fields import ScenarioError, _choice, _events, _num
@@ -64,27 +65,28 @@ def _parse_window(key: str, text: str) -> Window:
     return Window(_parse_float(key, parts[0], "start"), _parse_float(key, parts[1], "duration"))
 
 
+def _split_target(key: str, text: str, what: str, allowed: Sequence[str],
+                  form: str) -> tuple[str, str]:
+    """Split "TARGET@REST" with TARGET one of `allowed`; ScenarioError naming key and form."""
+    target, sep, rest = text.partition("@")
+    if not sep:
+        raise ScenarioError(f"faults.{key} = {text!r}: expected {form!r}")
+    if target not in allowed:
+        raise ScenarioError(
+            f"faults.{key} = {text!r}: {what} {target!r} not one of {', '.join(allowed)}"
+        )
+    return target, rest
+
+
 def _parse_freeze(key: str, text: str) -> FreezeEvent:
     """Parse "SENSOR@START:DURATION"."""
-    sensor, sep, rest = text.partition("@")
-    if not sep:
-        raise ScenarioError(f"faults.{key} = {text!r}: expected 'SENSOR@START:DURATION'")
-    if sensor not in FREEZE_SENSORS:
-        raise ScenarioError(
-            f"faults.{key} = {text!r}: sensor {sensor!r} not one of {', '.join(FREEZE_SENSORS)}"
-        )
+    sensor, rest = _split_target(key, text, "sensor", FREEZE_SENSORS, "SENSOR@START:DURATION")
     return FreezeEvent(sensor, _parse_window(key, rest))
 
 
 def _parse_glitch(key: str, text: str) -> GlitchEvent:
     """Parse "SIDE@T[:TICKS]" (TICKS default 1000, may be negative)."""
-    side, sep, rest = text.partition("@")
-    if not sep:
-        raise ScenarioError(f"faults.{key} = {text!r}: expected 'SIDE@T[:TICKS]'")
-    if side not in GLITCH_SIDES:
-        raise ScenarioError(
-            f"faults.{key} = {text!r}: side {side!r} not one of {', '.join(GLITCH_SIDES)}"
-        )
+    side, rest = _split_target(key, text, "side", GLITCH_SIDES, "SIDE@T[:TICKS]")
     t_text, _, ticks_text = rest.partition(":")
     ticks = 1000
     if ticks_text:

@@ -14,8 +14,9 @@ from __future__ import annotations
 import math
 from typing import NamedTuple
 
+from firmware_sim.car_plant import AckermannPlant
 from firmware_sim.firmware import FirmwareState
-from firmware_sim.plant import AckermannPlant, DiffDrivePlant, Dock, PlantState
+from firmware_sim.plant import DiffDrivePlant, Dock, PlantState
 from firmware_sim.scenario import Scenario
 from firmware_sim.sensors import Battery
 

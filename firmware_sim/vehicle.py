@@ -52,10 +52,11 @@ import can
 from bridge.bus import FastCopyMessage
 from bridge.fastpack import Packer
 from bridge.wire import Wire
+from firmware_sim.car_plant import AckermannPlant
 from firmware_sim.faults import FrameFaults
 from firmware_sim.firmware import Firmware
 from firmware_sim.lockstep import LockstepVehicle, PlantTracker, Schedule, Truth
-from firmware_sim.plant import AckermannPlant, DiffDrivePlant, Dock, Floor, PlantState
+from firmware_sim.plant import DiffDrivePlant, Dock, Floor, PlantState
 from firmware_sim.rng import RandomStreams
 from firmware_sim.scenario import Scenario
 from firmware_sim.sensors import Battery, DockCamera, Encoders, Imu, SteeringSensor

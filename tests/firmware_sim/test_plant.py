@@ -10,10 +10,10 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
+from firmware_sim.car_plant import AckermannPlant
 from firmware_sim.plant import (
     G_MPS2,
     PARKING_BRAKE_GRADE,
-    AckermannPlant,
     DiffDrivePlant,
     Dock,
     Floor,
