@@ -49,6 +49,11 @@ class CarLeg(IntEnum):
     """Forward along a Dubins path to staging (retry only)."""
 
 
+_NO_LEG, _REVERSE = CarLeg.NONE, CarLeg.REVERSE
+"""Enum members the tick compares against, looked up once (in CPython 3.11 reading a member
+off its Enum class costs about four plain attribute reads)."""
+
+
 def ackermann_approach_path(
     start: Pose2D,
     staging: Pose2D,
@@ -102,22 +107,21 @@ def straight_path(a: tuple[float, float], b: tuple[float, float], step_m: float 
 class CarBehaviour:
     """VehicleBehaviour of a car-like vehicle (see the module docstring)."""
 
-    __slots__ = ("params", "_pursuit", "_steer", "_leg", "_replans", "_last_plan_t", "_last_pose")
+    __slots__ = ("params", "steer_rad", "_axis_law", "_pursuit", "_leg", "_replans",
+                 "_last_plan_t", "_last_pose")
 
     def __init__(self, params: MissionParams) -> None:
         """A car with no path yet, wheels straight."""
         self.params = params
+        self.steer_rad: float | None = 0.0
+        """Steering angle last commanded [rad] (held while stopped)."""
+        self._axis_law = params.car_final_law == FinalLaw.AXIS
+        """The final approach steers the dock-axis law (else pure pursuit on the axis line)."""
         self._pursuit: PurePursuit | None = None
-        self._steer = 0.0
         self._leg = CarLeg.NONE
         self._replans = 0
         self._last_plan_t = -math.inf
         self._last_pose: tuple[float, Pose2D] | None = None
-
-    @property
-    def steer_rad(self) -> float | None:
-        """Steering angle last commanded [rad] (held while stopped)."""
-        return self._steer
 
     @property
     def path(self) -> Path | None:
@@ -127,7 +131,7 @@ class CarBehaviour:
     def reset(self, phase: Phase) -> None:
         """Drop the path, the back-out leg and the re-plan bookkeeping (steering is kept)."""
         self._pursuit = None
-        self._leg = CarLeg.NONE
+        self._leg = _NO_LEG
         self._replans = 0
         self._last_plan_t = -math.inf
         self._last_pose = None
@@ -149,7 +153,7 @@ class CarBehaviour:
         """Axis law as a curvature, or pure pursuit on the dock axis; stop at the dock line."""
         p = self.params
         to_go = -local.x_m - p.car_dock_tolerance_m
-        if p.car_final_law == FinalLaw.AXIS:
+        if self._axis_law:
             if to_go <= 0.0:  # at the dock line: hold still, wait for contact / docked check
                 return Move(ZERO_TWIST)
             near = p.axis_mode_x_m is not None and local.x_m >= p.axis_mode_x_m
@@ -159,10 +163,10 @@ class CarBehaviour:
             kappa = -(k_y * local.y_m + k_yaw * math.sin(local.yaw_rad))
             pp = p.pursuit
             lim = pp.steer_limit_rad
-            self._steer = max(-lim, min(lim, math.atan(pp.wheelbase_m * kappa)))
+            self.steer_rad = steer = max(-lim, min(lim, math.atan(pp.wheelbase_m * kappa)))
             v_stop = math.sqrt(2.0 * pp.decel_mps2 * to_go)
             v = min(p.approach_speed_mps, max(pp.speed_min_mps, v_stop))
-            return Move(Twist(v, v * math.tan(self._steer) / pp.wheelbase_m))
+            return Move(Twist(v, v * math.tan(steer) / pp.wheelbase_m))
         if self._pursuit is None:
             self._start_pursuit(self._axis_line(local), p.car_dock_tolerance_m)
         if to_go <= 0.0:  # at the dock line: hold still, wait for contact / the docked check
@@ -191,7 +195,7 @@ class CarBehaviour:
         """Back straight out when in the approach corridor, then (retry only) drive forward to
         the staging pose (re-planned Dubins) unless already there and aligned."""
         p = self.params
-        if self._leg == CarLeg.NONE:
+        if self._leg == _NO_LEG:
             local = to_goal_frame(pose, p.staging_pose_dock)
             in_corridor = (
                 local.x_m > p.car_staging_tolerance_m
@@ -208,7 +212,7 @@ class CarBehaviour:
                 path = straight_path((pose.x_m, pose.y_m), (staging.x_m, staging.y_m),
                                      p.path_step_m)
                 self._start_pursuit(path, p.car_staging_tolerance_m)
-        if self._leg == CarLeg.REVERSE:
+        if self._leg == _REVERSE:
             twist, st = self._pursue(pose, speed_mps, -p.backout_speed_mps)
             # an undock keeps backing (it may not drive forward into the dock); a retry that
             # drifts off its line re-plans forward instead
@@ -250,11 +254,14 @@ class CarBehaviour:
         """Off the path (or heading away from it) for a re-plan interval, or the pose jumped."""
         p = self.params
         assert self._pursuit is not None
-        off_heading = abs(wrap_angle(pose.yaw_rad - self._pursuit.path.heading_at(st.progress_m)))
-        return jumped or (
-            (abs(st.cross_track_m) > p.car_replan_cross_track_m or off_heading > _HALF_PI)
-            and t_s - self._last_plan_t >= p.car_replan_interval_s
-        )
+        if jumped:
+            return True
+        if t_s - self._last_plan_t < p.car_replan_interval_s:
+            return False
+        if abs(st.cross_track_m) > p.car_replan_cross_track_m:
+            return True
+        heading = self._pursuit.path.heading_at(st.progress_m)
+        return abs(wrap_angle(pose.yaw_rad - heading)) > _HALF_PI
 
     def _car_to_staging(
         self, t_s: float, pose: Pose2D, speed_mps: float, last_v_mps: float, speed_ref: float
@@ -298,5 +305,5 @@ class CarBehaviour:
         assert self._pursuit is not None
         sp, st = self._pursuit.step(pose, speed_mps, speed_ref)
         v = sp.longitudinal
-        self._steer = sp.steer_rad
+        self.steer_rad = sp.steer_rad
         return Twist(v, v * math.tan(sp.steer_rad) / self.params.pursuit.wheelbase_m), st

@@ -56,6 +56,9 @@ class DiffDriveBehaviour:
 
     __slots__ = ("params", "_nav_reg", "_app_reg", "_back_reg", "_axis_mode", "_scan_dir")
 
+    steer_rad: float | None = None
+    """A differential drive has no steering angle."""
+
     def __init__(self, params: MissionParams) -> None:
         """One pose regulator per leg (navigate, approach, back out) from params."""
         self.params = params
@@ -64,11 +67,6 @@ class DiffDriveBehaviour:
         self._back_reg = PoseRegulator(params.backout)
         self._axis_mode = False
         self._scan_dir = 0
-
-    @property
-    def steer_rad(self) -> float | None:
-        """A differential drive has no steering angle."""
-        return None
 
     @property
     def path(self) -> Path | None:

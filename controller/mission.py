@@ -112,6 +112,12 @@ below any motor deadband, so estimate noise near a goal does not count as a reve
 
 _WAITING = "waiting for a pose estimate"
 
+_DOCKED, _RETRY, _SAFE_STOP = Phase.DOCKED, Phase.RETRY, Phase.SAFE_STOP
+_VEHICLE_OK, _WATCHDOG = VehicleState.OK, VehicleState.WATCHDOG
+_DOCK_LOST = SafeStopCause.DOCK_LOST
+"""Enum members the tick compares against, looked up once (in CPython 3.11 reading a member
+off its Enum class costs about four plain attribute reads)."""
+
 
 class DockingMission:
     """The docking state machine; see the module docstring for phases, inputs and outputs."""
@@ -262,7 +268,7 @@ class DockingMission:
         if self._phase_t0 is None:  # phase entered by a command: its clock starts now
             self._phase_t0 = t_s
         fault = fault_reason
-        if vehicle_state != VehicleState.OK:
+        if vehicle_state != _VEHICLE_OK:
             vs = f"vehicle status {VehicleState(vehicle_state).name}"
             fault = f"{fault}; {vs}" if fault else vs
         if fault and self._phase in ACTIVE_PHASES:
@@ -275,8 +281,11 @@ class DockingMission:
         v = twist.v_mps
         self._count_direction(v)
         self._last_v = v
-        events = tuple(self._events)  # includes transitions made by commands since last tick
-        self._events.clear()
+        if self._events:  # includes transitions made by commands since last tick
+            events = tuple(self._events)
+            self._events.clear()
+        else:
+            events = ()
         phase = self._phase
         return MissionOutput(
             phase,
@@ -286,8 +295,8 @@ class DockingMission:
             events,
             self._retries,
             self._dir_changes,
-            phase == Phase.DOCKED,
-            phase == Phase.SAFE_STOP and vehicle_state == VehicleState.WATCHDOG
+            phase == _DOCKED,
+            phase == _SAFE_STOP and vehicle_state == _WATCHDOG
             and not fault_reason,  # clear_watchdog: the watchdog is the only fault left
             t_s - self._phase_t0,
             move.regulator,
@@ -368,7 +377,7 @@ class DockingMission:
         """Hold zero; resume once the cause has been clear for fault_clear_s, else time out."""
         p = self.params
         t_s, fault = tick.t_s, tick.fault
-        lost = self._safe_cause == SafeStopCause.DOCK_LOST
+        lost = self._safe_cause == _DOCK_LOST
         if lost and not fault and t_s - self._phase_t0 >= p.dock_lost_resume_s:
             # still blind: back out to staging on odometry and look again from there
             self._enter(
@@ -509,7 +518,7 @@ class DockingMission:
     def _back_out(self, tick: TickInput) -> Move:
         """RETRY / UNDOCK: back out to the staging pose."""
         p = self.params
-        retry = self._phase == Phase.RETRY
+        retry = self._phase == _RETRY
         limit = p.retry_timeout_s if retry else p.undock_timeout_s
         if self._timed_out(tick.t_s, limit):
             if retry:

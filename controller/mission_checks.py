@@ -16,7 +16,9 @@ def check_tick_inputs(t_s: float, last_t_s: float | None, pose_dock: Pose2D | No
         raise ValueError(f"t_s={t_s!r}: expected a finite time [s]")
     if last_t_s is not None and t_s < last_t_s:
         raise ValueError(f"t_s={t_s!r}: expected >= previous t_s={last_t_s!r}")
-    if pose_dock is not None and not (
+    if pose_dock is not None and not math.isfinite(
+        pose_dock.x_m + pose_dock.y_m + pose_dock.yaw_rad  # a NaN or inf among them, or overflow
+    ) and not (
         math.isfinite(pose_dock.x_m)
         and math.isfinite(pose_dock.y_m)
         and math.isfinite(pose_dock.yaw_rad)

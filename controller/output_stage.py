@@ -37,6 +37,9 @@ from controller.types import (
 
 _STOP_PHASES = frozenset({Phase.SAFE_STOP, Phase.ABORTED})
 """Phases in which the twist stage commands zero at once (the autopilot brakes itself)."""
+_DRIVE, _IDLE = DriveMode.DRIVE, DriveMode.IDLE
+"""Enum members every command picks from, looked up once (in CPython 3.11 reading a member
+off its Enum class costs about four plain attribute reads)."""
 
 
 def slew(target: float, current: float, max_step: float) -> float:
@@ -87,21 +90,24 @@ class EncoderWatch:
             if o.right_ticks != ticks[1]:
                 ticks[1] = o.right_ticks
                 changed[1] = o.t_s
-        frozen = []
+        frozen = ""
         cmd_since = self._cmd_since
-        for i in (0, 1):
-            if abs(commanded_mps[i]) < self.min_speed_mps:
+        min_speed, last_t = self.min_speed_mps, self._last_t
+        for i, cmd in enumerate(commanded_mps):
+            if abs(cmd) < min_speed:
                 cmd_since[i] = None
                 continue
-            since_cmd = cmd_since[i]
-            if since_cmd is None:
-                cmd_since[i] = since_cmd = t_s
-            since = max(since_cmd, changed[i])
+            since = cmd_since[i]
+            if since is None:
+                cmd_since[i] = since = t_s
+            if changed[i] > since:
+                since = changed[i]
             # judged on samples that keep arriving (no odometry at all is staleness instead)
-            if ticks[i] is not None and self._last_t - since >= self.after_s:
-                frozen.append(f"{('left', 'right')[i]} wheel encoder frozen: counter unchanged "
-                              f"for more than {self.after_s:g} s while commanded to move")
-        return "; ".join(frozen) if frozen else ""
+            if ticks[i] is not None and last_t - since >= self.after_s:
+                frozen += (f"{'; ' if frozen else ''}{('left', 'right')[i]} wheel encoder frozen:"
+                           f" counter unchanged for more than {self.after_s:g} s while commanded"
+                           " to move")
+        return frozen
 
 
 class WheelsStage:
@@ -132,8 +138,7 @@ class WheelsStage:
         w = self.wheels
         tw = out.twist
         moving = tw.v_mps != 0.0 or tw.omega_radps != 0.0  # e.g. a scan in place while waiting
-        mode = DriveMode.DRIVE if (moving or w.left_mps != 0.0 or w.right_mps != 0.0) \
-            else DriveMode.IDLE
+        mode = _DRIVE if (moving or w.left_mps != 0.0 or w.right_mps != 0.0) else _IDLE
         pl, pr = self._pi
         if moving:
             target_l, target_r = self._mixer.mix_lr(tw.v_mps, tw.omega_radps)
@@ -168,7 +173,7 @@ class AckermannStage:
         """Speed setpoint slewed at the acceleration limit; the mission's steering angle."""
         tw = out.twist
         moving = tw.v_mps != 0.0 or tw.omega_radps != 0.0
-        mode = DriveMode.DRIVE if (moving or self.speed_mps != 0.0) else DriveMode.IDLE
+        mode = _DRIVE if (moving or self.speed_mps != 0.0) else _IDLE
         self.speed_mps = slew(tw.v_mps, self.speed_mps, self._accel_mps2 * dt_s)
         steer = out.steer_rad if out.steer_rad is not None else self._mixer.mix(tw).steer_rad
         return AckermannCommand(mode, self.speed_mps, steer, True)
@@ -194,13 +199,13 @@ class TwistStage:
         """Saturate (common factor), then slew v and omega; zero at once in a stop phase."""
         if out.phase in _STOP_PHASES:
             self.v_mps = self.omega_radps = 0.0
-            return TwistCommand(DriveMode.IDLE, 0.0, 0.0)
+            return TwistCommand(_IDLE, 0.0, 0.0)
         tw = out.twist
         v, omega, _ = saturate_twist(tw.v_mps, tw.omega_radps, self._v_max_mps,
                                      self._omega_max_radps)
         self.v_mps = v = slew(v, self.v_mps, self._accel_mps2 * dt_s)
         self.omega_radps = omega = slew(omega, self.omega_radps, self._yaw_accel_radps2 * dt_s)
-        mode = DriveMode.DRIVE if (v != 0.0 or omega != 0.0) else DriveMode.IDLE
+        mode = _DRIVE if (v != 0.0 or omega != 0.0) else _IDLE
         return TwistCommand(mode, v, omega)
 
 

@@ -155,8 +155,10 @@ class Path:
     def segment_at(self, s_m: float) -> tuple[int, float]:
         """(segment index, t in [0, 1]) of arc length s_m [m], clamped to the path."""
         s_list = self._s_list
-        s = min(max(s_m, 0.0), s_list[-1])
-        i = min(max(bisect_right(s_list, s) - 1, 0), len(s_list) - 2)
+        s = 0.0 if s_m < 0.0 else (self._length_m if s_m > self._length_m else s_m)
+        i = bisect_right(s_list, s) - 1  # >= 0: s_list[0] = 0 <= s
+        if i >= self._n_segments:  # s == length (or NaN): the last segment
+            i = self._n_segments - 1
         return i, (s - s_list[i]) / self._seg_len_list[i]
 
     def point_at(self, s_m: float) -> tuple[float, float]:
@@ -195,6 +197,12 @@ class Path:
         last = self._n_segments - 1
         i0 = min(max(int(start_index), 0), last)
         i1 = last if end_index is None else min(max(int(end_index), i0), last)
+        return self.project_range(x_m, y_m, i0, i1)
+
+    def project_range(self, x_m: float, y_m: float, i0: int, i1: int) -> Projection:
+        """project() on segments i0..i1 for a caller that has checked its inputs: finite
+        (x_m, y_m) [m] and 0 <= i0 <= i1 < n_segments (e.g. a pure pursuit's search window)."""
+        last = self._n_segments - 1
         i, tk = self._nearest(x_m, y_m, i0, i1)
         x0, y0, dx, dy, _ = self._segments[i]
         cx = x0 + tk * dx

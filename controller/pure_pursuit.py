@@ -214,7 +214,7 @@ class PurePursuit:
         self._steer_rad = steer
         status = PursuitStatus(ct, t_index, look, saturated, self._at_end, tx, ty, alpha, kappa,
                                proj.s_m, remaining, v_cmd < v_ref, reverse)
-        return AckermannSetpoint(-v_cmd if reverse else v_cmd, steer, is_speed=True), status
+        return AckermannSetpoint(-v_cmd if reverse else v_cmd, steer, True), status
 
     def _limit_steer(self, steer: float, dist_m: float) -> tuple[float, bool]:
         """Clamp steer [rad] to the limit; hold it over the last half-lookahead to the end
@@ -260,10 +260,10 @@ class PurePursuit:
             s_from = path.vertex_s(i0)
             end = self._window_end[i0]
             local_end = min(i0 + _LOCAL_SEGMENTS - 1, end)
-            proj = path.project(x, y, start_index=i0, end_index=local_end)
+            proj = path.project_range(x, y, i0, local_end)  # step() checked x, y: finite
             if local_end < end and (proj.index == local_end or proj.distance_m
                                     > path.vertex_s(local_end + 1) - s_from):
-                proj = path.project(x, y, start_index=i0, end_index=end)
+                proj = path.project_range(x, y, i0, end)
         self._proj_index = proj.index
         return proj
 
@@ -274,14 +274,15 @@ class PurePursuit:
         it is >= look away and not behind the projection."""
         path = self.path
         prev = self._target
-        if prev is not None and (prev[0], prev[1]) < (proj.index, proj.t):
-            prev = None  # the projection has passed it: it is behind, search from the projection
-        if prev is not None and math.hypot(prev[2] - x, prev[3] - y) >= look:
-            return prev[0], prev[2], prev[3]
         j = proj.index
         t_min = proj.t
-        if prev is not None and (prev[0], prev[1]) > (j, t_min):
-            j, t_min = prev[0], prev[1]
+        if prev is not None:
+            if prev[0] < j or (prev[0] == j and prev[1] < t_min):
+                prev = None  # the projection has passed it: it is behind, search from there
+            elif math.hypot(prev[2] - x, prev[3] - y) >= look:
+                return prev[0], prev[2], prev[3]
+            elif prev[0] > j or prev[1] > t_min:
+                j, t_min = prev[0], prev[1]
         last = path.n_segments - 1
         s_limit = proj.s_m + self._window_m
         look2 = look * look

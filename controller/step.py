@@ -43,6 +43,11 @@ __all__ = ["FAULT_CODES", "ControllerConfig", "DockingController", "EncoderWatch
 
 _PHASE_NAMES = {p: p.name for p in Phase}
 _NUMBERS = re.compile(r"[-+]?\d+(\.\d+)?")
+_SAFE_STOP = Phase.SAFE_STOP
+_VEHICLE_OK = VehicleState.OK
+"""Enum members the tick compares against, looked up once (in CPython 3.11 reading a member
+off its Enum class costs about four plain attribute reads)."""
+_NO_FAULT = ("", FaultKind.NONE)
 
 FAULT_CODES = {k.name.lower() if k else "": int(k) for k in FaultKind}
 """Fault code sent in the controller heartbeat by kind name ("" = none): FaultKind's values."""
@@ -115,6 +120,8 @@ class DockingController:
         self._required = cfg.streams_required
         self._stale_watched = frozenset(self._required) - {"status"}
         self._status_required = "status" in self._required
+        self._status_max_age_s = cfg.status_max_age_s
+        self._stop_on_battery_low = cfg.stop_on_battery_low
         self._status: VehicleStatus | None = None
         self._next_heartbeat = -math.inf
         self._phase_times: dict[str, float] = {}
@@ -172,28 +179,32 @@ class DockingController:
         return pose, contact, ", ".join(missing)
 
     # ------------------------------------------------------------------ the tick
-    def _fault_reason(self, meas: Measurements, est: PoseEstimate) -> tuple[str, FaultKind]:
-        """(fault text, fault kind) from staleness, link health, estimator faults, battery."""
-        stale = [s for s in est.stale if s in self._stale_watched]
-        if self._status_required and meas.ages_s.get("status", math.inf) > (
-            self.config.status_max_age_s
-        ):
-            stale.append("status")
-        if stale:
-            return "stale measurements: " + ", ".join(stale), FaultKind.STALE
+    def _fault_reason(self, meas: Measurements, est: PoseEstimate,
+                      in_range: bool) -> tuple[str, FaultKind]:
+        """(fault text, fault kind) from staleness, link health, estimator faults, battery;
+        in_range: the estimate is initialised and within max_pose_range_m (see _in_range)."""
+        status_stale = self._status_required and meas.ages_s.get("status", math.inf) > (
+            self._status_max_age_s
+        )
+        if est.stale or status_stale:
+            stale = [s for s in est.stale if s in self._stale_watched]
+            if status_stale:
+                stale.append("status")
+            if stale:
+                return "stale measurements: " + ", ".join(stale), FaultKind.STALE
         if not meas.health.up:
             return f"link down: {meas.health.detail or 'no detail'}", FaultKind.LINK
         if est.faults:
             return "estimator fault: " + "; ".join(est.faults), FaultKind.ESTIMATOR
-        if est.initialised and not self._in_range(est):
+        if est.initialised and not in_range:
             d = math.hypot(est.pose_dock.x_m, est.pose_dock.y_m)
             return (f"pose estimate {d:.3g} m from the dock: beyond max_pose_range_m="
                     f"{self.config.max_pose_range_m:g}", FaultKind.ESTIMATOR)
         status = self._status
-        if (self.config.stop_on_battery_low and status is not None and status.battery_low
+        if (self._stop_on_battery_low and status is not None and status.battery_low
                 and not status.charging):
             return f"vehicle battery low ({status.battery_v:.2f} V)", FaultKind.VEHICLE
-        return "", FaultKind.NONE
+        return _NO_FAULT
 
     def _in_range(self, est: PoseEstimate) -> bool:
         """Whether the pose estimate lies within max_pose_range_m of the dock (a path is only
@@ -214,25 +225,27 @@ class DockingController:
     def step(self, meas: Measurements, t_s: float, dt_s: float) -> StepOutput:
         """Run one control tick at t_s [s] (dt_s [s] since the previous one)."""
         cfg = self.config
-        self.estimator.process(meas)
-        self.estimator.predict_to(t_s)
+        estimator = self.estimator
+        estimator.process(meas)
+        estimator.predict_to(t_s)
         self._ages = meas.ages_s
-        est = self.estimator.estimate(t_s)
+        est = estimator.estimate(t_s)
         if meas.status:
             self._status = meas.status[-1]
         status = self._status
-        fault, kind = self._fault_reason(meas, est)
+        in_range = est.initialised and self._in_range(est)
+        fault, kind = self._fault_reason(meas, est, in_range)
         stage_fault = self.output.check(meas, t_s)
         if stage_fault:
             fault = f"{fault}; {stage_fault}" if fault else stage_fault
             kind = kind or FaultKind.ESTIMATOR
         if self._dock_pending:
             self._start_when_streams_arrived(meas)
-        vstate = status.state if status is not None else VehicleState.OK
-        delay = self.estimator.delay
+        vstate = status.state if status is not None else _VEHICLE_OK
+        delay = estimator.delay
         out = self.mission.update(
             t_s,  # the pose predicted over the loop delay (controller.estimator_delay)
-            delay.predict(est.pose_dock) if est.initialised and self._in_range(est) else None,
+            delay.predict(est.pose_dock) if in_range else None,
             dock_seen=est.dock_age_s <= cfg.dock_seen_max_age_s,
             dock_stable=est.dock_streak >= cfg.dock_stable_count,
             vehicle_state=vstate,
@@ -240,9 +253,10 @@ class DockingController:
             fault_reason=fault,
             speed_mps=est.v_mps,
         )
-        if vstate != VehicleState.OK and not kind:
+        if vstate != _VEHICLE_OK and not kind:
             kind = FaultKind.VEHICLE
-        delay.record_command(out.twist.v_mps, out.twist.omega_radps, dt_s)
+        twist = out.twist
+        delay.record_command(twist.v_mps, twist.omega_radps, dt_s)
         cmd = self.output.command(out, est, dt_s)
         if t_s >= self._next_heartbeat:
             self._next_heartbeat = t_s + cfg.heartbeat_period_s - 1e-9
@@ -257,10 +271,12 @@ class DockingController:
 
     def _book(self, out: MissionOutput, est: PoseEstimate, dt_s: float) -> str:
         """Bookkeeping for the run summary (phase times, safe-stop reasons); the phase name."""
-        name = _PHASE_NAMES[out.phase]
-        self._phase_times[name] = self._phase_times.get(name, 0.0) + dt_s
-        if out.phase == Phase.SAFE_STOP:
-            if self._last_phase != Phase.SAFE_STOP:
+        phase = out.phase
+        name = _PHASE_NAMES[phase]
+        times = self._phase_times
+        times[name] = times.get(name, 0.0) + dt_s
+        if phase == _SAFE_STOP:
+            if self._last_phase != _SAFE_STOP:
                 self._stop_reasons = []
                 self._stop_keys = set()
                 self._safe_stops.append(self._stop_reasons)
@@ -268,7 +284,7 @@ class DockingController:
             if out.reason and key not in self._stop_keys:
                 self._stop_keys.add(key)
                 self._stop_reasons.append(out.reason)
-        self._last_phase = out.phase
+        self._last_phase = phase
         self._last_out = out
         self._last_estimate = est
         return name
