@@ -150,10 +150,9 @@ class PIController:
     def _advance(self, r: float, y: float, dt_s: float,
                  u_ff: float) -> tuple[float, float, float, float, bool]:
         """The PI update (state written); -> (u, e, integral, u_unsat, integrating)."""
-        isfinite = math.isfinite
-        if not (isfinite(r) and isfinite(y) and isfinite(dt_s) and isfinite(u_ff)):
+        if not math.isfinite(r + y + dt_s + u_ff):  # a NaN or inf among them (or an overflow)
             for name, value in (("r", r), ("y", y), ("dt_s", dt_s), ("u_ff", u_ff)):
-                if not isfinite(value):
+                if not math.isfinite(value):
                     raise ValueError(f"{name}={value!r}: expected a finite number")
         if dt_s <= 0.0:
             raise ValueError(f"dt_s={dt_s!r}: expected > 0")
@@ -191,5 +190,8 @@ class PIController:
         if p.rate_max != math.inf:  # rate_max > 0 (validated): finite unless +inf
             step = p.rate_max * dt_s
             u_prev = self._u_prev
-            u = min(max(u, u_prev - step), u_prev + step)
+            if u < u_prev - step:  # min(max(u, u_prev - step), u_prev + step), no calls
+                u = u_prev - step
+            if u > u_prev + step:
+                u = u_prev + step
         return u

@@ -385,8 +385,7 @@ class PoseRegulator:
         pose and goal are in the same frame (e.g. the dock frame). Non-finite input -> ValueError.
         """
         p = self.params
-        if not (math.isfinite(pose.x_m) and math.isfinite(pose.y_m)
-                and math.isfinite(pose.yaw_rad)):
+        if not math.isfinite(pose.x_m + pose.y_m + pose.yaw_rad):  # a NaN or inf (or overflow)
             for name, value in zip(("pose.x_m", "pose.y_m", "pose.yaw_rad"), pose, strict=True):
                 _finite(name, value)  # raises naming the first non-finite field
         local = pose if goal is None else to_goal_frame(pose, goal)

@@ -114,16 +114,18 @@ class FixedRateRunner:
         if guard is not None:
             guard.enter()  # start-up is over: freeze what exists, no automatic GC from here
         t_start = clock.now()  # after the (slow) full collection, so it costs no deadline
-        t_end = None if duration_s is None else t_start + duration_s
+        # the loop's limits, infinite when not given (one comparison per tick each)
+        t_stop = math.inf if duration_s is None else t_start + duration_s + 1e-12
+        tick_limit = math.inf if max_ticks is None else max_ticks
         k = 0  # index of the next deadline: deadline = t_start + k * period
         ticks = 0
         prev_t = t_start
         first = True
         while not stop_event.is_set():
-            if max_ticks is not None and ticks >= max_ticks:
+            if ticks >= tick_limit:
                 break
             deadline = t_start + k * period
-            if t_end is not None and deadline > t_end + 1e-12:
+            if deadline > t_stop:
                 break
             if guard is not None:
                 guard.collect_if_idle(deadline - clock.now())
@@ -136,7 +138,7 @@ class FixedRateRunner:
                 stats.add_skipped(missed)
                 deadline = t_start + k * period
                 lateness = t_wake - deadline
-                if t_end is not None and deadline > t_end + 1e-12:
+                if deadline > t_stop:
                     break
             dt = period if first else t_wake - prev_t
             first = False

@@ -186,7 +186,7 @@ class DockingController:
         status_stale = self._status_required and meas.ages_s.get("status", math.inf) > (
             self._status_max_age_s
         )
-        if est.stale or status_stale:
+        if status_stale or not self._stale_watched.isdisjoint(est.stale):
             stale = [s for s in est.stale if s in self._stale_watched]
             if status_stale:
                 stale.append("status")
