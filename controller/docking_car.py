@@ -303,7 +303,6 @@ class CarBehaviour:
     ) -> tuple[Twist, PursuitStatus]:
         """One pure pursuit step -> twist (v, v tan(delta) / L) and the pursuit status."""
         assert self._pursuit is not None
-        sp, st = self._pursuit.step(pose, speed_mps, speed_ref)
-        v = sp.longitudinal
-        self.steer_rad = sp.steer_rad
-        return Twist(v, v * math.tan(sp.steer_rad) / self.params.pursuit.wheelbase_m), st
+        v, steer, st = self._pursuit.step_values(pose, speed_mps, speed_ref)
+        self.steer_rad = steer
+        return Twist(v, v * math.tan(steer) / self.params.pursuit.wheelbase_m), st

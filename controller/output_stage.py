@@ -32,7 +32,6 @@ from controller.types import (
     Measurements,
     Phase,
     TwistCommand,
-    WheelSpeeds,
 )
 
 _STOP_PHASES = frozenset({Phase.SAFE_STOP, Phase.ABORTED})
@@ -123,36 +122,37 @@ class WheelsStage:
                             u_min=-cfg.max_wheel_speed_mps, u_max=cfg.max_wheel_speed_mps,
                             rate_max=cfg.accel_limit_mps2)
         self._pi = (PIController(wheel_pi), PIController(wheel_pi))
-        self.wheels = WheelSpeeds(0.0, 0.0)
+        self.left_mps = 0.0
+        """Left wheel speed commanded last [m/s]."""
+        self.right_mps = 0.0
+        """Right wheel speed commanded last [m/s]."""
 
     def check(self, meas: Measurements, t_s: float) -> str:
         """Frozen-encoder fault against the wheel speeds commanded so far."""
-        w = self.wheels
-        return self._encoders.update(meas, (w.left_mps, w.right_mps), t_s)
+        return self._encoders.update(meas, (self.left_mps, self.right_mps), t_s)
 
     def command(self, out: MissionOutput, est: PoseEstimate, dt_s: float) -> DiffDriveCommand:
         """Wheel setpoints [m/s]: mixer, then a PI loop on the estimated wheel speeds.
 
         A zero twist: ramp to zero at the acceleration limit, integrators reset.
         """
-        w = self.wheels
         tw = out.twist
         moving = tw.v_mps != 0.0 or tw.omega_radps != 0.0  # e.g. a scan in place while waiting
-        mode = _DRIVE if (moving or w.left_mps != 0.0 or w.right_mps != 0.0) else _IDLE
+        mode = _DRIVE if (moving or self.left_mps != 0.0 or self.right_mps != 0.0) else _IDLE
         pl, pr = self._pi
         if moving:
             target_l, target_r = self._mixer.mix_lr(tw.v_mps, tw.omega_radps)
             w_half = est.omega_radps * self._half_track_m
             v = est.v_mps
-            self.wheels = w = WheelSpeeds(pl.step_output(target_l, v - w_half, dt_s),
-                                          pr.step_output(target_r, v + w_half, dt_s))
+            self.left_mps = left = pl.step_output(target_l, v - w_half, dt_s)
+            self.right_mps = right = pr.step_output(target_r, v + w_half, dt_s)
         else:
             max_dv = self._accel_mps2 * dt_s
-            self.wheels = w = WheelSpeeds(slew(0.0, w.left_mps, max_dv),
-                                          slew(0.0, w.right_mps, max_dv))
-            pl.reset(w.left_mps)
-            pr.reset(w.right_mps)
-        return DiffDriveCommand(mode, w.left_mps, w.right_mps)
+            self.left_mps = left = slew(0.0, self.left_mps, max_dv)
+            self.right_mps = right = slew(0.0, self.right_mps, max_dv)
+            pl.reset(left)
+            pr.reset(right)
+        return DiffDriveCommand(mode, left, right)
 
 
 class AckermannStage:

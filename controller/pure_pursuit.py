@@ -170,6 +170,13 @@ class PurePursuit:
              speed_ref_mps: float) -> tuple[AckermannSetpoint, PursuitStatus]:
         """One tick from the rear-axle pose, its measured speed [m/s] and the speed reference
         [m/s, negative = reverse]; returns (speed + steering setpoint, status)."""
+        v_cmd, steer, status = self.step_values(pose_rear, speed_mps, speed_ref_mps)
+        return AckermannSetpoint(v_cmd, steer, True), status
+
+    def step_values(self, pose_rear: Pose2D, speed_mps: float,
+                    speed_ref_mps: float) -> tuple[float, float, PursuitStatus]:
+        """step() without building the setpoint record: (speed [m/s, negative = reverse],
+        steering angle [rad], status)."""
         if not math.isfinite(pose_rear.x_m + pose_rear.y_m + pose_rear.yaw_rad + speed_mps
                              + speed_ref_mps):  # a NaN or inf among them (or an overflow)
             for name, value in (("pose_rear.x_m", pose_rear.x_m), ("pose_rear.y_m", pose_rear.y_m),
@@ -214,7 +221,7 @@ class PurePursuit:
         self._steer_rad = steer
         status = PursuitStatus(ct, t_index, look, saturated, self._at_end, tx, ty, alpha, kappa,
                                proj.s_m, remaining, v_cmd < v_ref, reverse)
-        return AckermannSetpoint(-v_cmd if reverse else v_cmd, steer, True), status
+        return (-v_cmd if reverse else v_cmd), steer, status
 
     def _limit_steer(self, steer: float, dist_m: float) -> tuple[float, bool]:
         """Clamp steer [rad] to the limit; hold it over the last half-lookahead to the end
