@@ -142,8 +142,21 @@ class PurePursuit:
         self.params = params if params is not None else PurePursuitParams()
         self._window_m = self.params.window_m
         # last segment of the search window ahead of each vertex (path.segment_at's index)
-        ends = np.searchsorted(path.s_m, path.s_m + self._window_m, side="right") - 1
-        self._window_end: list[int] = np.clip(ends, 0, path.n_segments - 1).tolist()
+        last = path.n_segments - 1
+        ends = np.clip(np.searchsorted(path.s_m, path.s_m + self._window_m, side="right") - 1,
+                       0, last)
+        self._window_end: list[int] = ends.tolist()
+        # the local search's last segment ahead of each vertex, and the arc length it spans
+        local_ends = np.minimum(np.arange(path.n_vertices) + (_LOCAL_SEGMENTS - 1), ends)
+        self._local_end: list[int] = local_ends.tolist()
+        self._local_span_m: list[float] = (path.s_m[local_ends + 1] - path.s_m).tolist()
+        self._last_segment = last
+        self._length_m = path.length_m
+        p = self.params
+        self._half_goal_tolerance_m = 0.5 * p.goal_tolerance_m
+        self._two_decel_mps2 = 2.0 * p.decel_mps2
+        self._hold_within_m = 0.5 * p.lookahead_min_m
+        """Per-path and per-parameter constants of the tick, computed once here."""
         k_max = path.max_abs_curvature(0.0, path.length_m)
         self._v_curv_min_mps = (
             math.sqrt(self.params.lat_accel_max_mps2 / k_max) if k_max > 0.0 else math.inf
@@ -185,12 +198,11 @@ class PurePursuit:
                 if not math.isfinite(value):
                     raise ValueError(f"{name}={value!r}: expected a finite number")
         p = self.params
-        path = self.path
         x, y = pose_rear.x_m, pose_rear.y_m
         reverse = speed_ref_mps < 0.0
         proj = self._project(x, y)
         ct = proj.cross_track_m
-        remaining = path.length_m - proj.s_m - proj.along_m
+        remaining = self._length_m - proj.s_m - proj.along_m
         if remaining <= p.goal_tolerance_m:
             self._at_end = True
 
@@ -232,7 +244,7 @@ class PurePursuit:
             steer = math.copysign(p.steer_limit_rad, steer)
         if self._final_hold or (
             self._target is not None and self._target[1] >= 1.0
-            and self._target[0] == self.path.n_segments - 1 and dist_m < 0.5 * p.lookahead_min_m
+            and self._target[0] == self._last_segment and dist_m < self._hold_within_m
         ):
             if not self._final_hold:
                 self._final_hold = True
@@ -251,7 +263,8 @@ class PurePursuit:
             k_path = self.path.max_abs_curvature(s_m, s_m + look_m)
             if k_path > 0.0:
                 v_curv = math.sqrt(p.lat_accel_max_mps2 / k_path)
-        v_end = math.sqrt(2.0 * p.decel_mps2 * max(remaining_m - 0.5 * p.goal_tolerance_m, 0.0))
+        to_stop_m = max(remaining_m - self._half_goal_tolerance_m, 0.0)
+        v_end = math.sqrt(self._two_decel_mps2 * to_stop_m)
         return min(v_ref, max(min(v_curv, v_end), p.speed_min_mps))
 
     # ----------------------------------------------------------------------- internals
@@ -264,12 +277,11 @@ class PurePursuit:
         if i0 is None:
             proj = path.project(x, y)
         else:
-            s_from = path.vertex_s(i0)
             end = self._window_end[i0]
-            local_end = min(i0 + _LOCAL_SEGMENTS - 1, end)
+            local_end = self._local_end[i0]
             proj = path.project_range(x, y, i0, local_end)  # step() checked x, y: finite
-            if local_end < end and (proj.index == local_end or proj.distance_m
-                                    > path.vertex_s(local_end + 1) - s_from):
+            if local_end < end and (proj.index == local_end
+                                    or proj.distance_m > self._local_span_m[i0]):
                 proj = path.project_range(x, y, i0, end)
         self._proj_index = proj.index
         return proj
@@ -290,7 +302,7 @@ class PurePursuit:
                 return prev[0], prev[2], prev[3]
             elif prev[0] > j or prev[1] > t_min:
                 j, t_min = prev[0], prev[1]
-        last = path.n_segments - 1
+        last = self._last_segment
         s_limit = proj.s_m + self._window_m
         look2 = look * look
         while True:
