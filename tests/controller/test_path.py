@@ -184,3 +184,22 @@ def test_plain_float_projection_equals_the_vectorised_one(x: float, y: float, i0
     k = int(np.flatnonzero(d2 <= d2.min() * (1.0 + 1e-9) + 1e-24)[0])
     assert (i_scalar, t_scalar) == (i0 + k, pytest.approx(float(t[k]), abs=1e-12))
     assert circle.project(x, y, i0, i1).index == i_scalar
+
+
+def test_project_range_is_project_on_checked_inputs() -> None:
+    """project_range (the pursuit's checked window) gives project()'s answer on valid inputs."""
+    circle = circle_path(5.0, laps=2.0, spacing_m=0.05)
+    for x, y, i0, i1 in ((0.3, 0.1, 0, 2), (4.9, 5.2, 300, 340), (-1.0, 3.0, 10, 900),
+                         (0.0, 0.0, circle.n_segments - 1, circle.n_segments - 1)):
+        assert circle.project_range(x, y, i0, i1) == circle.project(x, y, i0, i1)
+
+
+def test_segment_at_clamps_to_the_path_and_keeps_the_last_segment_at_the_end() -> None:
+    p = Path([0.0, 1.0, 3.0], [0.0, 0.0, 0.0])
+    assert p.segment_at(-1.0) == (0, 0.0)
+    assert p.segment_at(0.0) == (0, 0.0)
+    assert p.segment_at(1.0) == (1, 0.0)
+    assert p.segment_at(2.0) == (1, 0.5)
+    assert p.segment_at(3.0) == (1, 1.0)
+    assert p.segment_at(7.0) == (1, 1.0)
+    assert p.heading_at(3.0) == 0.0

@@ -252,3 +252,15 @@ def test_invalid_params_raise_naming_the_field(kwargs: dict, field: str) -> None
 def test_non_finite_pose_raises() -> None:
     with pytest.raises(ValueError, match="pose_rear.x_m"):
         PurePursuit(_straight()).step(Pose2D(math.nan, 0.0, 0.0), 1.0, 1.0)
+
+
+def test_step_values_is_step_without_the_setpoint_record() -> None:
+    """step_values returns step()'s speed, steering and status, tick for tick (fwd and rev)."""
+    for speed_ref in (1.5, -1.0):
+        a, b = PurePursuit(scurve_path()), PurePursuit(scurve_path())
+        pose = Pose2D(0.5, 0.8, 0.3)
+        for _ in range(200):
+            sp, st_a = a.step(pose, abs(speed_ref), speed_ref)
+            v, steer, st_b = b.step_values(pose, abs(speed_ref), speed_ref)
+            assert (sp.longitudinal, sp.steer_rad, sp.is_speed, st_a) == (v, steer, True, st_b)
+            pose = rear_axle_step(pose, v, steer, DT_S, L_M)

@@ -156,6 +156,12 @@ def test_encoder_watch_flags_a_frozen_counter_only_while_commanded_and_fed():
     w2 = EncoderWatch(after_s=0.3, min_speed_mps=0.05)
     assert all(w2.update(_meas(k * DT, ticks=(5, 5)), (0.0, 0.0), k * DT) == ""
                for k in range(60))
+    # both counters frozen: one text naming both wheels, "; "-separated
+    w4 = EncoderWatch(after_s=0.3, min_speed_mps=0.05)
+    both = [w4.update(_meas(k * DT, ticks=(7, 9)), (0.2, -0.2), k * DT) for k in range(60)]
+    assert both[-1] == ("left wheel encoder frozen: counter unchanged for more than 0.3 s while"
+                        " commanded to move; right wheel encoder frozen: counter unchanged for"
+                        " more than 0.3 s while commanded to move")
     # no odometry at all is staleness, not a frozen encoder
     w3 = EncoderWatch(after_s=0.3, min_speed_mps=0.05)
     w3.update(_meas(0.0, ticks=(5, 5)), (0.2, 0.2), 0.0)
