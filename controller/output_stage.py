@@ -91,9 +91,8 @@ class EncoderWatch:
                 changed[1] = o.t_s
         frozen = ""
         cmd_since = self._cmd_since
-        min_speed, last_t = self.min_speed_mps, self._last_t
-        for i, cmd in enumerate(commanded_mps):
-            if abs(cmd) < min_speed:
+        for i in (0, 1):
+            if abs(commanded_mps[i]) < self.min_speed_mps:
                 cmd_since[i] = None
                 continue
             since = cmd_since[i]
@@ -102,7 +101,7 @@ class EncoderWatch:
             if changed[i] > since:
                 since = changed[i]
             # judged on samples that keep arriving (no odometry at all is staleness instead)
-            if ticks[i] is not None and last_t - since >= self.after_s:
+            if ticks[i] is not None and self._last_t - since >= self.after_s:
                 frozen += (f"{'; ' if frozen else ''}{('left', 'right')[i]} wheel encoder frozen:"
                            f" counter unchanged for more than {self.after_s:g} s while commanded"
                            " to move")
