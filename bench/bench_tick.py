@@ -15,14 +15,20 @@ SimClock and a LockstepBus, from the start until 1 s after docking, as `dockpilo
 - emulator step (informative): VehicleSim.step of one period alone, with a command frame
   queued before every step as the controller would.
 
-Baseline: bench.baseline.ekf_step (filterpy EKF predict + update, 8 states, 3 rows). Runs and
-baseline blocks alternate; each figure is the median over the repeats, the baseline the
-median over its blocks. CPU time (bench.timing.cpu_s) throughout.
+Baseline: bench.baseline.ekf_step (filterpy EKF predict + update, 8 states, 3 rows). For the
+SIL tick it is timed inside the run: after every BASELINE_EVERY_TICKS ticks a block of
+BASELINE_BLOCK_CALLS baseline steps (after a few untimed warm-up steps) is timed apart from the
+ticks, so figure and
+baseline sample the same moments of the machine's load (a shared machine moves both within a
+second, and not alike); the tick row's baseline is the median of those in-run figures. The
+step p99 rows' baseline blocks alternate with the replays. Each figure is the median over the
+repeats. CPU time (bench.timing.cpu_s) throughout.
 """
 
 from __future__ import annotations
 
 import uuid
+from collections.abc import Callable
 
 from bench.baseline import ekf_step
 from bench.rig import SilRig, fresh_controller
@@ -50,6 +56,56 @@ MAX_TICK_RATIO = 3.5
 MAX_STEP_P99_RATIO = 2.5
 """Controller step p99: at most this many baseline EKF steps."""
 VEHICLES = ("diffdrive", "ackermann")
+
+
+BASELINE_EVERY_TICKS = 100
+"""SIL tick row: ticks between two in-run baseline blocks."""
+BASELINE_BLOCK_CALLS = 40
+"""SIL tick row: baseline EKF steps timed per in-run block."""
+BASELINE_WARMUP_CALLS = 5
+"""SIL tick row: untimed baseline steps before each block's timed ones: after 100 ticks the
+first steps run cold (the first ~5x, the fourth still ~1.5x a warm one), and the baseline is
+the steady-state step, as its 300-call blocks elsewhere measure it."""
+
+
+def _interleaved_run(vehicle: str, max_time_s: float,
+                     baseline: Callable[[], None]) -> tuple[float, float]:
+    """(CPU per tick [us], CPU per baseline step [us]) of one lockstep run until 1 s after
+    docking, a baseline block timed after every BASELINE_EVERY_TICKS ticks (module doc)."""
+    clock = SimClock()
+    rig = SilRig(clock, vehicle=vehicle)
+    spent = {"ticks_s": 0.0, "baseline_s": 0.0, "calls": 0}
+    ticks_in_chunk = 0
+    chunk_t0 = cpu_s()
+
+    def tick(t_s: float, dt_s: float) -> None:
+        nonlocal ticks_in_chunk, chunk_t0
+        rig.tick(t_s, dt_s)
+        ticks_in_chunk += 1
+        if ticks_in_chunk == BASELINE_EVERY_TICKS:
+            spent["ticks_s"] += cpu_s() - chunk_t0
+            for _ in range(BASELINE_WARMUP_CALLS):
+                baseline()
+            t0 = cpu_s()
+            for _ in range(BASELINE_BLOCK_CALLS):
+                baseline()
+            chunk_t0 = cpu_s()
+            spent["baseline_s"] += chunk_t0 - t0
+            spent["calls"] += BASELINE_BLOCK_CALLS
+            ticks_in_chunk = 0
+
+    runner = FixedRateRunner(clock, rig.rate_hz, tick)
+    try:
+        chunk_t0 = cpu_s()
+        stats = runner.run(duration_s=max_time_s, stop_when=rig.done)
+        spent["ticks_s"] += cpu_s() - chunk_t0
+    finally:
+        rig.close()
+    if not spent["calls"]:  # a run shorter than one chunk: one block after it
+        base_us = mean_call_us(baseline, BASELINE_BLOCK_CALLS)
+    else:
+        base_us = spent["baseline_s"] / spent["calls"] * 1e6
+    return spent["ticks_s"] / stats.ticks * 1e6, base_us
 
 
 def _lockstep_run(vehicle: str, max_time_s: float) -> tuple[float, SilRig]:
@@ -137,22 +193,25 @@ def results(quick: bool) -> list[Row]:
     ekf = ekf_step()
     ekf()
     base: list[float] = []
+    tick_base: list[float] = []
     figures: dict[str, tuple[list[float], list[float], list[float]]] = {}
     for vehicle in vehicles:
         scenario = default_scenario(vehicle)
         tick_us, p99_us, emu_us = figures[vehicle] = ([], [], [])
         for _ in range(repeats):
-            base.append(mean_call_us(ekf, 300))
-            tick_us.append(_lockstep_run(vehicle, max_time_s)[0])
+            tick, tick_b = _interleaved_run(vehicle, max_time_s, ekf)
+            tick_us.append(tick)
+            tick_base.append(tick_b)
             base.append(mean_call_us(ekf, 300))
             p99_us.append(replayed_step_p99_us(vehicle, replays=3 if quick else 5))
             base.append(mean_call_us(ekf, 300))
             emu_us.append(_emulator_step_us(scenario, emu_steps // repeats))
     b = median_of(base)
+    tb = median_of(tick_base)
     rows: list[Row] = []
     for vehicle, (tick_us, p99_us, emu_us) in figures.items():
         rows += [
-            ratio_row(f"SIL tick {vehicle} (lockstep, whole tick)", median_of(tick_us), b, "us",
+            ratio_row(f"SIL tick {vehicle} (lockstep, whole tick)", median_of(tick_us), tb, "us",
                       MAX_TICK_RATIO),
             ratio_row(f"controller step p99 {vehicle}", median_of(p99_us), b, "us",
                       MAX_STEP_P99_RATIO),

@@ -134,3 +134,16 @@ def test_readme_section_is_rewritten_from_the_report_only() -> None:
     assert "CPU X" in out and "load average 3.0" in out
     assert "do not meet their target yet: SIL tick x." in out.replace("\n", " ")
     assert readme.update(out, doc) == out  # idempotent
+
+
+def test_the_tick_row_times_its_baseline_inside_the_run() -> None:
+    """bench_tick._interleaved_run: a baseline block (warm-up + timed calls) after every
+    BASELINE_EVERY_TICKS ticks, timed apart from the ticks."""
+    from bench import bench_tick
+
+    calls = []
+    tick_us, base_us = bench_tick._interleaved_run("diffdrive", 2.5, lambda: calls.append(1))
+    blocks = 251 // bench_tick.BASELINE_EVERY_TICKS  # ticks at 0 .. 2.5 s, 100 Hz
+    assert len(calls) == blocks * (bench_tick.BASELINE_WARMUP_CALLS
+                                   + bench_tick.BASELINE_BLOCK_CALLS)
+    assert tick_us > 0.0 and base_us > 0.0
