@@ -5,8 +5,9 @@ idle time: controller.runner / controller.realtime) and off, a FixedRateRunner o
 MonotonicClock runs the SIL tick (emulator step, CAN read, controller step, CAN write, as
 tools.sil does) for `seconds` of wall time. Baseline, in the same run and with the same
 scheduling and sleep method: the same runner with an empty tick (a bare absolute-deadline
-loop). Figure and baseline alternate in chunks; the SIL rig's clock is paused while the
-baseline runs, so the controller sees one continuous run.
+loop). Figure and baseline alternate in 1 s chunks (a burst of the host's load then hits both
+alike); the SIL rig's clock is paused while the baseline runs, so the controller sees one
+continuous run.
 
 Rows: lateness p50 / p99 / max [us] and missed deadlines (overruns + skipped) per rate and
 mode. Targets: 100 Hz realtime: 0 missed and lateness p99 <= 2x the bare loop's; 1 kHz
@@ -78,7 +79,7 @@ def _rows(rate_hz: float, realtime: bool, s: dict[str, Any], b: dict[str, Any]) 
 
 def results(quick: bool) -> list[Row]:
     """Lateness and missed-deadline rows at 100 Hz and 1 kHz, realtime on and off."""
-    seconds, chunks = (1.0, 2) if quick else (30.0, 6)
+    seconds, chunks = (1.0, 2) if quick else (30.0, 30)
     rows: list[Row] = []
     for rate_hz in RATES_HZ:
         for realtime in (True, False):
