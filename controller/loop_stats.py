@@ -1,8 +1,7 @@
 """Loop statistics of the fixed-rate runner: wake-up lateness and tick compute time [us].
 
-Samples go into preallocated ring buffers (lists of floats: no allocation per tick, and storing
-a float into a list costs a quarter of a numpy element write); percentiles are computed with
-numpy over the newest `capacity` ticks when asked, maxima and counters over the whole run.
+Samples go into preallocated numpy ring buffers (no allocation per tick); percentiles are
+computed over the newest `capacity` ticks when asked, maxima and counters over the whole run.
 """
 
 from __future__ import annotations
@@ -28,8 +27,8 @@ class LoopStats:
             raise ValueError(f"rate_hz={rate_hz!r}: expected a rate > 0 Hz")
         self.rate_hz = float(rate_hz)
         self.capacity = capacity
-        self._lateness_s = [0.0] * capacity
-        self._compute_s = [0.0] * capacity
+        self._lateness_s = np.zeros(capacity)
+        self._compute_s = np.zeros(capacity)
         self._i = 0
         self.ticks = 0
         self.overruns = 0
@@ -56,9 +55,9 @@ class LoopStats:
         """Count n deadlines that were skipped (missed cycles, never caught up)."""
         self.skipped += n
 
-    def _window(self, buf: list[float]) -> np.ndarray:
+    def _window(self, buf: np.ndarray) -> np.ndarray:
         n = min(self.ticks, self.capacity)
-        return np.asarray(buf[:n], dtype=float)
+        return buf[:n]
 
     def summary(self) -> dict[str, float | int | str]:
         """Summary dict: ticks, overruns, skipped, lateness_/tick_compute_ p50/p99/max [us]."""
