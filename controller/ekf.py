@@ -31,23 +31,26 @@ IX, IY, IPSI, IV, IW, IB, IC, ID = range(8)
 NX = 8
 """State dimension."""
 
-Matrix = list[list[float]]
+Rows = list[list[float]]
+"""A small matrix as a list of rows (H P H' from numpy's tolist)."""
+Flat = list[float]
+"""A small m x m matrix as one row-major list of m * m floats (written to numpy in one call)."""
 
 
-def inverse_spd(S: Matrix, r: tuple[float, ...]) -> Matrix | None:
-    """Inverse of the symmetric m x m matrix S + diag(r), m = len(r) = 1..3 (S may be larger:
-    its leading m x m block is used); None if not positive definite."""
+def inverse_spd(S: Rows, r: tuple[float, ...]) -> Flat | None:
+    """Inverse (row-major) of the symmetric m x m matrix S + diag(r), m = len(r) = 1..3 (S may
+    be larger: its leading m x m block is used); None if not positive definite."""
     m = len(r)
     a = S[0][0] + r[0]
     if m == 1:
-        return [[1.0 / a]] if a > 0.0 else None
+        return [1.0 / a] if a > 0.0 else None
     b = 0.5 * (S[0][1] + S[1][0])
     d = S[1][1] + r[1]
     if m == 2:
         det = a * d - b * b
         if not (a > 0.0 and det > 0.0):
             return None
-        return [[d / det, -b / det], [-b / det, a / det]]
+        return [d / det, -b / det, -b / det, a / det]
     c = 0.5 * (S[0][2] + S[2][0])
     e = 0.5 * (S[1][2] + S[2][1])
     f = S[2][2] + r[2]
@@ -62,59 +65,83 @@ def inverse_spd(S: Matrix, r: tuple[float, ...]) -> Matrix | None:
     c01 *= i
     c02 *= i
     c12 = (b * c - a * e) * i
-    return [[c00 * i, c01, c02], [c01, (a * f - c * c) * i, c12], [c02, c12, c22 * i]]
+    return [c00 * i, c01, c02, c01, (a * f - c * c) * i, c12, c02, c12, c22 * i]
 
 
-def solve(Si: Matrix, y: tuple[float, ...]) -> tuple[list[float], float]:
-    """(S^-1 y, y' S^-1 y) for S^-1 = Si of size len(y) = 1..3 (list of rows): the gain's
+def solve(Si: Flat, y: tuple[float, ...]) -> tuple[list[float], float]:
+    """(S^-1 y, y' S^-1 y) for S^-1 = Si (row-major) of size len(y) = 1..3: the gain's
     right-hand side and the NIS."""
     if len(y) == 1:
-        w0 = Si[0][0] * y[0]
+        w0 = Si[0] * y[0]
         return [w0], y[0] * w0
     if len(y) == 2:
         y0, y1 = y
-        (a, b), (c, d) = Si
+        a, b, c, d = Si
         w0, w1 = a * y0 + b * y1, c * y0 + d * y1
         return [w0, w1], y0 * w0 + y1 * w1
     y0, y1, y2 = y
-    (a, b, c), (d, e, f), (g, h, i) = Si
+    a, b, c, d, e, f, g, h, i = Si
     w0, w1, w2 = a * y0 + b * y1 + c * y2, d * y0 + e * y1 + f * y2, g * y0 + h * y1 + i * y2
     return [w0, w1, w2], y0 * w0 + y1 * w1 + y2 * w2
 
 
-def border_inverse(Si: Matrix, Si_y: list[float], col: list[float], s_last: float,
-                   y_last: float) -> tuple[Matrix, list[float], float] | None:
-    """Bordering of a 3 x 3 inverse by one row: from Si = S^-1 and Si_y = S^-1 y, the 4 x 4
-    inverse and S^-1 y of [[S, col], [col', s_last]] with innovation y_last appended, and that
-    row's NIS conditioned on the 3 rows; None if s_c <= 0.
+def border_inverse(Si: Flat, Si_y: list[float], col: list[float], s_last: float,
+                   y_last: float) -> tuple[Flat, list[float], float] | None:
+    """Bordering of an n x n inverse by one row (n = len(col) = 1..3): from Si = S^-1
+    (row-major) and Si_y = S^-1 y, the (n+1) x (n+1) inverse and S^-1 y of [[S, col],
+    [col', s_last]] with innovation y_last appended, and that row's NIS conditioned on the n
+    rows (what a sequential update would gate it by); None if s_c <= 0.
 
         b = S^-1 col,  s_c = s_last - col' b,  y_c = y_last - col' S^-1 y,  NIS_c = y_c^2 / s_c
         inverse = [[S^-1 + b b' / s_c, -b / s_c], [-b' / s_c, 1 / s_c]]
     """
-    (a00, a01, a02), (a10, a11, a12), (a20, a21, a22) = Si
-    c0, c1, c2 = col
+    n = len(col)
+    if n == 1:
+        (a00,), (c0,), (w0,) = Si, col, Si_y
+        b0 = a00 * c0
+        s_c = s_last - c0 * b0
+        if not s_c > 0.0:
+            return None
+        g = 1.0 / s_c
+        y_c = y_last - c0 * w0
+        w = y_c * g
+        g0 = b0 * g
+        return [a00 + b0 * g0, -g0, -g0, g], [w0 - b0 * w, w], y_c * w
+    if n == 2:
+        (a00, a01, a10, a11), (c0, c1), (w0, w1) = Si, col, Si_y
+        b0 = a00 * c0 + a01 * c1
+        b1 = a10 * c0 + a11 * c1
+        s_c = s_last - (c0 * b0 + c1 * b1)
+        if not s_c > 0.0:
+            return None
+        g = 1.0 / s_c
+        y_c = y_last - (c0 * w0 + c1 * w1)
+        w = y_c * g
+        g0, g1 = b0 * g, b1 * g
+        return ([a00 + b0 * g0, a01 + b0 * g1, -g0,
+                 a10 + b1 * g0, a11 + b1 * g1, -g1,
+                 -g0, -g1, g], [w0 - b0 * w, w1 - b1 * w, w], y_c * w)
+    (a00, a01, a02, a10, a11, a12, a20, a21, a22), (c0, c1, c2), (w0, w1, w2) = Si, col, Si_y
     b0 = a00 * c0 + a01 * c1 + a02 * c2
     b1 = a10 * c0 + a11 * c1 + a12 * c2
     b2 = a20 * c0 + a21 * c1 + a22 * c2
     s_c = s_last - (c0 * b0 + c1 * b1 + c2 * b2)
     if not s_c > 0.0:
         return None
-    w0, w1, w2 = Si_y
     g = 1.0 / s_c
     y_c = y_last - (c0 * w0 + c1 * w1 + c2 * w2)
     w = y_c * g
     g0, g1, g2 = b0 * g, b1 * g, b2 * g
-    rows = [[a00 + b0 * g0, a01 + b0 * g1, a02 + b0 * g2, -g0],
-            [a10 + b1 * g0, a11 + b1 * g1, a12 + b1 * g2, -g1],
-            [a20 + b2 * g0, a21 + b2 * g1, a22 + b2 * g2, -g2],
-            [-g0, -g1, -g2, g]]
-    return rows, [w0 - b0 * w, w1 - b1 * w, w2 - b2 * w, w], y_c * w
+    return ([a00 + b0 * g0, a01 + b0 * g1, a02 + b0 * g2, -g0,
+             a10 + b1 * g0, a11 + b1 * g1, a12 + b1 * g2, -g1,
+             a20 + b2 * g0, a21 + b2 * g1, a22 + b2 * g2, -g2,
+             -g0, -g1, -g2, g], [w0 - b0 * w, w1 - b1 * w, w2 - b2 * w, w], y_c * w)
 
 
 class _UpdateWork:
     """Work arrays of an m-row update, allocated once."""
 
-    __slots__ = ("HP", "HP_lead", "S", "G", "KtKy", "K", "Ky")
+    __slots__ = ("HP", "HP_lead", "S", "G", "G_flat", "KtKy", "K", "Ky")
 
     def __init__(self, m: int) -> None:
         """Arrays for m measurement rows."""
@@ -122,6 +149,7 @@ class _UpdateWork:
         self.HP_lead = self.HP[:m - 1]  # H P of all rows but the last (a view)
         self.S = np.zeros((m, m))  # H P H' (without R)
         self.G = np.zeros((m + 1, m))  # [S^-1 ; (S^-1 y)']
+        self.G_flat = self.G.reshape((m + 1) * m)  # G row-major (a view: one write per update)
         self.KtKy = np.zeros((m + 1, NX))  # G H P = [K' ; (K y)']
         self.K = self.KtKy[:m].T  # K (NX x m, a view)
         self.Ky = self.KtKy[m]  # K y (a view)
@@ -155,14 +183,14 @@ class GatedEkf:
             self._q_dt = dt
         P += self.Q
 
-    def _hph(self, H: np.ndarray) -> Matrix:
+    def _hph(self, H: np.ndarray) -> Rows:
         """H P into the work array of that m; returns H P H' (m x m, without R)."""
         w = self._work[H.shape[0]]
         H.dot(self.P, out=w.HP)
         w.HP.dot(H.T, out=w.S)
         return w.S.tolist()  # type: ignore[no-any-return]
 
-    def _correct(self, Si: Matrix, Si_y: list[float], HP: np.ndarray | None = None) -> None:
+    def _correct(self, Si: Flat, Si_y: list[float], HP: np.ndarray | None = None) -> None:
         """x += K y, P -= K H P with K = P H' S^-1 (H P: given, else from the preceding _hph
         of that m).
 
@@ -171,7 +199,7 @@ class GatedEkf:
         w = self._work[len(Si_y)]
         if HP is None:
             HP = w.HP
-        w.G[...] = (*Si, Si_y)
+        w.G_flat[:] = Si + Si_y
         w.G.dot(HP, out=w.KtKy)
         x = self.x
         x += w.Ky
@@ -212,20 +240,22 @@ class GatedEkf:
         Si_lead = inverse_spd(S, r[:n])  # uses the leading n x n block of S
         if Si_lead is None:
             return 0
-        _, nis_lead = solve(Si_lead, y[:n])
+        Si_y_lead, nis_lead = solve(Si_lead, y[:n])
         if not nis_lead <= chi2_lead:
             return 0
-        Si = inverse_spd(S, r[:n + 1])
-        if Si is None:
+        row = S[n]
+        bordered = border_inverse(Si_lead, Si_y_lead, row[:n], row[n] + r[n], y[n])
+        if bordered is None:
             return 1
-        Si_y, nis = solve(Si, y[:n + 1])
-        if not nis - nis_lead <= chi2_last:
+        Si, Si_y, nis_last = bordered  # nis_last: conditioned on the lead rows
+        if not nis_last <= chi2_last:  # also rejects NaN
             return 1
         if chi2_extra is None:
             self._correct(Si, Si_y)
             return 2
         m = n + 1
-        bordered = border_inverse(Si, Si_y, S[m][:m], S[m][m] + r[m], y[m])
+        row = S[m]
+        bordered = border_inverse(Si, Si_y, row[:m], row[m] + r[m], y[m])
         if bordered is None or not bordered[2] <= chi2_extra:  # also rejects NaN
             self._correct(Si, Si_y, self._work[m + 1].HP_lead)
             return 2

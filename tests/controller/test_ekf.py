@@ -26,19 +26,22 @@ def _random_filter(seed: int) -> tuple[GatedEkf, np.ndarray, np.ndarray, tuple[f
     return ekf, H, y, r
 
 
-def test_border_inverse_is_the_inverse_of_the_bordered_matrix() -> None:
+@pytest.mark.parametrize("n", [1, 2, 3])
+def test_border_inverse_is_the_inverse_of_the_bordered_matrix(n: int) -> None:
     rng = np.random.default_rng(3)
-    a = rng.normal(size=(4, 4))
-    S = a @ a.T + np.eye(4)
-    y = rng.normal(size=4)
-    Si3 = np.linalg.inv(S[:3, :3])
-    out = border_inverse(Si3.tolist(), (Si3 @ y[:3]).tolist(), S[3, :3].tolist(), S[3, 3], y[3])
+    a = rng.normal(size=(n + 1, n + 1))
+    S = a @ a.T + np.eye(n + 1)
+    y = rng.normal(size=n + 1)
+    Si_n = np.linalg.inv(S[:n, :n])
+    out = border_inverse(Si_n.ravel().tolist(), (Si_n @ y[:n]).tolist(), S[n, :n].tolist(),
+                         S[n, n], y[n])
     assert out is not None
     Si, Si_y, nis_c = out
-    np.testing.assert_allclose(Si, np.linalg.inv(S), rtol=1e-9, atol=1e-12)
+    np.testing.assert_allclose(np.reshape(Si, (n + 1, n + 1)), np.linalg.inv(S), rtol=1e-9,
+                               atol=1e-12)
     np.testing.assert_allclose(Si_y, np.linalg.solve(S, y), rtol=1e-9, atol=1e-12)
     nis = float(y @ np.linalg.solve(S, y))
-    assert nis_c == pytest.approx(nis - float(y[:3] @ Si3 @ y[:3]), rel=1e-9)
+    assert nis_c == pytest.approx(nis - float(y[:n] @ Si_n @ y[:n]), rel=1e-9)
 
 
 @settings(max_examples=40, deadline=None)
