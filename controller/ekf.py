@@ -162,26 +162,31 @@ class GatedEkf:
         """q_density: diagonal of the process noise density Q (Q dt is the noise over dt)."""
         self.x = np.zeros(NX)
         self.P = np.zeros((NX, NX))
-        self.F = np.eye(NX)
+        # predict as one product: F P F' + Q dt = [F, Q dt] [P F' ; I]
+        self._F_Qdt = np.zeros((NX, 2 * NX))  # [F, Q dt]
+        self.F = self._F_Qdt[:, :NX]  # a view
+        self.F[...] = np.eye(NX)
         self._Ft = self.F.T  # F' (a view)
-        self.Q = np.zeros((NX, NX))
-        self._q_density = np.diag(q_density)
+        self._Qdt_diagonal = self._F_Qdt.reshape(2 * NX * NX)[NX::2 * NX + 1]  # a view
+        self._PFt_I = np.zeros((2 * NX, NX))  # [P F' ; I]
+        self._PFt_I[NX:] = np.eye(NX)
+        self._PFt = self._PFt_I[:NX]  # a view
+        self._q_density = np.array(q_density, dtype=float)
         self._q_dt = 0.0  # the dt of the Q held (0: none yet)
         self._P_elements = self.P.reshape(NX * NX)  # a view: read by finite()
+        self.P_diagonal = self._P_elements[::NX + 1]  # the variances (a view)
         self._ones = np.ones(NX * NX)
-        self._FP = np.zeros((NX, NX))
         self._KHP = np.zeros((NX, NX))
         self._work = {m: _UpdateWork(m) for m in (1, 2, 3, 4)}
 
     def predict(self, dt: float) -> None:
         """P = F P F' + Q dt (the caller has written x = f(x) and the Jacobian F)."""
-        F, P = self.F, self.P
-        F.dot(P, out=self._FP)
-        self._FP.dot(self._Ft, out=P)
         if dt != self._q_dt:
-            np.multiply(self._q_density, dt, out=self.Q)
+            np.multiply(self._q_density, dt, out=self._Qdt_diagonal)
             self._q_dt = dt
-        P += self.Q
+        P = self.P
+        P.dot(self._Ft, out=self._PFt)
+        self._F_Qdt.dot(self._PFt_I, out=P)
 
     def _hph(self, H: np.ndarray) -> Rows:
         """H P into the work array of that m; returns H P H' (m x m, without R)."""

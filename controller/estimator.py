@@ -190,13 +190,13 @@ def _process_noise_density(p: EstimatorParams) -> np.ndarray:
 SpeedSample = WheelOdometry | WheelDistanceSample | BodyVelocitySample
 
 
-def _fusable_pair(speed_groups: tuple[tuple[SpeedSample, ...], ...], imu: tuple[ImuSample, ...],
-                  rest: tuple[tuple[object, ...], ...]) -> tuple[SpeedSample, ImuSample] | None:
+def _fusable_pair(meas: Measurements) -> tuple[SpeedSample, ImuSample] | None:
     """The tick's lone speed and gyro sample if they share a receive time no other sample of
     the tick precedes (they can then be fused into one update), else None."""
+    imu = meas.imu
     if len(imu) != 1:
         return None
-    odometry, wheel_distance, body_velocity = speed_groups
+    odometry, wheel_distance, body_velocity = meas.odometry, meas.wheel_distance, meas.body_velocity
     if odometry and not (wheel_distance or body_velocity):
         group = odometry
     elif wheel_distance and not (odometry or body_velocity):
@@ -205,14 +205,15 @@ def _fusable_pair(speed_groups: tuple[tuple[SpeedSample, ...], ...], imu: tuple[
         group = body_velocity
     else:
         return None
-    t0 = group[0].t_s
+    speed = group[0]
+    t0 = speed.t_s
     if len(group) != 1 or imu[0].t_s != t0:
         return None
-    for samples in rest:
+    for samples in (meas.steering, meas.local_pose, meas.dock_pose):
         for s in samples:
-            if s.t_s < t0:  # type: ignore[attr-defined]
+            if s.t_s < t0:
                 return None
-    return group[0], imu[0]
+    return speed, imu[0]
 
 
 class DockEstimator:
@@ -349,19 +350,18 @@ class DockEstimator:
         the same receive time are fused into one update, with a lone steering sample of that
         time as its extra row.
         """
-        speed_groups = (meas.odometry, meas.wheel_distance, meas.body_velocity)
-        rest = (meas.steering, meas.local_pose, meas.dock_pose)
-        pair = _fusable_pair(speed_groups, meas.imu, rest)
+        pair = _fusable_pair(meas)
         if pair is None:
-            self._apply_in_order((*speed_groups, meas.imu, *rest))
+            self._apply_in_order((meas.odometry, meas.wheel_distance, meas.body_velocity,
+                                  meas.imu, meas.steering, meas.local_pose, meas.dock_pose))
         else:
-            steer = None
-            if len(meas.steering) == 1 and meas.steering[0].t_s == pair[0].t_s:
-                steer = meas.steering[0]
-                rest = ((), meas.local_pose, meas.dock_pose)
-            self._apply_fused(*pair, steer)
-            if rest != ((), (), ()):
-                self._apply_in_order(((), (), (), (), *rest))
+            speed, imu = pair
+            steering, steer = meas.steering, None
+            if len(steering) == 1 and steering[0].t_s == speed.t_s:
+                steering, steer = (), steering[0]
+            self._apply_fused(speed, imu, steer)
+            if steering or meas.local_pose or meas.dock_pose:
+                self._apply_in_order(((), (), (), (), steering, meas.local_pose, meas.dock_pose))
         self.predict_to(meas.t_s)
 
     def _apply_fused(self, speed: SpeedSample, imu: ImuSample,
@@ -416,9 +416,8 @@ class DockEstimator:
         t = (self._t if self._t is not None else 0.0) if t_s is None else t_s
         state = self.ekf.x.tolist()
         x, y, psi, v, w, b, c, d = state
-        P = self.ekf.P
-        var_x, var_y, var_yaw = max(P.item(IX, IX), 0.0), max(P.item(IY, IY), 0.0), max(
-            P.item(IPSI, IPSI), 0.0)
+        var = self.ekf.P_diagonal.tolist()
+        var_x, var_y, var_yaw = max(var[IX], 0.0), max(var[IY], 0.0), max(var[IPSI], 0.0)
         g_l = 1.0 + c - self._half_track_m * d  # r_nominal / r_true
         g_r = 1.0 + c + self._half_track_m * d
         fixes, n = self.fixes, self.counts

@@ -46,13 +46,10 @@ class PoseFixes:
         self.nis_last = math.nan
         self._nis_sum = 0.0
         self._nis_count = 0
+        self.nis_mean = math.nan
+        """Mean NIS of the accepted dock poses (nan before the first)."""
         self._dock_reject_run = 0
         self._local_reject_run = 0
-
-    @property
-    def nis_mean(self) -> float:
-        """Mean NIS of the accepted dock poses (nan before the first)."""
-        return self._nis_sum / self._nis_count if self._nis_count else math.nan
 
     def set_pose(self, x_m: float, y_m: float, yaw_rad: float, var: Variances) -> None:
         """Set x, y, psi with independent variances var; forget their correlations."""
@@ -153,6 +150,7 @@ class PoseFixes:
         if math.isfinite(nis):
             self._nis_sum += nis
             self._nis_count += 1
+            self.nis_mean = self._nis_sum / self._nis_count
 
     # ------------------------------------------------------------------ local pose
     def local_pose(self, sample: LocalPoseSample) -> bool:

@@ -28,9 +28,11 @@ from controller.types import (
 
 SteeringRow = tuple[float, float, float]
 """(k, y, r) of the steering row 0 = omega - v k, k = tan(delta) / L: its IV entry is -k."""
-EncoderInnovation = tuple[bool, tuple[float, float], tuple[float, float]]
-"""(still, y, r) of the encoder (v, omega) rows: standstill detected, innovation, noise (a plain
-tuple: built every tick)."""
+EncoderInnovation = tuple[bool, tuple[float, float], tuple[float, float], tuple[float, float]]
+"""(still, y, r, y_zupt) of the encoder (v, omega) rows: standstill detected, innovation, noise,
+and the standstill rows' innovation (v, omega) = (0, 0) (a plain tuple: built every tick)."""
+State = list[float]
+"""The state x as a list (read once per sample from the filter: ekf.x.tolist())."""
 
 
 def _rows(m: int, *entries: tuple[int, int]) -> np.ndarray:
@@ -48,8 +50,9 @@ class RateFusion:
                  faults: FaultMonitor, counts: Counters) -> None:
         """Constant Jacobian rows and noise from the parameters; no previous sample."""
         self.p, self.ekf, self.clock, self.faults, self.counts = p, ekf, clock, faults, counts
-        b = p.track_width_m
+        self._b = b = p.track_width_m
         self._q4 = 0.25 * b * b
+        self._zupt_after = p.zupt_after_samples
         self._m_per_tick = 2.0 * math.pi * p.wheel_radius_m / p.ticks_per_rev
         self._chi2_1 = p.chi2(1, p.rate_gate_probability)
         self._chi2_2 = p.chi2(2, p.rate_gate_probability)
@@ -72,6 +75,11 @@ class RateFusion:
         self._var_quant = self._m_per_tick * self._m_per_tick / 6.0
         self._var_speed = p.wheel_speed_std_mps**2
         self._var_slip = p.wheel_slip_rths * p.wheel_slip_rths * 0.5
+        self._wheelbase_m = p.wheelbase_m
+        self._steer_std_rad = p.steer_std_rad
+        self._steer_model_var = p.steer_model_std_radps**2
+        self._enc_max_age_s = 2.5 * p.max_age_odometry_s  # encoder rate compared with the gyro
+        self._mismatch_floor = p.rate_mismatch_floor_radps
         first = p.speed_streams.split(",")[0]
         # the gyro's partner for the resync: (fault run, stream of the clock)
         self._partner = ("odometry" if first == "wheel_distance" else first, first)
@@ -122,37 +130,38 @@ class RateFusion:
             return None
         return d_l / dt, d_r / dt, dt, 0.0
 
-    def _encoder_innovation(self, u_l: float, u_r: float, dt: float,
-                            var_quant: float, t_s: float) -> EncoderInnovation:
-        """Encoder model at wheel speeds u_l, u_r [m/s]: fills H_enc, returns y, r, still.
+    def _encoder_innovation(self, speeds: tuple[float, float, float, float], t_s: float,
+                            state: State) -> EncoderInnovation:
+        """Encoder model at wheel speeds (u_l, u_r [m/s], dt [s], quantisation variance) and
+        the prior state: fills H_enc, returns still, y, r, y_zupt.
 
         v_enc = (1 + c) v + b^2/4 d omega,  omega_enc = (1 + c) omega + d v.
         """
+        u_l, u_r, dt, var_quant = speeds
         self._still_run = self._still_run + 1 if (u_l == 0.0 and u_r == 0.0) else 0
-        b = self.p.track_width_m
+        b = self._b
         v_z = 0.5 * (u_l + u_r)
         w_z = (u_r - u_l) / b
         inv_dt = 1.0 / dt
         var_wheel = (var_quant * inv_dt * inv_dt + self._var_speed
                      + self._var_slip * (u_l * u_l + u_r * u_r) * inv_dt)
-        _, _, _, v, w, _, c, d = self.ekf.x.tolist()
+        _, _, _, v, w, _, c, d = state
         c1, q4 = 1.0 + c, self._q4
         H = self.H_enc
         H[0, IV], H[0, IW], H[0, IC], H[0, ID] = c1, q4 * d, v, q4 * w
         H[1, IV], H[1, IW], H[1, IC], H[1, ID] = d, c1, w, v
         r_w = 2.0 * var_wheel / (b * b)
         self._enc_omega, self._enc_omega_var, self._enc_omega_t = w_z, r_w, t_s
-        return (self._still_run >= self.p.zupt_after_samples,
-                (v_z - (c1 * v + q4 * d * w), w_z - (c1 * w + d * v)), (0.5 * var_wheel, r_w))
+        return (self._still_run >= self._zupt_after,
+                (v_z - (c1 * v + q4 * d * w), w_z - (c1 * w + d * v)), (0.5 * var_wheel, r_w),
+                (-v, -w))
 
     def _encoder_update(self, inn: EncoderInnovation, t_s: float) -> bool:
         """Zero-velocity update if still and it passes its gate, else the encoder update."""
         ekf = self.ekf
-        still, y, r = inn
+        still, y, r, y_zupt = inn
         if still:
-            x = ekf.x
-            ok, _ = ekf.gated_update(self.H_zupt, (-x.item(IV), -x.item(IW)), self.r_zupt,
-                                     self._chi2_2)
+            ok, _ = ekf.gated_update(self.H_zupt, y_zupt, self.r_zupt, self._chi2_2)
             if ok:
                 self.counts.zero_velocity_updates += 1
                 self.faults.result("odometry", True)
@@ -170,21 +179,21 @@ class RateFusion:
         given; steer alone is fused only together with imu)."""
         if speeds is None or imu is None:
             ok = speeds is not None and self._encoder_update(
-                self._encoder_innovation(*speeds, t_s), t_s)
+                self._encoder_innovation(speeds, t_s, self.ekf.x.tolist()), t_s)
             if imu is not None:
                 self.imu(imu)
             if steer is not None:
                 self.steering(steer)
             return ok
-        inn = self._encoder_innovation(*speeds, t_s)
-        row = self._steering_row(steer) if steer is not None else None
-        still, y, r = inn
-        x = self.ekf.x
-        y_g = imu.yaw_rate_radps - (x.item(IW) + x.item(IB))
+        state = self.ekf.x.tolist()  # the prior of all three rows
+        inn = self._encoder_innovation(speeds, t_s, state)
+        row = self._steering_row(steer, state) if steer is not None else None
+        still, y, r, y_zupt = inn
+        y_g = imu.yaw_rate_radps - (state[IW] + state[IB])
         res = 0
         if still:
-            res = self._joint(self.H_zupt_gyro, self.H_zupt_gyro_steer, (-x.item(IV), -x.item(IW)),
-                              self.r_zupt, y_g, row)
+            res = self._joint(self.H_zupt_gyro, self.H_zupt_gyro_steer, y_zupt, self.r_zupt, y_g,
+                              row)
             if res >= 2:
                 self.counts.zero_velocity_updates += 1
         if res == 0:
@@ -288,27 +297,25 @@ class RateFusion:
 
     def steering(self, sample: SteeringFeedback) -> bool:
         """Ackermann pseudo-measurement 0 = omega - v tan(delta)/L; True if applied."""
-        row = self._steering_row(sample)
+        row = self._steering_row(sample, self.ekf.x.tolist())
         return row is not None and self._steering_update(row)
 
-    def _steering_row(self, sample: SteeringFeedback) -> SteeringRow | None:
-        """Book the sample; its row (k, y, r) at the current state, or None (no wheelbase, or
+    def _steering_row(self, sample: SteeringFeedback, state: State) -> SteeringRow | None:
+        """Book the sample; its row (k, y, r) at the prior state, or None (no wheelbase, or
         an invalid angle: counted rejected)."""
         self.clock.seen("steering", sample.t_s)
-        p = self.p
-        L = p.wheelbase_m
+        L = self._wheelbase_m
         if L <= 0.0:
             return None
         delta = sample.steer_rad
         if not (math.isfinite(delta) and abs(delta) < 1.4):
             self.counts.steering_rejected += 1
             return None
-        x = self.ekf.x
-        v = x.item(IV)
+        v = state[IV]
         tan_d = math.tan(delta)
         k = tan_d / L
-        r = (v * (1.0 + tan_d * tan_d) / L * p.steer_std_rad) ** 2 + p.steer_model_std_radps**2
-        return k, 0.0 - (x.item(IW) - v * k), r
+        r = (v * (1.0 + tan_d * tan_d) / L * self._steer_std_rad) ** 2 + self._steer_model_var
+        return k, 0.0 - (state[IW] - v * k), r
 
     def _steering_update(self, row: SteeringRow) -> bool:
         """The steering row as its own gated update; True if applied."""
@@ -345,7 +352,7 @@ class RateFusion:
 
         Encoders: (omega_enc - d v) / (1 + c); gyro: yaw rate - bias.
         """
-        if sample.t_s - self._enc_omega_t > 2.5 * self.p.max_age_odometry_s:
+        if sample.t_s - self._enc_omega_t > self._enc_max_age_s:
             self.faults.mismatch_run = 0
             return
         _, _, _, v, _, bias, c, d = self.ekf.x.tolist()
@@ -354,4 +361,4 @@ class RateFusion:
         r = w_enc - (sample.yaw_rate_radps - bias)
         sigma = math.sqrt(self._enc_omega_var + self.r_gyro + P.item(IB, IB)
                           + v * v * P.item(ID, ID))
-        self.faults.mismatch(r, 5.0 * sigma + self.p.rate_mismatch_floor_radps)
+        self.faults.mismatch(r, 5.0 * sigma + self._mismatch_floor)
