@@ -421,7 +421,7 @@ class DockEstimator:
         g_l = 1.0 + c - self._half_track_m * d  # r_nominal / r_true
         g_r = 1.0 + c + self._half_track_m * d
         fixes, n = self.fixes, self.counts
-        return PoseEstimate(
+        return PoseEstimate._make((
             t, Pose2D(x, y, psi), v, w, b, math.sqrt(var_x), math.sqrt(var_y),
             math.sqrt(var_yaw), fixes.initialised, self.clock.stale(t), n.outliers_rejected,
             fixes.nis_last, fixes.nis_mean, n.dock_updates, fixes.dock_streak,
@@ -430,4 +430,4 @@ class DockEstimator:
             self._faults(sum(state), var_x, var_y),
             1.0 / g_l if g_l > 0.0 else math.nan, 1.0 / g_r if g_r > 0.0 else math.nan,
             n.zero_velocity_updates, fixes.last_reinit_t, n.body_velocity_rejected,
-            n.local_pose_updates, n.local_pose_rejected)
+            n.local_pose_updates, n.local_pose_rejected))

@@ -18,6 +18,11 @@ import math
 
 from controller.estimator_params import EstimatorParams
 
+FRESH_MARGIN_S = 1e-6
+"""How far before its deadline (newest receive time + max age) a stream counts as surely fresh:
+well above the rounding of t - last at any run time (so the shortcut never differs from the
+exact test)."""
+
 RATE_SENSORS = ("odometry", "imu", "body_velocity")
 """Rate sensors whose consecutive rejections are a fault (wheel distances count as odometry)."""
 
@@ -42,7 +47,7 @@ def required_streams(p: EstimatorParams) -> tuple[str, ...]:
 class StreamClock:
     """Newest receive time of every measurement stream, and which ones are stale."""
 
-    __slots__ = ("required", "rate_streams", "_max_age", "_last_t", "_watched")
+    __slots__ = ("required", "rate_streams", "_max_age", "_last_t", "_watched", "_fresh_until")
 
     OPTIONAL = ("local_pose", "wheel_distance", "body_velocity")
 
@@ -54,20 +59,25 @@ class StreamClock:
         streams = ("odometry", "imu", "dock_pose", "steering", *self.OPTIONAL)
         self._max_age = {s: p.max_age_s(s) for s in streams}
         self._last_t = dict.fromkeys(streams, -math.inf)
-        self._watched = tuple((s, self._max_age[s]) for s in self.required)
+        self.reset()
 
     def reset(self) -> None:
         """Forget every stream's receive time."""
         for s in self._last_t:
             self._last_t[s] = -math.inf
         self._watched = tuple((s, self._max_age[s]) for s in self.required)
+        self._fresh_until = -math.inf
+        """Before this time [s] no watched stream can be stale (a newer sample only moves a
+        stream's deadline later, so it stays valid until the watched set changes)."""
 
     def seen(self, stream: str, t_s: float) -> None:
         """Note a sample of stream received at t_s [s] (the newest time wins)."""
         last = self._last_t
-        if t_s > last[stream]:
-            if last[stream] == -math.inf and stream not in self.required:
+        prev = last[stream]
+        if t_s > prev:
+            if prev == -math.inf and stream not in self.required:
                 self._watched += ((stream, self._max_age[stream]),)
+                self._fresh_until = -math.inf
             last[stream] = t_s
 
     def last(self, stream: str) -> float:
@@ -80,8 +90,14 @@ class StreamClock:
 
     def stale(self, t_s: float) -> tuple[str, ...]:
         """Required (and seen optional) streams older than their maximum age at t_s [s]."""
+        if t_s < self._fresh_until:
+            return ()
         last = self._last_t
-        return tuple([name for name, max_age in self._watched if t_s - last[name] > max_age])
+        stale = tuple([name for name, max_age in self._watched if t_s - last[name] > max_age])
+        if not stale:
+            self._fresh_until = min([last[name] + max_age for name, max_age in self._watched]
+                                    ) - FRESH_MARGIN_S
+        return stale
 
 
 class Counters:

@@ -10,20 +10,19 @@ from __future__ import annotations
 import math
 
 TrackPose = tuple[float, float, float]
+TrackEntry = tuple[float, float, float, float]
+"""(t_s, x_m, y_m, psi_rad) of one recorded track pose."""
 
 
 class DeadReckoningTrack:
     """Ring buffer of (t_s, x_m, y_m, psi_rad) of the uncorrected dead-reckoning track."""
 
-    __slots__ = ("_t", "_x", "_y", "_psi", "_cap", "_head", "_n", "x_m", "y_m", "psi_rad")
+    __slots__ = ("_entries", "_cap", "_head", "_n", "x_m", "y_m", "psi_rad")
 
     def __init__(self, capacity: int) -> None:
         """An empty track of `capacity` entries, starting at the origin."""
         self._cap = capacity
-        self._t = [0.0] * capacity
-        self._x = [0.0] * capacity
-        self._y = [0.0] * capacity
-        self._psi = [0.0] * capacity
+        self._entries: list[TrackEntry] = [(0.0, 0.0, 0.0, 0.0)] * capacity
         self.clear()
 
     def clear(self) -> None:
@@ -35,20 +34,18 @@ class DeadReckoningTrack:
     def record(self, t_s: float) -> None:
         """Store the current track pose at time t_s [s] (overwrites the oldest when full)."""
         i = self._head
-        self._t[i] = t_s
-        self._x[i] = self.x_m
-        self._y[i] = self.y_m
-        self._psi[i] = self.psi_rad
+        self._entries[i] = (t_s, self.x_m, self.y_m, self.psi_rad)
         self._head = (i + 1) % self._cap
         if self._n < self._cap:
             self._n += 1
 
     def advance(self, t_s: float, chord_m: float, half_turn_rad: float, turn_rad: float) -> None:
         """Move along the arc (chord along psi + half_turn, heading + turn), record at t_s."""
-        phi = self.psi_rad + half_turn_rad
+        psi = self.psi_rad
+        phi = psi + half_turn_rad
         self.x_m += chord_m * math.cos(phi)
         self.y_m += chord_m * math.sin(phi)
-        self.psi_rad += turn_rad
+        self.psi_rad = psi + turn_rad
         self.record(t_s)
 
     def at(self, t_s: float) -> TrackPose | None:
@@ -60,19 +57,21 @@ class DeadReckoningTrack:
         if n == 0:
             return None
         cap = self._cap
-        t, x, y, psi = self._t, self._x, self._y, self._psi
+        entries = self._entries
         i = (self._head - 1) % cap
-        if t_s >= t[i]:
-            return x[i], y[i], psi[i]
+        t_i, x_i, y_i, psi_i = entries[i]
+        if t_s >= t_i:
+            return x_i, y_i, psi_i
         for _ in range(n - 1):
-            j = (i - 1) % cap
-            if t[j] <= t_s:
-                a = (t_s - t[j]) / (t[i] - t[j]) if t[i] > t[j] else 1.0
-                return (x[j] + a * (x[i] - x[j]), y[j] + a * (y[i] - y[j]),
-                        psi[j] + a * (psi[i] - psi[j]))
-            i = j
+            t_j, x_j, y_j, psi_j = entries[(i - 1) % cap]
+            if t_j <= t_s:
+                a = (t_s - t_j) / (t_i - t_j) if t_i > t_j else 1.0
+                return (x_j + a * (x_i - x_j), y_j + a * (y_i - y_j),
+                        psi_j + a * (psi_i - psi_j))
+            i = (i - 1) % cap
+            t_i, x_i, y_i, psi_i = t_j, x_j, y_j, psi_j
         if n < cap:  # the track holds everything since the filter started: no motion before it
-            return x[i], y[i], psi[i]
+            return x_i, y_i, psi_i
         return None
 
     def motion_since(self, past: TrackPose) -> TrackPose:
