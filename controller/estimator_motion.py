@@ -14,12 +14,12 @@ from controller.angles import wrap_angle
 from controller.ekf import IPSI, IV, IW, IX, IY
 
 TICK_MODULO = 65536
+_HALF_MODULO = TICK_MODULO // 2
 
 
 def tick_delta(new_ticks: int, old_ticks: int) -> int:
     """Signed difference of two wrapping uint16 counters (modulo 65536, in [-32768, 32767])."""
-    half = TICK_MODULO // 2
-    return ((int(new_ticks) - int(old_ticks) + half) % TICK_MODULO) - half
+    return ((int(new_ticks) - int(old_ticks) + _HALF_MODULO) % TICK_MODULO) - _HALF_MODULO
 
 
 def predict_arc(x: np.ndarray, F: np.ndarray, dt: float) -> tuple[float, float, float]:
@@ -29,7 +29,7 @@ def predict_arc(x: np.ndarray, F: np.ndarray, dt: float) -> tuple[float, float, 
     (chord_m along psi + half_turn_rad, then turn_rad of heading) for the dead-reckoning track
     (a plain tuple: built every tick).
     """
-    _, _, psi, v, w, _, _, _ = x.tolist()
+    px, py, psi, v, w, _, _, _ = x.tolist()
     h = 0.5 * w * dt
     if abs(h) < 1e-4:
         sinc = 1.0 - h * h / 6.0
@@ -53,7 +53,7 @@ def predict_arc(x: np.ndarray, F: np.ndarray, dt: float) -> tuple[float, float, 
     F[IY, IV] = sn * ds_dv
     F[IY, IW] = sn * ds_dw + sc * 0.5 * dt
     F[IPSI, IW] = dt
-    x[IX] += sc
-    x[IY] += ss
+    x[IX] = px + sc
+    x[IY] = py + ss
     x[IPSI] = wrap_angle(psi + w * dt)
     return s, h, w * dt
