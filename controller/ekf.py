@@ -141,11 +141,12 @@ def border_inverse(Si: Flat, Si_y: list[float], col: list[float], s_last: float,
 class _UpdateWork:
     """Work arrays of an m-row update, allocated once."""
 
-    __slots__ = ("HP", "HP_lead", "S", "G", "G_flat", "KtKy", "K", "Ky")
+    __slots__ = ("HP", "HPt", "HP_lead", "S", "G", "G_flat", "KtKy", "K", "Ky")
 
     def __init__(self, m: int) -> None:
         """Arrays for m measurement rows."""
         self.HP = np.zeros((m, NX))  # H P  (= (P H')', P symmetric)
+        self.HPt = self.HP.T  # (H P)' = P H' (a view)
         self.HP_lead = self.HP[:m - 1]  # H P of all rows but the last (a view)
         self.S = np.zeros((m, m))  # H P H' (without R)
         self.G = np.zeros((m + 1, m))  # [S^-1 ; (S^-1 y)']
@@ -162,12 +163,14 @@ class GatedEkf:
         """q_density: diagonal of the process noise density Q (Q dt is the noise over dt)."""
         self.x = np.zeros(NX)
         self.P = np.zeros((NX, NX))
-        # predict as one product: F P F' + Q dt = [F, Q dt] [P F' ; I]
-        self._F_Qdt = np.zeros((NX, 2 * NX))  # [F, Q dt]
-        self.F = self._F_Qdt[:, :NX]  # a view
+        # predict as two products: F P F' + Q dt = [F, Q dt] [P F' ; I], the Jacobian held
+        # transposed under Q dt ([F' ; Q dt], contiguous: both products take BLAS's fast path)
+        self._Ft_Qdt = np.zeros((2 * NX, NX))  # [F' ; Q dt]
+        self._Ft = self._Ft_Qdt[:NX]  # F' (a view)
+        self.F = self._Ft.T  # the Jacobian F (a view)
         self.F[...] = np.eye(NX)
-        self._Ft = self.F.T  # F' (a view)
-        self._Qdt_diagonal = self._F_Qdt.reshape(2 * NX * NX)[NX::2 * NX + 1]  # a view
+        self._Qdt_diagonal = self._Ft_Qdt.reshape(2 * NX * NX)[NX * NX::NX + 1]  # a view
+        self._F_Qdt = self._Ft_Qdt.T  # [F, Q dt] (a view)
         self._PFt_I = np.zeros((2 * NX, NX))  # [P F' ; I]
         self._PFt_I[NX:] = np.eye(NX)
         self._PFt = self._PFt_I[:NX]  # a view
@@ -192,7 +195,7 @@ class GatedEkf:
         """H P into the work array of that m; returns H P H' (m x m, without R)."""
         w = self._work[H.shape[0]]
         H.dot(self.P, out=w.HP)
-        w.HP.dot(H.T, out=w.S)
+        H.dot(w.HPt, out=w.S)  # H (H P)' = H P H' (P symmetric)
         return w.S.tolist()  # type: ignore[no-any-return]
 
     def _correct(self, Si: Flat, Si_y: list[float], HP: np.ndarray | None = None) -> None:
