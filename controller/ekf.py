@@ -2,21 +2,24 @@
 
 State indices (controller/estimator.py has the model): x = [x, y, psi, v, omega, bias, c, d].
 
-    predict   x = f(x) (the caller writes it),  P = F P F' + Q dt     (Q diagonal, Q dt kept
-                                                                        until dt changes)
+    predict   x = f(x) (the caller writes it),  P = F P F' + Q dt = [F, Q dt] [P F' ; I]
+              (Q diagonal, Q dt kept until dt changes: two products, no separate sum)
     update    y = z - h(x),  S = H P H' + R  (R diagonal),  NIS = y' S^-1 y
               gate: only if NIS <= chi2:  K = P H' S^-1,  x += K y,  P -= K H P
 
 The arrays are held here (x, P, F, Q and the work arrays of each measurement size m = 1..3,
 allocated once); S^-1 of the m x m S is written out in closed form (`inverse_spd`), which for
-m <= 3 is a few multiplications where a general inverse is a library call. P -= K H P equals
+m <= 3 is a few multiplications where a general inverse is a library call; small matrices are
+flat row-major lists, so that [S^-1 ; (S^-1 y)'] reaches numpy in one write. P -= K H P equals
 filterpy's Joseph form (I - KH) P (I - KH)' + K R K' for the optimal K up to rounding (a test
 checks it against filterpy's ExtendedKalmanFilter.update).
 
 `joint_update` applies a leading block of rows (odometry, a speed) and one trailing row (the
 gyro) as one update when each passes its own gate, the trailing row's gated conditioned on the
-leading block exactly as a sequential update would gate it (its conditional NIS is the joint
-NIS minus the block's): the same linear update as two sequential ones, for one update's work.
+leading block exactly as a sequential update would gate it: bordering the block's inverse by
+the row (`border_inverse`) gives the joint inverse and the row's conditional NIS y_c^2 / s_c
+(the joint NIS minus the block's) at once. The same linear update as two sequential ones, for
+one update's work.
 """
 
 from __future__ import annotations
