@@ -36,11 +36,6 @@ DELAY_SMOOTHING = 0.05
 """Weight of a new sample in the smoothed transport delay (about 20 samples' memory)."""
 
 
-def _chord(dist_m: float, turn_rad: float) -> float:
-    """Chord [m] of an arc of length dist_m turning by turn_rad."""
-    return dist_m * sin_over(0.5 * turn_rad)
-
-
 class DelayCompensation:
     """Vehicle -> controller transport delay (from vehicle time stamps) and the command
     history that predicts the pose over the loop delay."""
@@ -54,9 +49,7 @@ class DelayCompensation:
         self.synchronised = synchronised
         self.max_delay_s = max_delay_s
         self._max_entries = max_entries
-        self._history: deque[tuple[float, float, float, float]] = deque(maxlen=max_entries)
-        """(v_mps, omega_radps, dt_s, chord_m) per command: chord_m of its whole period's arc,
-        computed once when it is recorded."""
+        self._history: deque[tuple[float, float, float]] = deque(maxlen=max_entries)
         self.reset()
 
     def reset(self) -> None:
@@ -87,27 +80,24 @@ class DelayCompensation:
     def record_command(self, v_mps: float, omega_radps: float, dt_s: float) -> None:
         """The twist commanded this tick (held for dt_s [s], the control period)."""
         if dt_s > 0.0 and math.isfinite(v_mps) and math.isfinite(omega_radps):
-            chord_m = _chord(v_mps * dt_s, omega_radps * dt_s)
-            self._history.append((v_mps, omega_radps, dt_s, chord_m))
+            self._history.append((v_mps, omega_radps, dt_s))
 
     def predict(self, pose: Pose2D) -> Pose2D:
         """pose moved along the commands of the last horizon_s seconds (newest first)."""
         remaining = self.horizon_s
         if remaining <= 0.0 or not self._history:
             return pose
-        arcs = []  # (turn_rad, chord_m), newest first
-        for v, w, dt, chord in reversed(self._history):
+        moves = []
+        for v, w, dt in reversed(self._history):
             if remaining <= 0.0:
                 break
-            if dt <= remaining:
-                arcs.append((w * dt, chord))
-                remaining -= dt
-            else:  # the oldest command counts for the rest of the horizon only
-                arcs.append((w * remaining, _chord(v * remaining, w * remaining)))
-                remaining = 0.0
+            step = min(dt, remaining)
+            moves.append((v * step, w * step))
+            remaining -= step
         x, y, yaw = pose.x_m, pose.y_m, pose.yaw_rad
-        for turn, chord in reversed(arcs):  # oldest first
+        for dist, turn in reversed(moves):  # oldest first
             mid = yaw + 0.5 * turn
+            chord = dist * sin_over(0.5 * turn)
             x += chord * math.cos(mid)
             y += chord * math.sin(mid)
             yaw += turn
