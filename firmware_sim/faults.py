@@ -105,9 +105,7 @@ class FrameFaults:
         if self.passthrough:
             self._direct.append((arb_id, data))
             return
-        rng = self._rng
-        u_loss, u_corrupt, u_jitter, u_dup, u_reorder = (
-            rng.uniform(), rng.uniform(), rng.uniform(), rng.uniform(), rng.uniform())
+        u_loss, u_corrupt, u_jitter, u_dup, u_reorder = self._rng.uniforms(5)
         if self._busoff and self.busoff_at(t_us):
             st.busoff_dropped += 1
             return

@@ -63,6 +63,7 @@ class Schedule:
     def __init__(self, rate_hz: float) -> None:
         self.period_us = 1e6 / rate_hz
         self.k = 1
+        """Index of the next due time (counted only for a period of fractional microseconds)."""
         self.next_us = round(self.period_us)
         # whole-microsecond period (100 Hz: 10000): k * period is exact, so next += period
         self._step_us = self.next_us if self.period_us == self.next_us else 0
@@ -76,10 +77,10 @@ class Schedule:
 
     def advance(self) -> None:
         """Move on to the next due time."""
-        self.k += 1
         if self._step_us:
             self.next_us += self._step_us
         else:
+            self.k += 1
             self.next_us = round(self.k * self.period_us)
 
 
@@ -99,6 +100,8 @@ class LockstepVehicle:
     tracker: PlantTracker
     _t_us: int
     _next_tick_us: int
+    _step_dt_s = math.nan  # the latest dt_s step() checked and its length in microseconds
+    _step_us = 0
 
     @property
     def t_s(self) -> float:
@@ -120,14 +123,11 @@ class LockstepVehicle:
 
     def step(self, dt_s: float) -> None:
         """Advance dt_s [s] (> 0, whole microseconds): read the inputs, tick, send what is due."""
-        n_us = round(dt_s * 1e6) if math.isfinite(dt_s) else 0
-        if n_us < 1 or abs(n_us * 1e-6 - dt_s) > 1e-9 * max(1.0, dt_s):
-            raise ValueError(
-                f"dt_s = {dt_s!r}: expected a positive time in whole microseconds [s] "
-                f"(the {self.ticker} ticks every sim.substep_s = {self.h_s} s)"
-            )
+        if dt_s != self._step_dt_s:  # a new dt: checked once, then reused (lockstep: one dt)
+            self._step_us = self._step_length_us(dt_s)
+            self._step_dt_s = dt_s
         self._read_inputs()
-        end_us = self._t_us + n_us
+        end_us = self._t_us + self._step_us
         while True:
             t_us = self._t_us
             if t_us == self._next_tick_us:
@@ -141,6 +141,16 @@ class LockstepVehicle:
             else:  # the caller's step ends inside the substep: split the plant integration
                 self._advance(end_us - t_us, end_us)
                 return
+
+    def _step_length_us(self, dt_s: float) -> int:
+        """dt_s [s] in whole microseconds (> 0), or the ValueError naming dt_s."""
+        n_us = round(dt_s * 1e6) if math.isfinite(dt_s) else 0
+        if n_us < 1 or abs(n_us * 1e-6 - dt_s) > 1e-9 * max(1.0, dt_s):
+            raise ValueError(
+                f"dt_s = {dt_s!r}: expected a positive time in whole microseconds [s] "
+                f"(the {self.ticker} ticks every sim.substep_s = {self.h_s} s)"
+            )
+        return n_us
 
     def _read_inputs(self) -> None:
         """Take in what the controller sent (now), before the grid loop."""

@@ -70,6 +70,7 @@ Loads (slope, dock spring) are evaluated at the start of a piece. So a 10 ms sub
 from __future__ import annotations
 
 import math
+from collections.abc import Iterator
 from dataclasses import dataclass
 
 from firmware_sim.rng import RandomSource
@@ -341,39 +342,41 @@ class Slip:
     """Ornstein-Uhlenbeck slip fraction with stationary std `std` and correlation time.
 
     value_k = phi value_(k-1) + q n_k (n_k standard normal, phi = exp(-h / corr),
-    q = std sqrt(1 - phi^2)), computed SLIP_BLOCK values at a time from the source.
+    q = std sqrt(1 - phi^2)), computed SLIP_BLOCK values at a time from the source and
+    handed out one per substep by a list iterator.
     """
 
     SLIP_BLOCK = 256
 
-    __slots__ = ("value", "_phi", "_q", "_rng", "_buf", "_i")
+    __slots__ = ("value", "_phi", "_q", "_rng", "_values")
 
     def __init__(self, std: float, corr_time_s: float, h_s: float, rng: RandomSource) -> None:
         self._phi = math.exp(-h_s / corr_time_s)
         self._q = std * math.sqrt(1.0 - self._phi * self._phi)
         self._rng = rng
         self.value = std * rng.normal() if std > 0.0 else 0.0
-        self._buf: list[float] = []
-        self._i = 0
+        self._values: Iterator[float] = iter(())
 
     def step(self) -> float:
         """Advance one substep; return the slip fraction."""
-        if not self._q:
-            return self.value
-        i = self._i
-        buf = self._buf
-        if i >= len(buf):
-            phi, q = self._phi, self._q
-            v = self.value
-            buf = []
-            for n in self._rng.normals(self.SLIP_BLOCK):
-                v = v * phi + q * n
-                buf.append(v)
-            self._buf = buf
-            i = 0
-        self._i = i + 1
-        self.value = v = buf[i]
+        v = next(self._values, None)
+        if v is None:
+            if not self._q:
+                return self.value
+            self._values = iter(self._block())
+            v = next(self._values)
+        self.value = v
         return v
+
+    def _block(self) -> list[float]:
+        """The next SLIP_BLOCK values of the process (SLIP_BLOCK normal draws)."""
+        phi, q = self._phi, self._q
+        v = self.value
+        out = []
+        for n in self._rng.normals(self.SLIP_BLOCK):
+            v = v * phi + q * n
+            out.append(v)
+        return out
 
 
 @dataclass(slots=True)

@@ -73,6 +73,15 @@ class RandomSource:
         self._ui += 1
         return value
 
+    def uniforms(self, n: int) -> list[float]:
+        """The next n uniform draws in [0, 1) (the same numbers as n calls of uniform())."""
+        i = self._ui
+        j = i + n
+        if j <= len(self._uniform):  # the usual case: a slice of the buffered block
+            self._ui = j
+            return self._uniform[i:j]
+        return [self.uniform() for _ in range(n)]  # across a block boundary (rare)
+
     def integers(self, low: int, high: int) -> int:
         """One integer uniform in [low, high) (unbuffered; for rare events)."""
         return int(self._gen.integers(low, high))

@@ -76,6 +76,10 @@ class _Clip:
         return lo if value < lo else hi if value > hi else value
 
 
+_NO_DETECTION = (0.0, 0.0, 0.0, 0, 0)
+"""DOCK_POSE X, Y, Yaw, Quality, Valid of an image without a detection."""
+
+
 def _freeze_windows(faults: FaultSpec, sensor: str) -> tuple[Window, ...]:
     """Freeze windows of one sensor from the fault spec."""
     return tuple(e.window for e in faults.freeze if e.sensor == sensor)
@@ -238,7 +242,8 @@ class DockCamera:
         self._yaw_max = min(spec["Yaw"].maximum, -spec["Yaw"].minimum)
         self.latency_max_s = spec["Latency"].maximum
         """Largest Latency the DOCK_POSE frame can carry [s]."""
-        self._last: dict[str, float] | None = None
+        self._latency_s = min(p.latency_s, self.latency_max_s)
+        self._last: tuple[float, float, float, int, int] | None = None
         self.frozen = False
         """The latest sample repeated the previous one (freeze fault)."""
         self.last_outlier = False
@@ -264,15 +269,22 @@ class DockCamera:
         return (p.min_range_m <= r <= p.max_range_m and abs(bearing) <= self._fov
                 and view <= self._view)
 
+    FIELDS = ("X", "Y", "Yaw", "Quality", "Valid", "Latency")
+    """DOCK_POSE signal names: `values()` gives all but the last (Latency, known at sending)."""
+
     def sample(self, t_s: float, state: PlantState) -> dict[str, float]:
         """DOCK_POSE signals for an image taken at sim time t_s [s] (sent latency_s later)."""
+        values = (*self.values(t_s, state), self._latency_s)
+        return dict(zip(self.FIELDS, values, strict=True))
+
+    def values(self, t_s: float, state: PlantState) -> tuple[float, float, float, int, int]:
+        """(X, Y, Yaw, Quality, Valid) for an image taken at sim time t_s [s]."""
         p = self.p
         rng = self._rng
         x, y, yaw = state.x_m, state.y_m, state.yaw_rad
         # fixed number of draws per image, whatever the branch: stable random streams
-        u_drop, u_out, u_mag, u_dir = rng.uniform(), rng.uniform(), rng.uniform(), rng.uniform()
-        nx, ny, nyaw = rng.normal(), rng.normal(), rng.normal()
-        latency = min(p.latency_s, self.latency_max_s)
+        u_drop, u_out, u_mag, u_dir = rng.uniforms(4)
+        nx, ny, nyaw = rng.normals(3)
         if self._last is not None and self._freeze and _in_any(self._freeze, t_s):
             self.frozen = True
             return self._last
@@ -283,8 +295,7 @@ class DockCamera:
                    and view <= self._view)
         if visible and (u_drop < p.dropout_prob or _in_any(self._blackout, t_s)):
             visible = False
-        out: dict[str, float] = {"X": 0.0, "Y": 0.0, "Yaw": 0.0, "Quality": 0, "Valid": 0,
-                                 "Latency": latency}
+        out: tuple[float, float, float, int, int] = _NO_DETECTION
         if visible:
             mx = x + p.noise_xy_std_m * nx
             my = y + p.noise_xy_std_m * ny
@@ -298,8 +309,7 @@ class DockCamera:
                 self.outliers_injected += 1
             if abs(mx) <= self._xy_max and abs(my) <= self._xy_max and abs(myaw) <= self._yaw_max:
                 quality = max(1, min(7, 7 - int(6.0 * r / p.max_range_m)))
-                out = {"X": mx, "Y": my, "Yaw": myaw, "Quality": quality, "Valid": 1,
-                       "Latency": latency}
+                out = (mx, my, myaw, quality, 1)
         self._last = out
         return out
 

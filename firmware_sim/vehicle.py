@@ -61,6 +61,9 @@ from firmware_sim.rng import RandomStreams
 from firmware_sim.scenario import Scenario
 from firmware_sim.sensors import Battery, DockCamera, Encoders, Imu, SteeringSensor
 
+STATUS_FIELDS = ("State", "DockContact", "Charging", "BatteryVoltage", "ErrorFlags")
+"""VEH_STATUS signal names, the order `_emit_status` gives them in."""
+
 FrameTap = Callable[[float, int, bytes], None]
 """Callback (t_s, arb_id, data) for every frame the vehicle puts on the bus."""
 
@@ -89,10 +92,9 @@ class VehicleSim(LockstepVehicle):
         self.wire = wire if wire is not None else Wire()
         # DBC packers (bridge.wire.packer): name -> (arb_id, signal order, pack or None)
         self._packers: dict[str, tuple[int, tuple[str, ...], Packer | None]] = {}
-        fields = {"ODOM": Encoders.FIELDS, "IMU": Imu.FIELDS, "STEER_FB": SteeringSensor.FIELDS}
-        for name in ("ODOM", "IMU", "DOCK_POSE", "STEER_FB", "VEH_STATUS"):
-            order = fields.get(name) or tuple(
-                sig.name for sig in self.wire.message(name).user_signals)
+        fields = {"ODOM": Encoders.FIELDS, "IMU": Imu.FIELDS, "DOCK_POSE": DockCamera.FIELDS,
+                  "STEER_FB": SteeringSensor.FIELDS, "VEH_STATUS": STATUS_FIELDS}
+        for name, order in fields.items():
             self._packers[name] = (self.wire.message(name).arb_id, order,
                                    self.wire.packer(name, order))
         vp = scenario.vehicle
@@ -126,18 +128,24 @@ class VehicleSim(LockstepVehicle):
         # no tx fault on a LockstepBus: frames go on the bus as they are encoded (same order
         # and counts as through the injector's passthrough queue, flushed at the same grid time)
         self._direct_tx = self.tx_faults.passthrough and self._send_frame is not None
+        # no rx fault: commands wait here for the next tick, the injector is not on the path
+        self._direct_rx = self.rx_faults.passthrough
+        self._rx_direct: list[tuple[int, bytes]] = []
         # per-message encoders (own E2E alive counter 0..15): emit(t_us, values in order)
         self._emitters = {name: self._emitter(name) for name in self._packers}
         self._emit_odom = self._emitters["ODOM"]
         self._emit_imu = self._emitters["IMU"]
         self._emit_steer = self._emitters["STEER_FB"]
+        self._emit_dock = self._emitters["DOCK_POSE"]
+        self._emit_veh_status = self._emitters["VEH_STATUS"]
         self._sched_odom = Schedule(sens.encoder.rate_hz)
         self._sched_imu = Schedule(sens.imu.rate_hz)
         self._sched_dock = Schedule(sens.dock.rate_hz)
         self._sched_steer = Schedule(sens.steer.rate_hz)
         self._sched_status = Schedule(sens.status.rate_hz)
         self._dock_latency_us = round(sens.dock.latency_s * 1e6)
-        self._dock_pending: deque[tuple[int, int, dict[str, float]]] = deque()
+        # images waiting for their latency: (send time, image time [us], values but Latency)
+        self._dock_pending: deque[tuple[int, int, tuple[float, ...]]] = deque()
         self._next_sensor_us = 0
         self._ctrl_ids = frozenset(self.wire.ids_sent_by("CTRL"))
         self.tracker = PlantTracker(scenario, self.plant.s, dock, self.battery, self.h_s)
@@ -161,7 +169,8 @@ class VehicleSim(LockstepVehicle):
 
     # ------------------------------------------------------------------ lockstep
     def _read_inputs(self) -> None:
-        """Read every frame waiting on the bus into the rx fault injector (now)."""
+        """Read every frame waiting on the bus into the rx fault injector (now; without rx
+        faults straight into the list the next tick hands to the firmware)."""
         t_us = self._t_us
         ctrl = self._ctrl_ids
         rx = self.rx_faults
@@ -172,8 +181,15 @@ class VehicleSim(LockstepVehicle):
             except can.CanError:
                 return
             if frames:
+                if self._direct_rx:
+                    keep = self._rx_direct.append
+                    for key, data, _, _ in frames:  # flagged keys (extended/remote/error)
+                        if key in ctrl:
+                            self.frames_received += 1
+                            keep((key, data))
+                    return
                 push = rx.push
-                for key, data, _, _ in frames:  # flagged keys (extended/remote/error): not ours
+                for key, data, _, _ in frames:
                     if key in ctrl:
                         self.frames_received += 1
                         push(t_us, key, data)
@@ -190,14 +206,21 @@ class VehicleSim(LockstepVehicle):
                     or msg.arbitration_id not in ctrl):
                 continue
             self.frames_received += 1
-            rx.push(t_us, msg.arbitration_id, bytes(msg.data))
+            if self._direct_rx:
+                self._rx_direct.append((msg.arbitration_id, bytes(msg.data)))
+            else:
+                rx.push(t_us, msg.arbitration_id, bytes(msg.data))
 
     def _tick(self, t_us: int) -> None:
         """Firmware tick at grid time t_us [us]: due commands, watchdog/limits, new slip."""
         fw = self.firmware
-        rx = self.rx_faults
-        if rx.pending:
-            for arb_id, data in rx.pop_due(t_us):
+        if self._rx_direct:
+            frames = self._rx_direct
+            self._rx_direct = []
+            for arb_id, data in frames:
+                fw.receive(t_us, arb_id, data)
+        elif not self._direct_rx and self.rx_faults.pending:
+            for arb_id, data in self.rx_faults.pop_due(t_us):
                 fw.receive(t_us, arb_id, data)
         fw.tick(t_us, self.tracker.rim_left_mps, self.tracker.rim_right_mps)
         self.plant.begin_substep()
@@ -229,7 +252,6 @@ class VehicleSim(LockstepVehicle):
     def _sample_sensors(self, t_us: int) -> None:
         t_s = t_us * 1e-6
         s = self.plant.s
-        push = self._emit
         fw = self.firmware
         so, si, sd, st, ss = (self._sched_odom, self._sched_imu, self._sched_dock,
                               self._sched_steer, self._sched_status)
@@ -252,14 +274,14 @@ class VehicleSim(LockstepVehicle):
         pending = self._dock_pending
         if t_us >= sd.next_us:
             sd.advance()
-            pending.append((t_us + self._dock_latency_us, t_us, self.camera.sample(t_s, s)))
+            pending.append((t_us + self._dock_latency_us, t_us, self.camera.values(t_s, s)))
             if self.camera.frozen:
                 fw.note_sensor_fault()
         while pending and pending[0][0] <= t_us:
-            _, t_image_us, signals = pending.popleft()
+            _, t_image_us, values = pending.popleft()
             # Latency = image time to transmission, as the sensor knows it (substep grid)
-            signals["Latency"] = min((t_us - t_image_us) * 1e-6, self.camera.latency_max_s)
-            push(t_us, "DOCK_POSE", signals)
+            latency_s = min((t_us - t_image_us) * 1e-6, self.camera.latency_max_s)
+            self._emit_dock(t_us, (*values, latency_s))
         if t_us >= ss.next_us:
             ss.advance()
             self._emit_status(t_us, t_s)
@@ -276,13 +298,13 @@ class VehicleSim(LockstepVehicle):
         voltage = min(self.battery.measure(t_s), 655.35)
         if self.battery.frozen:
             fw.note_sensor_fault()
-        self._emit(t_us, "VEH_STATUS", {
-            "State": int(fw.state),
-            "DockContact": int(self.tracker.docked),
-            "Charging": int(self.tracker.charging),
-            "BatteryVoltage": voltage,
-            "ErrorFlags": fw.status_flags(self.battery.voltage_v < self.battery.low_v),
-        })
+        self._emit_veh_status(t_us, (  # in STATUS_FIELDS order
+            int(fw.state),
+            int(self.tracker.docked),
+            int(self.tracker.charging),
+            voltage,
+            fw.status_flags(self.battery.voltage_v < self.battery.low_v),
+        ))
 
     def _emitter(self, name: str) -> Callable[[int, tuple[Any, ...]], None]:
         """Encoder of message `name`: emit(t_us, values in the packer's signal order).
@@ -311,7 +333,6 @@ class VehicleSim(LockstepVehicle):
                 offer(t_us, arb_id, encode(c, values))
 
             return emit
-        stats = self.tx_faults.stats
         send_frame = self._send_frame
         assert send_frame is not None
 
@@ -322,8 +343,6 @@ class VehicleSim(LockstepVehicle):
             data = pack(c, *values) if pack is not None else None
             if data is None:
                 data = encode(c, values)
-            stats.offered += 1
-            stats.delivered += 1
             try:
                 send_frame(arb_id, data)
             except can.CanError as exc:
@@ -335,10 +354,6 @@ class VehicleSim(LockstepVehicle):
                 self.tap(t_us * 1e-6, arb_id, data)
 
         return emit_direct
-
-    def _emit(self, t_us: int, name: str, signals: dict[str, float]) -> None:
-        """Encode one frame (next alive counter) and offer it to the tx fault injector."""
-        self._emitters[name](t_us, tuple(signals[n] for n in self._packers[name][1]))
 
     def _flush_tx(self, t_us: int) -> None:
         tx = self.tx_faults
@@ -381,6 +396,13 @@ class VehicleSim(LockstepVehicle):
     def stats(self) -> dict[str, int]:
         """Counters: frames sent/received, tx errors, fault-injector and firmware counts."""
         fw = self.firmware
+        if self._direct_tx:  # the injector was bypassed: every frame offered was delivered
+            tx_stats = self.tx_faults.stats
+            tx_stats.offered = tx_stats.delivered = self.frames_sent + self.tx_errors
+        if self._direct_rx:  # likewise: every command read was offered, delivered at its tick
+            rx_stats = self.rx_faults.stats
+            rx_stats.offered = self.frames_received
+            rx_stats.delivered = self.frames_received - len(self._rx_direct)
         out = {
             "frames_sent": self.frames_sent,
             "frames_received": self.frames_received,
@@ -391,7 +413,7 @@ class VehicleSim(LockstepVehicle):
         }
         out["estop_presses"] = fw.estop_presses
         out["tx_pending"] = self.tx_faults.pending
-        out["rx_pending"] = self.rx_faults.pending
+        out["rx_pending"] = self.rx_faults.pending + len(self._rx_direct)
         out["watchdog_trip_us"] = -1 if fw.watchdog_trip_us is None else fw.watchdog_trip_us
         out["firmware_state"] = int(fw.state)
         for status, n in fw.receiver.e2e.counts.items():  # controller frames by E2E class
