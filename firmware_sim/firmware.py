@@ -93,6 +93,8 @@ class Firmware:
         self.state = FirmwareState.OK
         self.armed = False
         self.last_cmd_us = 0
+        self._watchdog_due_us: float = math.inf
+        """last_cmd_us + timeout_us once armed: the tick at or after it trips the watchdog."""
         self.clear_pending = False
         self.fresh_count = 0
         self._last_fresh_us = 0
@@ -186,6 +188,7 @@ class Firmware:
         """
         self.armed = True
         self.last_cmd_us = t_us
+        self._watchdog_due_us = t_us + self.timeout_us
         self.mode = mode
         if mode == MODE_ESTOP:
             self.state = FirmwareState.ESTOP
@@ -249,7 +252,7 @@ class Firmware:
             due.pop()
             self.press_estop()
         state = self.state
-        if state is _OK and self.armed and t_us - self.last_cmd_us >= self.timeout_us:
+        if t_us >= self._watchdog_due_us and state is _OK:
             self.state = state = FirmwareState.WATCHDOG
             self.clear_pending = False
             self.fresh_count = 0

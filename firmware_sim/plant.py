@@ -220,7 +220,7 @@ class WheelMotor:
         band = self._band
         a_d = a_dist_mps2
         gap = target - v
-        if -band <= gap <= band and abs(a_d) <= self.accel_limit:
+        if abs(gap) <= band and abs(a_d) <= self.accel_limit:
             # unsaturated for the whole step (the band is invariant): one exponential piece
             if h_s != self._h:
                 self._h = h_s

@@ -111,6 +111,7 @@ class Encoders:
         self._freeze = _freeze_windows(faults, "encoder")
         self._glitches = sorted(faults.encoder_glitch, key=lambda g: g.t_s)
         self._gi = 0
+        self._next_glitch_s = self._glitches[0].t_s if self._glitches else math.inf
         self.glitch_left = 0
         self.glitch_right = 0
         self._last: tuple[int, int] | None = None
@@ -138,7 +139,7 @@ class Encoders:
 
     def values(self, t_s: float, state: PlantState) -> tuple[float, int, int]:
         """ODOM signal values at sim time t_s [s], in FIELDS order."""
-        if self._gi < len(self._glitches):
+        if t_s >= self._next_glitch_s:
             self._apply_glitches(t_s)
         last = self._last
         if last is not None and self._freeze and _in_any(self._freeze, t_s):
@@ -169,6 +170,8 @@ class Encoders:
             if g.side in ("right", "both"):
                 self.glitch_right += g.ticks
             self._gi += 1
+        self._next_glitch_s = (
+            self._glitches[self._gi].t_s if self._gi < len(self._glitches) else math.inf)
 
 
 class Imu:

@@ -241,7 +241,8 @@ class VehicleSim(LockstepVehicle):
 
     def _at_grid(self, t_us: int) -> None:
         """End of a substep at t_us [us]: encoder rim speeds, due sensor frames, tx release."""
-        self.tracker.at_grid()
+        if self.is_car:  # the rim speeds feed the car firmware's speed loop (not the diff drive's)
+            self.tracker.at_grid()
         if t_us >= self._next_sensor_us:
             self._sample_sensors(t_us)
         if not self._direct_tx:
@@ -310,18 +311,21 @@ class VehicleSim(LockstepVehicle):
         """Encoder of message `name`: emit(t_us, values in the packer's signal order).
 
         Packs with the next alive counter and offers the frame to the tx fault injector, or
-        (no tx fault, LockstepBus) sends it at once; a value the packer declines goes
-        through Wire.encode_checked (which raises the ValueError for a bad one).
+        (no tx fault, LockstepBus) sends it at once; a value the packer declines (or a
+        message without a packer layout) goes through Wire.encode_checked (which raises the
+        ValueError for a bad one).
         """
-        arb_id, order, pack = self._packers[name]
+        arb_id, order, packer = self._packers[name]
         encode_checked = self.wire.encode_checked
-        counter = 0
 
-        def encode(c: int, values: tuple[Any, ...]) -> bytes:
-            data = pack(c, *values) if pack is not None else None
-            if data is None:  # no layout, or a value the checked path must judge
-                data = encode_checked(name, dict(zip(order, values, strict=True)), c)[1]
-            return data
+        def checked(c: int, values: tuple[Any, ...]) -> bytes:
+            return encode_checked(name, dict(zip(order, values, strict=True)), c)[1]
+
+        def unpacked(c: int, *values: Any) -> None:
+            return None  # no layout: every frame through `checked`
+
+        pack: Callable[..., bytes | None] = packer if packer is not None else unpacked
+        counter = 0
 
         if not self._direct_tx:
             offer = self.tx_faults.push
@@ -330,7 +334,8 @@ class VehicleSim(LockstepVehicle):
                 nonlocal counter
                 c = counter
                 counter = (c + 1) & 15
-                offer(t_us, arb_id, encode(c, values))
+                data = pack(c, *values)
+                offer(t_us, arb_id, data if data is not None else checked(c, values))
 
             return emit
         send_frame = self._send_frame
@@ -340,9 +345,9 @@ class VehicleSim(LockstepVehicle):
             nonlocal counter
             c = counter
             counter = (c + 1) & 15
-            data = pack(c, *values) if pack is not None else None
+            data = pack(c, *values)
             if data is None:
-                data = encode(c, values)
+                data = checked(c, values)
             try:
                 send_frame(arb_id, data)
             except can.CanError as exc:
