@@ -4,15 +4,18 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import uuid
 
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
+from bridge.bus import LockstepBus
 from bridge.e2e import E2EStatus
 from bridge.wire import ErrorFlag, Wire
 from firmware_sim.faults import FrameFaults
 from firmware_sim.rng import RandomStreams
 from firmware_sim.scenario import FaultSpec, Scenario, Window, with_faults
+from firmware_sim.vehicle import VehicleSim
 from tests.firmware_sim.harness import Harness
 
 N = 10_000
@@ -194,3 +197,42 @@ def test_fault_injector_conserves_frames(loss: float, dup: float, corrupt: float
         index = {d: i for i, (_, d) in enumerate(frames)}
         seen = [index[d] for _, d in out if d in index]
         assert seen == sorted(seen)
+
+
+def test_no_fault_counters_match_the_frames_sent_and_received() -> None:
+    """Without faults the injectors are bypassed: their counters still say every frame passed."""
+    h = Harness(Scenario(), seed=3)
+    try:
+        for i in range(200):
+            h.dd(0.2, 0.2)
+            h.sim.step(0.01 if i % 3 else 0.015)
+        h.dd(0.2, 0.2)
+        h.sim.step(0.001)
+        st = h.sim.stats()
+        assert st["rx_offered"] == st["frames_received"] == 201
+        assert st["rx_delivered"] + st["rx_pending"] == 201
+        assert st["tx_offered"] == st["tx_delivered"] == len(h.frames) > 0
+        assert st["commands_accepted"] == st["rx_delivered"]
+    finally:
+        h.close()
+
+
+def test_no_fault_counters_on_a_lockstep_bus() -> None:
+    """LockstepBus without faults (frames sent as encoded): the counters match the frames."""
+    channel = f"fwsim-test-direct-{uuid.uuid4().hex[:8]}"
+    bus_v, bus_c = LockstepBus(channel=channel), LockstepBus(channel=channel)
+    try:
+        sim = VehicleSim(Scenario(), bus_v, seed=3, wire=WIRE)
+        snd = WIRE.sender()
+        got = 0
+        for _ in range(100):
+            bus_c.send_frame(*snd.encode("DD_CMD", {"Mode": 1, "LeftSpeed": 0.2,
+                                                    "RightSpeed": 0.2}))
+            sim.step(0.01)
+            got += len(bus_c.drain_frames())
+        st = sim.stats()
+        assert st["tx_offered"] == st["tx_delivered"] == st["frames_sent"] == got > 0
+        assert st["rx_offered"] == st["rx_delivered"] == st["commands_accepted"] == 100
+    finally:
+        bus_v.shutdown()
+        bus_c.shutdown()

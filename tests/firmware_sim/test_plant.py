@@ -17,6 +17,7 @@ from firmware_sim.plant import (
     DiffDrivePlant,
     Dock,
     Floor,
+    Slip,
     WheelMotor,
     brake_hold_mps2,
     wrap_angle,
@@ -454,3 +455,22 @@ def test_reported_velocities_and_acceleration_are_the_values_at_the_step_end() -
     assert car.s.omega_radps == pytest.approx(car.s.v_mps * math.tan(0.2) / car.L, rel=1e-12)
     assert car.s.accel_x_mps2 == pytest.approx((30.0 - car.k * car.speed_cg_mps) / car.m,
                                                rel=1e-9)
+
+
+def test_slip_is_the_ou_recursion_of_its_normal_draws_across_blocks() -> None:
+    """Slip.step() hands out v_k = phi v_(k-1) + q n_k of its source's normals, block after block;
+    a zero std draws nothing and stays 0."""
+    std, corr, h = 0.02, 0.5, 0.01
+    slip = Slip(std, corr, h, RandomStreams(9).get("slip_left"))
+    twin = RandomStreams(9).get("slip_left")
+    phi = math.exp(-h / corr)
+    q = std * math.sqrt(1.0 - phi * phi)
+    v = std * twin.normal()
+    assert slip.value == v
+    for _ in range(3 * Slip.SLIP_BLOCK + 5):
+        v = v * phi + q * twin.normal()
+        assert slip.step() == v == slip.value
+    quiet_source = RandomStreams(9).get("slip_right")
+    quiet = Slip(0.0, corr, h, quiet_source)
+    assert [quiet.step() for _ in range(5)] == [0.0] * 5
+    assert quiet_source.normal() == RandomStreams(9).get("slip_right").normal()  # no draw taken

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import math
+
 import pytest
 
 from firmware_sim.realtime import loop_period_s, run_realtime
@@ -75,5 +77,22 @@ def test_stop_request_ends_the_loop() -> None:
                              clock=clock.now, sleep=clock.sleep)
         assert h.sim.t_s == pytest.approx(0.5)
         assert stats.cycles == 50
+    finally:
+        h.close()
+
+
+def test_step_checks_every_new_dt_also_after_a_good_one() -> None:
+    """step() checks a dt once and reuses it; a different (bad) dt later is still refused."""
+    h = Harness(Scenario())
+    try:
+        h.sim.step(0.01)
+        h.sim.step(0.01)
+        with pytest.raises(ValueError, match=r"dt_s = 0\.0"):
+            h.sim.step(0.0)
+        with pytest.raises(ValueError, match=r"dt_s = nan"):
+            h.sim.step(math.nan)
+        h.sim.step(0.005)
+        h.sim.step(0.01)
+        assert h.sim.t_s == pytest.approx(0.035)
     finally:
         h.close()

@@ -224,3 +224,28 @@ def test_implausible_encoder_jump_is_detected_only_beyond_the_speed_limit() -> N
     assert enc.implausible
     enc.sample(0.51, s)
     assert not enc.implausible
+
+
+def test_block_uniform_draws_equal_single_draws() -> None:
+    """RandomSource.uniforms(n) gives the same numbers as n calls of uniform() (across blocks)."""
+    a, b = RandomStreams(5).get("dock"), RandomStreams(5).get("dock")
+    singles = [a.uniform() for _ in range(3000)]
+    blocks = b.uniforms(4) + b.uniforms(1500) + b.uniforms(1496)
+    assert singles == blocks
+
+
+def test_camera_values_are_the_sample_without_latency() -> None:
+    """DockCamera.values() draws like sample() and gives its X, Y, Yaw, Quality, Valid."""
+    geom = DockGeometry()
+    p = DockSensorParams(outlier_prob=0.2, dropout_prob=0.1)
+    a = DockCamera(p, geom, 0.2, FaultSpec(), RandomStreams(4).get("dock"), WIRE)
+    b = DockCamera(p, geom, 0.2, FaultSpec(), RandomStreams(4).get("dock"), WIRE)
+    valid = 0
+    for i in range(300):
+        s = PlantState(x_m=-1.0 - 0.01 * i, y_m=0.002 * i, yaw_rad=0.001 * i)
+        d = a.sample(i / 15.0, s)
+        values = b.values(i / 15.0, s)
+        assert tuple(d.values()) == (*values, min(p.latency_s, a.latency_max_s))
+        assert tuple(d) == DockCamera.FIELDS
+        valid += values[4]
+    assert 0 < valid < 300
