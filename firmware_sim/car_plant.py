@@ -55,7 +55,10 @@ class AckermannPlant:
             math.exp(-h_s / vp.steer_time_constant_s) if vp.steer_time_constant_s > 0 else 0.0
         )
         self._e_long = math.exp(-self.k * h_s / self.m)
+        self._m_over_k_s = self.m / self.k
+        self._max_steer_step_rad = self.steer_rate * h_s  # steering rate limit over a substep
         self.track_true_m = vp.track_width_m * vp.track_width_scale
+        self._half_track_m = 0.5 * self.track_true_m
         self.inv_r_left = 1.0 / (vp.wheel_radius_m * vp.wheel_radius_scale_left)
         self.inv_r_right = 1.0 / (vp.wheel_radius_m * vp.wheel_radius_scale_right)
         self.slip_left = Slip(vp.slip_noise_std, vp.slip_corr_time_s, h_s, slip_left)
@@ -102,7 +105,7 @@ class AckermannPlant:
         if delta0 != target:
             e_s = self.steer_e if std else self._steer_e(h)
             delta = target + (delta0 - target) * e_s
-            max_d = self.steer_rate * h
+            max_d = self._max_steer_step_rad if std else self.steer_rate * h
             delta = min(max(delta, delta0 - max_d), delta0 + max_d)
             s.steer_rad = delta
         else:
@@ -125,7 +128,7 @@ class AckermannPlant:
             v_inf = (force_n + d) / self.k
             e_l = self._e_long if std else math.exp(-self.k * h / self.m)
             v1 = v_inf + (v0 - v_inf) * e_l
-            dist = v_inf * h + (v0 - v_inf) * (self.m / self.k) * (1.0 - e_l)
+            dist = v_inf * h + (v0 - v_inf) * self._m_over_k_s * (1.0 - e_l)
         self.speed_cg_mps = v1
         vm = dist / h
         # kinematic bicycle (5.14, 5.15) with the mean steering angle of the piece
@@ -145,7 +148,7 @@ class AckermannPlant:
         sin_y = math.sin(yaw)
         s.x_m = self.xc_m - self.l_r * cos_y
         s.y_m = self.yc_m - self.l_r * sin_y
-        half_track = 0.5 * self.track_true_m
+        half_track = self._half_track_m
         v_bm = vm * cos_b  # means over the piece: the wheels' rotation (encoders)
         s.left_angle_rad += (v_bm - half_track * w) * self._kl * h
         s.right_angle_rad += (v_bm + half_track * w) * self._kr * h

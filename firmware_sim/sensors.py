@@ -142,7 +142,7 @@ class Encoders:
         if t_s >= self._next_glitch_s:
             self._apply_glitches(t_s)
         last = self._last
-        if last is not None and self._freeze and _in_any(self._freeze, t_s):
+        if self._freeze and last is not None and _in_any(self._freeze, t_s):
             left, right = last
             self.frozen = True
             self.implausible = False
@@ -184,7 +184,8 @@ class Imu:
         self._rw_step = p.yaw_rate_bias_rw_radps_rt_s * math.sqrt(1.0 / p.rate_hz)
         self._freeze = _freeze_windows(faults, "imu")
         self._clip = _Clip(wire, "IMU")
-        self._bounds = tuple(self._clip.bounds(n) for n in ("YawRate", "AccelX", "AccelY"))
+        # (lo, hi) of YawRate, AccelX, AccelY, flat
+        self._bounds = tuple(b for n in self.FIELDS for b in self._clip.bounds(n))
         self._gyro_std = p.yaw_rate_noise_std_radps
         self._acc_std = p.accel_noise_std_mps2
         self._last: tuple[float, float, float] | None = None
@@ -206,11 +207,11 @@ class Imu:
         yaw = w + self.bias_radps + self._gyro_std * n1
         ax = state.accel_x_mps2 + self._acc_std * n2
         ay = state.v_mps * w + self._acc_std * n3
-        if self._last is not None and self._freeze and _in_any(self._freeze, t_s):
+        if self._freeze and self._last is not None and _in_any(self._freeze, t_s):
             self.frozen = True
             return self._last
         self.frozen = False
-        (ylo, yhi), (xlo, xhi), (alo, ahi) = self._bounds
+        ylo, yhi, xlo, xhi, alo, ahi = self._bounds
         out = (ylo if yaw < ylo else yhi if yaw > yhi else yaw,
                xlo if ax < xlo else xhi if ax > xhi else ax,
                alo if ay < alo else ahi if ay > ahi else ay)
@@ -288,7 +289,7 @@ class DockCamera:
         # fixed number of draws per image, whatever the branch: stable random streams
         u_drop, u_out, u_mag, u_dir = rng.uniforms(4)
         nx, ny, nyaw = rng.normals(3)
-        if self._last is not None and self._freeze and _in_any(self._freeze, t_s):
+        if self._freeze and self._last is not None and _in_any(self._freeze, t_s):
             self.frozen = True
             return self._last
         self.frozen = False
@@ -341,7 +342,7 @@ class SteeringSensor:
     def values(self, t_s: float, state: PlantState) -> tuple[float]:
         """STEER_FB signal values at sim time t_s [s], in FIELDS order."""
         value = state.steer_rad + self._std * self._rng.normal()
-        if self._last is not None and self._freeze and _in_any(self._freeze, t_s):
+        if self._freeze and self._last is not None and _in_any(self._freeze, t_s):
             self.frozen = True
             return self._last
         self.frozen = False
@@ -371,17 +372,18 @@ class Battery:
         """Advance the voltage by one substep h_s [s]."""
         if not (driving or charging):
             return
+        p = self.p
         v = self.voltage_v
         if driving:
-            v -= self.p.drain_v_per_s * h_s
+            v -= p.drain_v_per_s * h_s
         if charging:
-            v += self.p.charge_v_per_s * h_s
-        self.voltage_v = min(max(v, self.p.empty_v), self.p.full_v)
+            v += p.charge_v_per_s * h_s
+        self.voltage_v = min(max(v, p.empty_v), p.full_v)
 
     def measure(self, t_s: float) -> float:
         """Measured voltage [V] at sim time t_s [s] (>= 0)."""
         value = max(0.0, self.voltage_v + self._std * self._rng.normal())
-        if self._last is not None and self._freeze and _in_any(self._freeze, t_s):
+        if self._freeze and self._last is not None and _in_any(self._freeze, t_s):
             self.frozen = True
             return self._last
         self.frozen = False

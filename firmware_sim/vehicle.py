@@ -254,25 +254,27 @@ class VehicleSim(LockstepVehicle):
         t_s = t_us * 1e-6
         s = self.plant.s
         fw = self.firmware
-        so, si, sd, st, ss = (self._sched_odom, self._sched_imu, self._sched_dock,
-                              self._sched_steer, self._sched_status)
+        so = self._sched_odom
         if t_us >= so.next_us:
             so.advance()
             enc = self.encoders
             self._emit_odom(t_us, enc.values(t_s, s))
             if enc.implausible or enc.frozen:
                 fw.note_sensor_fault()
+        si = self._sched_imu
         if t_us >= si.next_us:
             si.advance()
             self._emit_imu(t_us, self.imu.values(t_s, s))
             if self.imu.frozen:
                 fw.note_sensor_fault()
+        st = self._sched_steer
         if self.is_car and t_us >= st.next_us:
             st.advance()
             self._emit_steer(t_us, self.steer_sensor.values(t_s, s))
             if self.steer_sensor.frozen:
                 fw.note_sensor_fault()
         pending = self._dock_pending
+        sd = self._sched_dock
         if t_us >= sd.next_us:
             sd.advance()
             pending.append((t_us + self._dock_latency_us, t_us, self.camera.values(t_s, s)))
@@ -283,6 +285,7 @@ class VehicleSim(LockstepVehicle):
             # Latency = image time to transmission, as the sensor knows it (substep grid)
             latency_s = min((t_us - t_image_us) * 1e-6, self.camera.latency_max_s)
             self._emit_dock(t_us, (*values, latency_s))
+        ss = self._sched_status
         if t_us >= ss.next_us:
             ss.advance()
             self._emit_status(t_us, t_s)
