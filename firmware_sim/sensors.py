@@ -153,9 +153,7 @@ class Encoders:
             self.frozen = False
             if last is not None:
                 lim = self.max_ticks_per_sample
-                dl = left - last[0]
-                dr = right - last[1]
-                self.implausible = dl > lim or dl < -lim or dr > lim or dr < -lim
+                self.implausible = abs(left - last[0]) > lim or abs(right - last[1]) > lim
             self._last = (left, right)
         # bridge.wire.wrap_vehicle_time_s / wrap_ticks inlined (t_s >= 0 here; test_sensors)
         raw_t = round((t_s + self._clock_offset_s) / VEHICLE_TIME_RESOLUTION_S) % _TIME_RAW_MOD

@@ -171,9 +171,7 @@ class VehicleSim(LockstepVehicle):
     def _read_inputs(self) -> None:
         """Read every frame waiting on the bus into the rx fault injector (now; without rx
         faults straight into the list the next tick hands to the firmware)."""
-        t_us = self._t_us
         ctrl = self._ctrl_ids
-        rx = self.rx_faults
         drain = self._drain_frames
         if drain is not None:  # bridge.bus.LockstepBus: (key, data, ...) tuples, no Message
             try:
@@ -188,12 +186,15 @@ class VehicleSim(LockstepVehicle):
                             self.frames_received += 1
                             keep((key, data))
                     return
-                push = rx.push
+                t_us = self._t_us
+                push = self.rx_faults.push
                 for key, data, _, _ in frames:
                     if key in ctrl:
                         self.frames_received += 1
                         push(t_us, key, data)
             return
+        t_us = self._t_us
+        rx = self.rx_faults
         recv = self.bus.recv
         while True:
             try:
