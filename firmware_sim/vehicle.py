@@ -15,12 +15,14 @@ MAVLink vehicle):
 
 - `step(dt_s)` first drains every frame waiting on the bus (bus.recv(timeout=0), or
   drain_frames() on a bridge.bus.LockstepBus) into the rx fault injector at the current
-  time, then advances dt_s (any whole number of microseconds);
+  time (without rx faults into the list of the next tick), then advances dt_s (any whole
+  number of microseconds);
 - at each grid time k*h (a firmware tick): release the due rx frames to the firmware,
   firmware tick (watchdog, limits, ramps, inner speed loop), draw the wheel slip;
 - between ticks the plant is integrated exactly for the tick's constant inputs
   (firmware_sim.plant); a caller's step ending inside a substep splits that piece;
-- at the end of each substep (time (k+1)*h): encoder rim speeds for the next tick,
+- at the end of each substep (time (k+1)*h): encoder rim speeds for the next tick (the
+  car's speed loop; the diff-drive firmware has none),
   every sensor that is due (event-driven: the earliest due time is kept, nothing is
   checked in between), their frames through the tx fault injector, the released ones
   sent with bus.send (LockstepBus.send_frame; without tx faults straight as encoded).
