@@ -76,6 +76,10 @@ class _Clip:
         return lo if value < lo else hi if value > hi else value
 
 
+_NO_DETECTION = (0.0, 0.0, 0.0, 0, 0)
+"""DOCK_POSE X, Y, Yaw, Quality, Valid of an image without a detection."""
+
+
 def _freeze_windows(faults: FaultSpec, sensor: str) -> tuple[Window, ...]:
     """Freeze windows of one sensor from the fault spec."""
     return tuple(e.window for e in faults.freeze if e.sensor == sensor)
@@ -107,6 +111,7 @@ class Encoders:
         self._freeze = _freeze_windows(faults, "encoder")
         self._glitches = sorted(faults.encoder_glitch, key=lambda g: g.t_s)
         self._gi = 0
+        self._next_glitch_s = self._glitches[0].t_s if self._glitches else math.inf
         self.glitch_left = 0
         self.glitch_right = 0
         self._last: tuple[int, int] | None = None
@@ -134,10 +139,10 @@ class Encoders:
 
     def values(self, t_s: float, state: PlantState) -> tuple[float, int, int]:
         """ODOM signal values at sim time t_s [s], in FIELDS order."""
-        if self._gi < len(self._glitches):
+        if t_s >= self._next_glitch_s:
             self._apply_glitches(t_s)
         last = self._last
-        if last is not None and self._freeze and _in_any(self._freeze, t_s):
+        if self._freeze and last is not None and _in_any(self._freeze, t_s):
             left, right = last
             self.frozen = True
             self.implausible = False
@@ -148,9 +153,7 @@ class Encoders:
             self.frozen = False
             if last is not None:
                 lim = self.max_ticks_per_sample
-                dl = left - last[0]
-                dr = right - last[1]
-                self.implausible = dl > lim or dl < -lim or dr > lim or dr < -lim
+                self.implausible = abs(left - last[0]) > lim or abs(right - last[1]) > lim
             self._last = (left, right)
         # bridge.wire.wrap_vehicle_time_s / wrap_ticks inlined (t_s >= 0 here; test_sensors)
         raw_t = round((t_s + self._clock_offset_s) / VEHICLE_TIME_RESOLUTION_S) % _TIME_RAW_MOD
@@ -165,6 +168,8 @@ class Encoders:
             if g.side in ("right", "both"):
                 self.glitch_right += g.ticks
             self._gi += 1
+        self._next_glitch_s = (
+            self._glitches[self._gi].t_s if self._gi < len(self._glitches) else math.inf)
 
 
 class Imu:
@@ -177,7 +182,8 @@ class Imu:
         self._rw_step = p.yaw_rate_bias_rw_radps_rt_s * math.sqrt(1.0 / p.rate_hz)
         self._freeze = _freeze_windows(faults, "imu")
         self._clip = _Clip(wire, "IMU")
-        self._bounds = tuple(self._clip.bounds(n) for n in ("YawRate", "AccelX", "AccelY"))
+        # (lo, hi) of YawRate, AccelX, AccelY, flat
+        self._bounds = tuple(b for n in self.FIELDS for b in self._clip.bounds(n))
         self._gyro_std = p.yaw_rate_noise_std_radps
         self._acc_std = p.accel_noise_std_mps2
         self._last: tuple[float, float, float] | None = None
@@ -199,11 +205,11 @@ class Imu:
         yaw = w + self.bias_radps + self._gyro_std * n1
         ax = state.accel_x_mps2 + self._acc_std * n2
         ay = state.v_mps * w + self._acc_std * n3
-        if self._last is not None and self._freeze and _in_any(self._freeze, t_s):
+        if self._freeze and self._last is not None and _in_any(self._freeze, t_s):
             self.frozen = True
             return self._last
         self.frozen = False
-        (ylo, yhi), (xlo, xhi), (alo, ahi) = self._bounds
+        ylo, yhi, xlo, xhi, alo, ahi = self._bounds
         out = (ylo if yaw < ylo else yhi if yaw > yhi else yaw,
                xlo if ax < xlo else xhi if ax > xhi else ax,
                alo if ay < alo else ahi if ay > ahi else ay)
@@ -238,7 +244,8 @@ class DockCamera:
         self._yaw_max = min(spec["Yaw"].maximum, -spec["Yaw"].minimum)
         self.latency_max_s = spec["Latency"].maximum
         """Largest Latency the DOCK_POSE frame can carry [s]."""
-        self._last: dict[str, float] | None = None
+        self._latency_s = min(p.latency_s, self.latency_max_s)
+        self._last: tuple[float, float, float, int, int] | None = None
         self.frozen = False
         """The latest sample repeated the previous one (freeze fault)."""
         self.last_outlier = False
@@ -264,16 +271,23 @@ class DockCamera:
         return (p.min_range_m <= r <= p.max_range_m and abs(bearing) <= self._fov
                 and view <= self._view)
 
+    FIELDS = ("X", "Y", "Yaw", "Quality", "Valid", "Latency")
+    """DOCK_POSE signal names: `values()` gives all but the last (Latency, known at sending)."""
+
     def sample(self, t_s: float, state: PlantState) -> dict[str, float]:
         """DOCK_POSE signals for an image taken at sim time t_s [s] (sent latency_s later)."""
+        values = (*self.values(t_s, state), self._latency_s)
+        return dict(zip(self.FIELDS, values, strict=True))
+
+    def values(self, t_s: float, state: PlantState) -> tuple[float, float, float, int, int]:
+        """(X, Y, Yaw, Quality, Valid) for an image taken at sim time t_s [s]."""
         p = self.p
         rng = self._rng
         x, y, yaw = state.x_m, state.y_m, state.yaw_rad
         # fixed number of draws per image, whatever the branch: stable random streams
-        u_drop, u_out, u_mag, u_dir = rng.uniform(), rng.uniform(), rng.uniform(), rng.uniform()
-        nx, ny, nyaw = rng.normal(), rng.normal(), rng.normal()
-        latency = min(p.latency_s, self.latency_max_s)
-        if self._last is not None and self._freeze and _in_any(self._freeze, t_s):
+        u_drop, u_out, u_mag, u_dir = rng.uniforms(4)
+        nx, ny, nyaw = rng.normals(3)
+        if self._freeze and self._last is not None and _in_any(self._freeze, t_s):
             self.frozen = True
             return self._last
         self.frozen = False
@@ -283,8 +297,7 @@ class DockCamera:
                    and view <= self._view)
         if visible and (u_drop < p.dropout_prob or _in_any(self._blackout, t_s)):
             visible = False
-        out: dict[str, float] = {"X": 0.0, "Y": 0.0, "Yaw": 0.0, "Quality": 0, "Valid": 0,
-                                 "Latency": latency}
+        out: tuple[float, float, float, int, int] = _NO_DETECTION
         if visible:
             mx = x + p.noise_xy_std_m * nx
             my = y + p.noise_xy_std_m * ny
@@ -298,8 +311,7 @@ class DockCamera:
                 self.outliers_injected += 1
             if abs(mx) <= self._xy_max and abs(my) <= self._xy_max and abs(myaw) <= self._yaw_max:
                 quality = max(1, min(7, 7 - int(6.0 * r / p.max_range_m)))
-                out = {"X": mx, "Y": my, "Yaw": myaw, "Quality": quality, "Valid": 1,
-                       "Latency": latency}
+                out = (mx, my, myaw, quality, 1)
         self._last = out
         return out
 
@@ -328,7 +340,7 @@ class SteeringSensor:
     def values(self, t_s: float, state: PlantState) -> tuple[float]:
         """STEER_FB signal values at sim time t_s [s], in FIELDS order."""
         value = state.steer_rad + self._std * self._rng.normal()
-        if self._last is not None and self._freeze and _in_any(self._freeze, t_s):
+        if self._freeze and self._last is not None and _in_any(self._freeze, t_s):
             self.frozen = True
             return self._last
         self.frozen = False
@@ -358,17 +370,18 @@ class Battery:
         """Advance the voltage by one substep h_s [s]."""
         if not (driving or charging):
             return
+        p = self.p
         v = self.voltage_v
         if driving:
-            v -= self.p.drain_v_per_s * h_s
+            v -= p.drain_v_per_s * h_s
         if charging:
-            v += self.p.charge_v_per_s * h_s
-        self.voltage_v = min(max(v, self.p.empty_v), self.p.full_v)
+            v += p.charge_v_per_s * h_s
+        self.voltage_v = min(max(v, p.empty_v), p.full_v)
 
     def measure(self, t_s: float) -> float:
         """Measured voltage [V] at sim time t_s [s] (>= 0)."""
         value = max(0.0, self.voltage_v + self._std * self._rng.normal())
-        if self._last is not None and self._freeze and _in_any(self._freeze, t_s):
+        if self._freeze and self._last is not None and _in_any(self._freeze, t_s):
             self.frozen = True
             return self._last
         self.frozen = False
