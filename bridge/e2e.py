@@ -68,8 +68,10 @@ No controller import: firmware_sim uses this module too.
 from __future__ import annotations
 
 import math
-from collections.abc import Iterable, Mapping
+from collections.abc import Callable, Iterable, Mapping
 from enum import IntEnum
+
+import fastcrc.crc8
 
 CRC_POLY_H2F = 0x2F
 """CRC-8H2F generator polynomial (AUTOSAR E2E Profile 2), without the x^8 term."""
@@ -153,16 +155,41 @@ def crc_start(data_id: int, poly: int = CRC_POLY) -> int:
     return table[table[CRC_INIT ^ (data_id & 0xFF)] ^ ((data_id >> 8) & 0xFF)]
 
 
-def _crc_over_payload(crc: int, table: tuple[int, ...], frame: bytes | bytearray) -> int:
-    """CRC register after feeding frame[1:] (everything but the CRC byte) from register crc."""
-    for b in frame[1:]:
-        crc = table[crc ^ b]
-    return crc
+CrcFunction = Callable[[bytes | bytearray, int], int]
+"""crc(data, crc_before) -> CRC-8 of the bytes before `data` followed by `data`, given the
+CRC-8 `crc_before` of those earlier bytes (xor-out applied, as crc8 returns it)."""
+
+_FASTCRC: dict[int, CrcFunction] = {
+    CRC_POLY_H2F: fastcrc.crc8.autosar,  # CRC-8/AUTOSAR = CRC-8H2F: 0x2F, init/xor-out 0xFF
+    CRC_POLY_J1850: fastcrc.crc8.sae_j1850,  # CRC-8/SAE-J1850: 0x1D, init/xor-out 0xFF
+}
+
+
+def crc_function(poly: int = CRC_POLY) -> CrcFunction:
+    """The CrcFunction of polynomial `poly` (init and xor-out 0xFF): fastcrc's C code for
+    CRC-8H2F and SAE J1850, the lookup-table loop of crc8 for any other 8-bit polynomial."""
+    fast = _FASTCRC.get(poly)
+    if fast is not None:
+        return fast
+    table = crc_table(poly)
+
+    def crc_continued(data: bytes | bytearray, crc_before: int) -> int:
+        crc = crc_before ^ CRC_XOR_OUT
+        for b in data:
+            crc = table[crc ^ b]
+        return crc ^ CRC_XOR_OUT
+
+    return crc_continued
+
+
+def crc_of_data_id(data_id: int, poly: int = CRC_POLY) -> int:
+    """CRC-8 of the 2 data ID bytes alone (low, high): the `crc_before` of a frame's bytes."""
+    return crc_start(data_id, poly) ^ CRC_XOR_OUT
 
 
 def compute_crc(data_id: int, frame: bytes | bytearray, poly: int = CRC_POLY) -> int:
     """CRC byte of an 8-byte frame: CRC-8 over data ID (low, high byte) + frame[1:]."""
-    return _crc_over_payload(crc_start(data_id, poly), _table(poly), frame) ^ CRC_XOR_OUT
+    return crc_function(poly)(frame[1:], crc_of_data_id(data_id, poly))
 
 
 def read_counter(frame: bytes | bytearray) -> int:
@@ -204,6 +231,34 @@ class E2ESender:
         return protect(data_id, frame, self.next_counter(data_id), self._poly)
 
 
+class _IdState:
+    """Configuration, counter state and counts of one data ID of an E2EReceiver."""
+
+    __slots__ = ("length", "crc_id", "cycle_s", "counts", "last", "candidate", "last_t")
+
+    def __init__(self, length: int, crc_id: int, cycle_s: float | None,
+                 counts: dict[E2EStatus, int]) -> None:
+        """Expect frames of `length` bytes; no counter seen yet."""
+        self.length = length
+        """Expected frame length [bytes]."""
+        self.crc_id = crc_id
+        """CRC-8 of the data ID bytes (crc_of_data_id), where the frame's CRC continues."""
+        self.cycle_s = cycle_s
+        """Nominal cycle time [s] (time-aware tolerance), None if not given."""
+        self.counts = counts
+        """Frames seen per status (the receiver's counts_by_id entry)."""
+        self.last: int | None = None
+        """Counter of the last accepted frame (the reference), None after start or reset."""
+        self.candidate: int | None = None
+        """Counter of the newest WRONG_SEQUENCE frame (resynchronisation candidate)."""
+        self.last_t: float | None = None
+        """Receive time [s] of the last accepted frame that had one."""
+
+    def reset(self) -> None:
+        """Forget the counter state: the next frame is OK."""
+        self.last = self.candidate = self.last_t = None
+
+
 class E2EReceiver:
     """Classifies received frames (E2EStatus) per data ID and counts every class.
 
@@ -226,21 +281,17 @@ class E2EReceiver:
         for data_id, cycle in cycles.items():
             if not (isinstance(cycle, int | float) and cycle > 0 and math.isfinite(cycle)):
                 raise ValueError(f"cycle_times_s[{data_id:#x}] = {cycle!r}: expected > 0 s")
-        self._cycle_s = cycles
-        self._last_t: dict[int, float] = {}
         self._lengths = dict(expected_lengths)
         self._max_delta = max_delta_counter
         self._poly = poly
-        self._crc_table = _table(poly)
-        self._last: dict[int, int] = {}
-        self._candidate: dict[int, int] = {}
-        """Counter of the newest WRONG_SEQUENCE frame per data ID (resynchronisation)."""
+        self._crc = crc_function(poly)
         self.counts: dict[E2EStatus, int] = {s: 0 for s in E2EStatus}
         """Frames seen per status since construction."""
         self.counts_by_id: dict[int, dict[E2EStatus, int]] = {
             i: {s: 0 for s in E2EStatus} for i in self._lengths}
         """Frames seen per known data ID and status (UNKNOWN_ID frames only in `counts`)."""
-        self._cfg = {i: (n, crc_start(i, poly), self.counts_by_id[i])
+        self._ids = {i: _IdState(n, crc_of_data_id(i, poly), cycles.get(i),
+                                 self.counts_by_id[i])
                      for i, n in self._lengths.items()}
 
     @property
@@ -251,37 +302,34 @@ class E2EReceiver:
     def reset(self, data_id: int | None = None) -> None:
         """Forget the last counter of `data_id` (or of all IDs): the next frame is OK."""
         if data_id is None:
-            self._last.clear()
-            self._candidate.clear()
-            self._last_t.clear()
+            for state in self._ids.values():
+                state.reset()
         else:
-            self._last.pop(data_id, None)
-            self._candidate.pop(data_id, None)
-            self._last_t.pop(data_id, None)
+            state = self._ids.get(data_id)
+            if state is not None:
+                state.reset()
 
     def check(self, data_id: int, frame: bytes | bytearray,
               t_s: float | None = None) -> E2EStatus:
         """Classify one frame (received at t_s [s], optional), update the counter state and
         the counts; never raises."""
-        cfg = self._cfg.get(data_id)
-        if cfg is None:
+        state = self._ids.get(data_id)
+        if state is None:
             self.counts[_UNKNOWN_ID] += 1
             return _UNKNOWN_ID
-        length, c0, per_id = cfg
-        if len(frame) != length:
+        if len(frame) != state.length:
             status = _WRONG_LENGTH
+        elif frame[0] != self._crc(frame[1:], state.crc_id):
+            status = _CRC_ERROR
         else:
-            if frame[0] != _crc_over_payload(c0, self._crc_table, frame) ^ CRC_XOR_OUT:
-                status = _CRC_ERROR
-            else:
-                status = self._sequence(data_id, frame[1] & 0x0F, t_s)
+            status = self._sequence(state, frame[1] & 0x0F, t_s)
         self.counts[status] += 1
-        per_id[status] += 1
+        state.counts[status] += 1
         return status
 
-    def _sequence(self, data_id: int, counter: int, t_s: float | None) -> E2EStatus:
+    def _sequence(self, state: _IdState, counter: int, t_s: float | None) -> E2EStatus:
         """Alive-counter status of a CRC-valid frame; moves the reference only if accepted."""
-        last = self._last.get(data_id)
+        last = state.last
         if last is None:
             status = _OK
         else:
@@ -290,27 +338,28 @@ class E2EReceiver:
                 status = _OK
             elif delta == 0:
                 return _REPEATED
-            elif delta <= self._max_delta or self._gap_explains(data_id, delta, t_s):
+            elif delta <= self._max_delta or self._gap_explains(state, delta, t_s):
                 status = _OK_SOME_LOST
             else:
-                cand = self._candidate.get(data_id)
+                cand = state.candidate
                 step = COUNTER_MODULO if cand is None else (counter - cand) % COUNTER_MODULO
                 if step == 0:
                     return _REPEATED  # a copy of the previous (rejected) frame
                 if step > self._max_delta:
-                    self._candidate[data_id] = counter
+                    state.candidate = counter
                     return _WRONG_SEQUENCE
                 status = _OK_SOME_LOST  # in sequence after the candidate: resynchronised
-        self._last[data_id] = counter
-        self._candidate.pop(data_id, None)
+        state.last = counter
+        state.candidate = None
         if t_s is not None:
-            self._last_t[data_id] = t_s
+            state.last_t = t_s
         return status
 
-    def _gap_explains(self, data_id: int, delta: int, t_s: float | None) -> bool:
+    @staticmethod
+    def _gap_explains(state: _IdState, delta: int, t_s: float | None) -> bool:
         """True if the time since the last accepted frame covers a counter step of delta."""
-        cycle = self._cycle_s.get(data_id)
-        t_last = self._last_t.get(data_id)
+        cycle = state.cycle_s
+        t_last = state.last_t
         if t_s is None or cycle is None or t_last is None:
             return False
         return delta <= (t_s - t_last) / cycle + LATE_SLACK_CYCLES

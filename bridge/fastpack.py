@@ -33,8 +33,10 @@ returns None for anything else and the wire keeps using cantools for it. No cont
 
 from __future__ import annotations
 
+import math
+import struct
 import sys
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from typing import Any, NamedTuple
 
 import cantools
@@ -67,6 +69,11 @@ class SignalLayout(NamedTuple):
     """Smallest raw value of the bit field."""
     raw_max: int
     """Largest raw value of the bit field."""
+    pack_min: float
+    """Smallest value the packer accepts: `minimum`, raised (if needed) to the smallest value
+    whose raw value fits the bit field (_packable_range)."""
+    pack_max: float
+    """Largest value the packer accepts: `maximum`, lowered likewise."""
 
 
 class FrameLayout(NamedTuple):
@@ -89,9 +96,66 @@ def _signal_layout(s: Any) -> SignalLayout | None:
     hi = float(s.maximum) if s.maximum is not None else sys.float_info.max
     half = 1 << (s.length - 1)
     raw_lo, raw_hi = (-half, half - 1) if s.is_signed else (0, (1 << s.length) - 1)
+    is_integer = isinstance(conv, IdentityConversion)
+    pack_lo, pack_hi = _packable_range(lo, hi, raw_lo, raw_hi, conv.scale, conv.offset,
+                                       is_integer)
     return SignalLayout(s.name, s.start, (1 << s.length) - 1, half if s.is_signed else 0,
-                        conv.scale, conv.offset, lo, hi, isinstance(conv, IdentityConversion),
-                        raw_lo, raw_hi)
+                        conv.scale, conv.offset, lo, hi, is_integer, raw_lo, raw_hi,
+                        pack_lo, pack_hi)
+
+
+def _packable_range(lo: float, hi: float, raw_lo: int, raw_hi: int, scale: Any, offset: Any,
+                    is_integer: bool) -> tuple[float, float]:
+    """[pack_lo, pack_hi]: the values of [lo, hi] whose raw value fits [raw_lo, raw_hi].
+
+    The packer's raw value is the value itself (identity) or round((value - offset) / scale),
+    a monotonic function of the value, so the values whose raw value fits the bit field form
+    one interval: checking each value against it replaces a raw-range check per value. For a
+    DBC range that maps inside the bit field (every packaged signal) it is [lo, hi] itself.
+    (inf, -inf) if no value fits.
+    """
+    if is_integer:
+        return max(lo, raw_lo), min(hi, raw_hi)
+    sign = 1 if scale > 0 else -1
+
+    def side(x: float) -> int:
+        """-1 below the bit field, 0 inside, 1 above it, in the order of x (monotonic)."""
+        q = (x - offset) / scale
+        raw = q if math.isinf(q) else round(q)
+        return sign * ((raw > raw_hi) - (raw < raw_lo))
+
+    new_lo = _first_float(lambda x: side(x) >= 0, lo, hi)
+    new_hi = -_first_float(lambda y: side(-y) <= 0, -hi, -lo)
+    return (new_lo, new_hi) if new_lo <= new_hi else (math.inf, -math.inf)
+
+
+def _float_key(x: float) -> int:
+    """An int that orders like the float x (-0.0 as 0.0): bisection over floats."""
+    bits = struct.unpack("<q", struct.pack("<d", x))[0]
+    return bits if bits >= 0 else -(bits & 0x7FFF_FFFF_FFFF_FFFF)
+
+
+def _key_float(key: int) -> float:
+    """The float of _float_key value `key`."""
+    bits = key if key >= 0 else -key | 1 << 63
+    return struct.unpack("<d", struct.pack("<Q", bits))[0]
+
+
+def _first_float(pred: Callable[[float], bool], lo: float, hi: float) -> float:
+    """Smallest float x in [lo, hi] with pred(x) for a pred that is False, then True; inf if
+    pred(hi) is False."""
+    if pred(lo):
+        return lo
+    if not pred(hi):
+        return math.inf
+    a, b = _float_key(lo), _float_key(hi)  # pred False at a, True at b
+    while b - a > 1:
+        m = (a + b) // 2
+        if pred(_key_float(m)):
+            b = m
+        else:
+            a = m
+    return _key_float(b)
 
 
 def frame_layout(m: cantools.database.Message) -> FrameLayout | None:
@@ -136,19 +200,16 @@ class Unpacker:
     def __call__(self, data: bytes | bytearray) -> tuple[Any, ...]:
         """Physical values of the 8 bytes `data` (no E2E check, no length check)."""
         v = int.from_bytes(data, "little")
-        out = []
-        for start, mask, sign_bit, scale, offset in self._fields:
-            raw = v >> start & mask
-            if sign_bit:
-                raw = (raw ^ sign_bit) - sign_bit
-            out.append(raw * scale + offset)
-        return tuple(out)
+        # (raw ^ sign_bit) - sign_bit: two's complement of a signed field; raw itself for an
+        # unsigned one (sign_bit 0)
+        return tuple([(((v >> start & mask) ^ sign_bit) - sign_bit) * scale + offset
+                      for start, mask, sign_bit, scale, offset in self._fields])
 
 
 class Packer:
     """pack(counter, *values in `order`) -> 8 bytes with counter and CRC, or None (module doc)."""
 
-    __slots__ = ("name", "order", "_fields", "_crc_start", "_table")
+    __slots__ = ("name", "order", "_fields", "_crc", "_crc_id")
 
     def __init__(self, layout: FrameLayout, order: Sequence[str] | None = None,
                  poly: int = e2e.CRC_POLY) -> None:
@@ -160,11 +221,13 @@ class Packer:
                              f"{sorted(user)} once")
         self.name = layout.name
         self.order = names
+        # the range checked is pack_min..pack_max: a value in it has a raw value that fits
+        # the bit field (proved once in _packable_range), so no raw-range check per value
         self._fields = tuple(
-            (s.start, s.mask, s.minimum, s.maximum, s.scale, s.offset, s.is_integer, s.raw_min,
-             s.raw_max) for s in (user[n] for n in names))
-        self._table = e2e.crc_table(poly)
-        self._crc_start = e2e.crc_start(layout.frame_id, poly)
+            (s.start, s.mask, s.pack_min, s.pack_max, s.scale, s.offset, s.is_integer)
+            for s in (user[n] for n in names))
+        self._crc = e2e.crc_function(poly)
+        self._crc_id = e2e.crc_of_data_id(layout.frame_id, poly)
 
     def __call__(self, counter: int, *values: Any) -> bytes | None:
         """The frame of `values` with alive `counter`; None if the checked path must decide."""
@@ -175,7 +238,7 @@ class Packer:
         if counter.__class__ is not int or not 0 <= counter <= 15:
             return None
         word = counter << 8
-        for (start, mask, lo, hi, scale, offset, is_integer, raw_lo, raw_hi), value in zip(
+        for (start, mask, lo, hi, scale, offset, is_integer), value in zip(
                 fields, values, strict=False):  # lengths checked above
             cls = value.__class__
             if is_integer:  # an int, or an integral float (inf and nan are not integral)
@@ -193,12 +256,7 @@ class Packer:
                 raw = round((value - offset) / scale)  # as cantools
             else:
                 return None
-            if not raw_lo <= raw <= raw_hi:
-                return None
             word |= (raw & mask) << start
         # CRC byte (bits 0-7, still 0) over the data ID and frame bytes 1..7 (bridge.e2e)
-        table = self._table
-        crc = self._crc_start
-        for b in (word >> 8).to_bytes(7, "little"):
-            crc = table[crc ^ b]
-        return (word | crc ^ e2e.CRC_XOR_OUT).to_bytes(8, "little")
+        return (word | self._crc((word >> 8).to_bytes(7, "little"), self._crc_id)).to_bytes(
+            8, "little")
