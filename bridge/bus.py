@@ -119,9 +119,12 @@ class LockstepBus(can.BusABC):
         self._queue: deque[LockstepEntry] = deque()
         self._open = True
         super().__init__(channel=channel, **kwargs)
+        self._others: tuple[LockstepBus, ...] = ()
+        """The other buses on the channel: the receivers of a frame sent here (_rewire)."""
         with _lockstep_lock:
             self._peers = _lockstep_channels.setdefault(channel, [])
             self._peers.append(self)
+            _rewire(self._peers)
 
     def _closed_error(self) -> can.CanOperationError:
         return can.CanOperationError("Cannot operate on a closed bus")
@@ -165,22 +168,18 @@ class LockstepBus(can.BusABC):
             data = bytes(data)
         entry = (arb_id, data, time.time(), None)
         full = False
-        for bus in self._peers:
-            if bus is self:
-                if not self.receive_own_messages:
-                    continue
-                entry_own = (arb_id, data, entry[2], self._message(entry, is_rx=False))
-                q = bus._queue
-                if bus._rx_queue_size and len(q) >= bus._rx_queue_size:
-                    full = True
-                else:
-                    q.append(entry_own)
-                continue
+        for bus in self._others:
             q = bus._queue
             if bus._rx_queue_size and len(q) >= bus._rx_queue_size:
                 full = True
-                continue
-            q.append(entry)
+            else:
+                q.append(entry)
+        if self.receive_own_messages:
+            q = self._queue
+            if self._rx_queue_size and len(q) >= self._rx_queue_size:
+                full = True
+            else:
+                q.append((arb_id, data, entry[2], self._message(entry, is_rx=False)))
         if full:
             raise can.CanOperationError("Could not send message to one or more recipients")
 
@@ -240,8 +239,17 @@ class LockstepBus(can.BusABC):
             self._open = False
             with _lockstep_lock:
                 self._peers.remove(self)
+                _rewire(self._peers)
+                self._others = ()
                 if not self._peers:
                     _lockstep_channels.pop(self.channel_id, None)
+
+
+def _rewire(peers: list[LockstepBus]) -> None:
+    """Give every bus of a channel (`peers`, after a join or a leave) its receivers: the
+    other buses on the channel, in joining order (caller holds _lockstep_lock)."""
+    for bus in peers:
+        bus._others = tuple(b for b in peers if b is not bus)
 
 
 def _convert(value: str) -> Any:

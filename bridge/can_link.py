@@ -32,11 +32,12 @@ with error frames: the link is down from the first one).
 from __future__ import annotations
 
 import contextlib
-import math
 import queue
 import threading
 import time
 from collections.abc import Callable, Iterable, Iterator
+from itertools import repeat
+from operator import sub
 from pathlib import Path
 from typing import Any
 
@@ -68,6 +69,8 @@ _OK = E2EStatus.OK
 _OK_SOME_LOST = E2EStatus.OK_SOME_LOST
 _UNKNOWN_ID = E2EStatus.UNKNOWN_ID
 _COMMANDS = ("DD_CMD", "ACK_CMD", "CTRL_HB")
+_CAN_STREAMS = STREAMS[:5]
+"""The streams a CAN link feeds (Measurements fields 1..5, the DBC's measurement messages)."""
 
 
 Writable = DiffDriveCommand | AckermannCommand | ControllerHeartbeat
@@ -133,16 +136,19 @@ class CanLink:
         self.codec = Codec(wire, poly)
         self.wire = self.codec.wire
         self._now = clock_now
-        self._decoder = FrameDecoder(self.codec, STREAMS, VEHICLE_NODE, poly)
+        self._decoder = FrameDecoder(self.codec, _CAN_STREAMS, VEHICLE_NODE, poly)
         self._rx = self._decoder.receiver
-        self._decode = self._decoder.decode
+        self._counts = self._rx.counts  # frames per E2E status (the receiver's live dict)
+        self._deliver = self._decoder.deliver
         self._unwrap = self._decoder.unwrap
+        self._last_t = self._decoder.last_t  # newest accepted frame per stream [s]
         self._tx_next: dict[int, int] = {}
-        self._tx_ids = {name: self.wire.message(name).arb_id for name in _COMMANDS
-                        if name in self.wire.messages}
+        # CAN ID of each command type this link writes (one lookup per write)
+        self._tx_ids = {typ: self.wire.message(name).arb_id
+                        for typ, name in MESSAGE_OF_TYPE.items()
+                        if name in _COMMANDS and name in self.wire.messages}
         self._send_timeout_s = float(send_timeout_s)
         self._own_bus = own_bus
-        self._last_t = [-math.inf] * len(STREAMS)  # newest accepted frame per stream [s]
         self._detail_key: tuple[Any, ...] | None = None
         self._detail = ""
         self._closed = False
@@ -224,17 +230,6 @@ class CanLink:
                 key &= ~FRAME_REMOTE
             deliver(key, data, t_s, buckets)
 
-    def _deliver(self, key: int, data: bytes, t_s: float,
-                 buckets: tuple[list[Any], ...]) -> None:
-        """E2E-check one frame; if OK (or OK_SOME_LOST) decode it into its stream's bucket."""
-        got = self._decode(key, data, t_s)
-        if got is None:
-            return
-        k, value = got
-        buckets[k].append(value)
-        if t_s > self._last_t[k]:
-            self._last_t[k] = t_s
-
     def _error_frame(self) -> None:
         """Count an error frame; the link is down until RECOVER_GOOD_FRAMES good frames follow."""
         self._error_frames += 1
@@ -292,15 +287,14 @@ class CanLink:
             deliver(arb_id, data, t_s, buckets)
 
     def _measurements(self, now: float, buckets: tuple[list[Any], ...]) -> Measurements:
-        lt = self._last_t  # now - (-inf) = inf: no frame yet
+        """Measurements at `now` [s]: the buckets (STREAMS order) as tuples, ages, health."""
+        # ages_s: now - newest accepted frame per stream (now - (-inf) = inf: none yet);
         # positional; the field order is pinned by
         # tests/bridge/test_can_link.py::test_seam_field_order_used_positionally
-        return Measurements(
-            now, tuple(buckets[0]), tuple(buckets[1]), tuple(buckets[2]), tuple(buckets[3]),
-            tuple(buckets[4]),
-            {STREAMS[0]: now - lt[0], STREAMS[1]: now - lt[1], STREAMS[2]: now - lt[2],
-             STREAMS[3]: now - lt[3], STREAMS[4]: now - lt[4]},
-            self.health)
+        return Measurements(now, *map(tuple, buckets),
+                            dict(zip(_CAN_STREAMS, map(sub, repeat(now), self._last_t),
+                                     strict=True)),
+                            self.health)
 
     # ------------------------------------------------------------------ send
     def write(self, cmd: Writable) -> bool:
@@ -308,8 +302,7 @@ class CanLink:
 
         ValueError if a field is outside its DBC range (a caller bug).
         """
-        name = MESSAGE_OF_TYPE.get(type(cmd))
-        arb_id = self._tx_ids.get(name) if name is not None else None
+        arb_id = self._tx_ids.get(type(cmd))
         if arb_id is None:
             self.codec.message_name(cmd)  # ValueError for a type the codec does not know
             raise ValueError(f"cmd of type {type(cmd).__name__}: expected DiffDriveCommand, "
@@ -360,7 +353,7 @@ class CanLink:
     @property
     def health(self) -> LinkHealth:
         """Link counters now (see module docstring)."""
-        c = self._rx.counts
+        c = self._counts
         ok, some_lost, unknown = c[_OK], c[_OK_SOME_LOST], c[_UNKNOWN_ID]
         total = sum(c.values())
         pending = self._rx_error_pending

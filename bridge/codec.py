@@ -233,12 +233,13 @@ class Codec:
 
 
 class FrameDecoder:
-    """One vehicle -> controller frame in, its typed value out: E2E check, unpack, build.
+    """Vehicle -> controller frames in, typed values out: E2E check, unpack, build, bucket.
 
-    The receive path of a link, laid out once per CAN ID: `decode(arb_id, data, t_s)` returns
-    (stream index in `streams`, typed value) for an ACCEPTED frame of a measurement message,
-    None for anything else (E2E failure, unknown ID, a message that is no measurement). ODOM's
-    VehicleTime is unwrapped by `unwrap`; `e2e` keeps the per-status counts.
+    The receive path of a link, laid out once per CAN ID: `deliver(arb_id, data, t_s,
+    buckets)` appends the typed value of an ACCEPTED frame of a measurement message to
+    buckets[stream index in `streams`] and keeps `last_t`; anything else (E2E failure,
+    unknown ID, a message that is no measurement) is only counted by the E2E receiver.
+    ODOM's VehicleTime is unwrapped by `unwrap`; `e2e` keeps the per-status counts.
     """
 
     def __init__(self, codec: Codec, streams: Sequence[str], sender: str = VEHICLE_NODE,
@@ -247,7 +248,10 @@ class FrameDecoder:
         wire = codec.wire
         self.receiver = wire.receiver(sender, poly=poly)
         self.e2e = self.receiver.e2e
+        self._check = self.e2e.check
         self.unwrap = VehicleTimeUnwrapper()
+        self.last_t = [-math.inf] * len(streams)
+        """Receive time [s] of the newest accepted frame per stream (-inf: none yet)."""
         index = {s: i for i, s in enumerate(streams)}
         # CAN ID -> (stream index, unpacker of the builder's fields, typed builder,
         # index of VehicleTime in those fields or None)
@@ -262,19 +266,22 @@ class FrameDecoder:
             self._routes[arb_id] = (index[stream], wire.unpacker(spec.name, fields),
                                     _DECODERS[spec.name], vt_index)
 
-    def decode(self, arb_id: int, data: bytes | bytearray,
-               t_s: float) -> tuple[int, Any] | None:
-        """(stream index, typed value received at t_s [s]) of an accepted frame, else None."""
-        status = self.e2e.check(arb_id, data, t_s)
+    def deliver(self, arb_id: int, data: bytes | bytearray, t_s: float,
+                buckets: Sequence[list[Any]]) -> None:
+        """E2E-check one frame received at t_s [s]; if accepted, append its typed value to
+        its stream's bucket and note t_s in last_t."""
+        status = self._check(arb_id, data, t_s)
         if status is not _E2E_OK and status is not _E2E_OK_SOME_LOST:
-            return None
+            return
         route = self._routes.get(arb_id)
         if route is None:
-            return None
+            return
         k, unpack, build, vt_index = route
         values = unpack(data)
         tv = None if vt_index is None else self.unwrap.update(values[vt_index])
-        return k, build(values, t_s, tv)
+        buckets[k].append(build(values, t_s, tv))
+        if t_s > self.last_t[k]:
+            self.last_t[k] = t_s
 
 
 def _getter(keys: tuple[Any, ...]) -> Callable[[Any], tuple[Any, ...]]:

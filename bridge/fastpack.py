@@ -174,6 +174,10 @@ def frame_layout(m: cantools.database.Message) -> FrameLayout | None:
     return FrameLayout(m.name, m.frame_id, tuple(sigs))
 
 
+_PLAIN_NUMBERS = (float, int)
+"""The value classes a scaled signal packs directly (no subclass: bool, numpy scalars)."""
+
+
 class Unpacker:
     """unpack(data) -> physical values of the signals `names` of one message (default: all).
 
@@ -230,18 +234,17 @@ class Packer:
         self._crc_id = e2e.crc_of_data_id(layout.frame_id, poly)
 
     def __call__(self, counter: int, *values: Any) -> bytes | None:
-        """The frame of `values` with alive `counter`; None if the checked path must decide."""
-        fields = self._fields
-        if len(values) != len(fields):
-            raise TypeError(f"{self.name} packer: {len(values)} values given: expected "
-                            f"{len(fields)} ({', '.join(self.order)})")
-        if counter.__class__ is not int or not 0 <= counter <= 15:
+        """The frame of `values` with alive `counter`; None if the checked path must decide.
+
+        ValueError (zip strict) if the number of values is not len(order): a caller bug.
+        """
+        if counter.__class__ is not int or counter >> 4:  # counter >> 4 == 0 iff 0..15
             return None
         word = counter << 8
         for (start, mask, lo, hi, scale, offset, is_integer), value in zip(
-                fields, values, strict=False):  # lengths checked above
-            cls = value.__class__
+                self._fields, values, strict=True):
             if is_integer:  # an int, or an integral float (inf and nan are not integral)
+                cls = value.__class__
                 if cls is int:
                     raw = value
                 elif cls is float and value.is_integer():
@@ -250,7 +253,7 @@ class Packer:
                     return None
                 if not lo <= raw <= hi:
                     return None
-            elif cls is float or cls is int:
+            elif value.__class__ in _PLAIN_NUMBERS:
                 if not lo <= value <= hi:  # also refuses nan and +-inf (finite bounds)
                     return None
                 raw = round((value - offset) / scale)  # as cantools

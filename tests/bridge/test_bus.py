@@ -7,6 +7,7 @@ import uuid
 import can
 import pytest
 
+from bridge import bus as bus_module
 from bridge.bus import DEFAULT_VIRTUAL_CHANNEL, BusSpec, LockstepBus, open_bus, parse_can_link
 
 
@@ -136,3 +137,29 @@ def test_a_notifier_receives_from_a_lockstep_bus() -> None:
         notifier.stop()
         a.shutdown()
         b.shutdown()
+
+
+@pytest.mark.parametrize("own", [False, True])
+def test_lockstep_send_frame_reaches_the_buses_on_the_channel_after_joins_and_leaves(
+        own: bool) -> None:
+    """send_frame's receivers (the other buses, fixed at each join/leave) stay current."""
+    ch = f"test-{uuid.uuid4().hex}"
+    a, b = LockstepBus(ch, receive_own_messages=own), LockstepBus(ch)
+    a.send_frame(0x200, b"\x01")
+    c = LockstepBus(ch)  # joins after the first frame
+    a.send_frame(0x201, b"\x02")
+    b.shutdown()  # leaves: a's frames go to c (and a, with own messages) only
+    a.send_frame(0x202, bytearray(b"\x03"))
+    d = LockstepBus(ch)
+    c.send_frame(0x203, b"\x04")
+    try:
+        def ids(bus: LockstepBus) -> list[int]:
+            return [e[0] for e in bus.drain_frames()]
+
+        assert ids(a) == ([0x200, 0x201, 0x202, 0x203] if own else [0x203])
+        assert ids(c) == [0x201, 0x202] and ids(d) == [0x203]
+        assert b._queue and [e[0] for e in b._queue] == [0x200, 0x201]  # kept what it got
+    finally:
+        for bus in (a, c, d):
+            bus.shutdown()
+    assert a._others == () and ch not in bus_module._lockstep_channels

@@ -254,3 +254,23 @@ def test_receiver_config_errors_name_the_field() -> None:
         E2EReceiver({ID: 8}, max_delta_counter=0)
     with pytest.raises(ValueError, match=r"expected_lengths\[0x200\] = 9"):
         E2EReceiver({ID: 9})
+
+
+@settings(max_examples=200, deadline=None)
+@given(st.sampled_from([e2e.CRC_POLY_H2F, e2e.CRC_POLY_J1850, 0x07, 0x9B]),
+       st.binary(max_size=12), st.binary(max_size=12))
+def test_crc_function_continues_the_table_crc_for_any_poly(poly: int, before: bytes,
+                                                           data: bytes) -> None:
+    """crc_function(poly)(data, crc8(before)) == crc8(before + data): fastcrc's C code for
+    the two frame polynomials, the table loop for any other, the same values."""
+    crc = e2e.crc_function(poly)
+    assert crc(data, crc8(before, poly=poly)) == crc8(before + data, poly=poly)
+    assert crc(bytearray(data), crc8(before, poly=poly)) == crc8(before + data, poly=poly)
+
+
+def test_crc_of_data_id_and_compute_crc_agree_with_crc8() -> None:
+    for data_id in (0x000, 0x100, 0x210, 0x7FF):
+        ident = bytes([data_id & 0xFF, data_id >> 8])
+        assert e2e.crc_of_data_id(data_id) == crc8(ident)
+        f = frame(3, data_id=data_id)
+        assert compute_crc(data_id, f) == crc8(ident + f[1:]) == f[0]

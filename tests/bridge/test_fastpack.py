@@ -26,7 +26,7 @@ from bridge import e2e
 from bridge.bus import FastCopyMessage, open_bus
 from bridge.can_link import CanLink
 from bridge.codec import STREAM_OF_MESSAGE, Codec, VehicleTimeUnwrapper
-from bridge.fastpack import Packer, Unpacker, frame_layout
+from bridge.fastpack import Packer, Unpacker, _packable_range, frame_layout
 from bridge.wire import DEFAULT_DBC_PATH, MessageSpec, SignalSpec, Wire
 from tests.bridge.test_codec import VALUES
 
@@ -265,3 +265,65 @@ def test_link_read_equals_the_checked_reference_pipeline(data: st.DataObject) ->
         assert m.ages_s[stream] == (0.0 if values else math.inf)
     assert link.e2e_counts == {s.name.lower(): n for s, n in rx.counts.items()}
     link.close()
+
+
+@pytest.mark.parametrize("name", NAMES)
+def test_every_packaged_dbc_range_maps_inside_its_bit_field(name: str) -> None:
+    """The layout-time proof: the packer's range is the DBC range for every packaged signal,
+    so no raw-range check per value is needed."""
+    layout = frame_layout(PLAIN.get_message_by_name(name))
+    assert layout is not None
+    for s in layout.signals:
+        assert (s.pack_min, s.pack_max) == (s.minimum, s.maximum), s.name
+
+
+def _raw(x: float, scale: float, offset: float) -> int:
+    return round((x - offset) / scale)
+
+
+@settings(max_examples=300, deadline=None)
+@given(st.floats(-1e4, 1e4), st.floats(0, 2e4), st.sampled_from([0.001, 0.1, -0.01, 2.5]),
+       st.floats(-100, 100), st.integers(2, 16), st.booleans(), st.data())
+def test_packable_range_is_exactly_the_values_whose_raw_value_fits(
+        lo: float, width: float, scale: float, offset: float, bits: int, signed: bool,
+        data: st.DataObject) -> None:
+    hi = lo + width
+    raw_lo, raw_hi = (-(1 << bits - 1), (1 << bits - 1) - 1) if signed else (0, (1 << bits) - 1)
+    p_lo, p_hi = _packable_range(lo, hi, raw_lo, raw_hi, scale, offset, False)
+
+    def fits(x: float) -> bool:
+        return lo <= x <= hi and raw_lo <= _raw(x, scale, offset) <= raw_hi
+
+    probes = [data.draw(st.floats(lo, hi)) for _ in range(20)]
+    if p_lo <= p_hi:
+        probes += [p_lo, p_hi, math.nextafter(p_lo, -math.inf), math.nextafter(p_hi, math.inf)]
+    for x in probes:
+        assert (p_lo <= x <= p_hi) == fits(x), (x, p_lo, p_hi)
+
+
+def test_packable_range_of_integer_signals_and_of_an_empty_fit() -> None:
+    assert _packable_range(-1000.0, 1000.0, -128, 127, 1, 0, True) == (-128, 127)
+    assert _packable_range(0.0, 10.0, 0, 255, 1, 0, True) == (0.0, 10.0)
+    assert _packable_range(100.0, 200.0, 0, 15, 1.0, 0.0, False) == (math.inf, -math.inf)
+
+
+def test_a_dbc_range_wider_than_its_bit_field_declines_only_values_that_do_not_fit(
+        tmp_path: Path) -> None:
+    """LeftSpeed [-40, 40] m/s in 16 bits of 1 mm/s (+-32.768): the packer takes what fits,
+    bit-exact with cantools, and declines the rest to the checked path."""
+    sig = " SG_ LeftSpeed : 16|16@1- (0.001,0) "
+    text = DEFAULT_DBC_PATH.read_text().replace(sig + "[-10|10]", sig + "[-40|40]")
+    dbc = tmp_path / "wide.dbc"
+    dbc.write_text(text)
+    wire = Wire(dbc)
+    pack = wire.packer("DD_CMD")
+    assert pack is not None
+    cmsg = wire.db.get_message_by_name("DD_CMD")
+    for v in (-40.0, -32.7685, -32.768, -32.7675, 0.0, 32.767, 32.7674, 32.7675, 32.768, 40.0):
+        fast = pack(2, 1, v, 0.0)
+        fits = -32768 <= round(v / 0.001) <= 32767
+        assert (fast is not None) == fits, v
+        if fast is not None:
+            raw = cmsg.encode({"CRC": 0, "Counter": 0, "Mode": 1, "LeftSpeed": v,
+                               "RightSpeed": 0.0}, scaling=True, padding=False, strict=False)
+            assert fast == e2e.protect(cmsg.frame_id, raw, 2)
