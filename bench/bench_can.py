@@ -11,6 +11,7 @@ Packer vs Message.encode + e2e.protect.
 
 from __future__ import annotations
 
+from collections import deque
 from collections.abc import Callable
 from typing import Any
 
@@ -81,13 +82,17 @@ def _sensor_rows(wire: Wire, codec: Codec, rounds: int, calls: int) -> list[Row]
         data = pack(3, *values)
         frames = [pack(c, *values) for c in range(16)]
         decoder = FrameDecoder(codec, STREAMS)
+        # buckets that keep only the newest value: the link's lists, without their growth
+        buckets = tuple(deque(maxlen=1) for _ in STREAMS)
         arb_id = wire.message(name).arb_id
         frame = _cycling(frames)  # type: ignore[arg-type]
         t = interleaved({
             "base": _cantools_decode(wire, name, data),  # type: ignore[arg-type]
             "enc": lambda pack=pack, values=values: pack(3, *values),
-            "dec": lambda d=decoder, arb_id=arb_id, frame=frame: d.decode(arb_id, frame(), 1.0),
+            "dec": lambda d=decoder, arb_id=arb_id, frame=frame, b=buckets: d.deliver(
+                arb_id, frame(), 1.0, b),
         }, rounds, calls)
+        assert any(buckets), name  # the frames were accepted and decoded
         rows.append(ratio_row(f"can encode+E2E {name} (Packer)", t["enc"], t["base"], "us",
                               MAX_RATIO))
         rows.append(ratio_row(f"can decode+E2E {name} (FrameDecoder)", t["dec"], t["base"],

@@ -13,7 +13,7 @@ unwrapped by VehicleTimeUnwrapper (the link keeps one).
 from __future__ import annotations
 
 import math
-from collections.abc import Callable, Mapping, Sequence
+from collections.abc import Callable, Mapping, MutableSequence, Sequence
 from operator import itemgetter
 from typing import Any
 
@@ -91,6 +91,7 @@ class VehicleTimeUnwrapper:
         if not period_s > 0:
             raise ValueError(f"period_s = {period_s!r}: expected > 0 s")
         self.period_s = period_s
+        self._half_period_s = 0.5 * period_s  # a larger forward step is a backward one
         self.backsteps = 0
         """Backward steps seen (held at delta 0)."""
         self._last_raw: float | None = None
@@ -106,7 +107,7 @@ class VehicleTimeUnwrapper:
             self._t = float(wrapped_s)  # first sample ever: the time base is the raw value
         elif self._last_raw is not None:
             delta = (wrapped_s - self._last_raw) % self.period_s
-            if delta > 0.5 * self.period_s:
+            if delta > self._half_period_s:
                 self.backsteps += 1
             else:
                 self._t += delta
@@ -267,7 +268,7 @@ class FrameDecoder:
                                     _DECODERS[spec.name], vt_index)
 
     def deliver(self, arb_id: int, data: bytes | bytearray, t_s: float,
-                buckets: Sequence[list[Any]]) -> None:
+                buckets: Sequence[MutableSequence[Any]]) -> None:
         """E2E-check one frame received at t_s [s]; if accepted, append its typed value to
         its stream's bucket and note t_s in last_t."""
         status = self._check(arb_id, data, t_s)
