@@ -129,7 +129,9 @@ class CanLink:
         self.bus = bus
         self.mode = mode
         # bridge.bus.LockstepBus frame API (poll mode only; None on any other bus)
-        self._send_frame: Callable[[int, bytes], None] | None = getattr(bus, "send_frame", None)
+        # LockstepBus.send_frame sends without building a can.Message; any other bus: send()
+        self._send_frame: Callable[[int, bytes], None] = getattr(bus, "send_frame",
+                                                                 self._send_message)
         self._drain: Callable[[], Any] | None = (getattr(bus, "drain_frames", None)
                                                  if mode == "poll" else None)
         self.poly = poly
@@ -177,6 +179,7 @@ class CanLink:
         if self.log_path is not None:
             self.log_path.parent.mkdir(parents=True, exist_ok=True)
             self._log = can.Logger(str(self.log_path))
+            self._drain = None  # the raw log writes can.Messages: read() takes the recv() path
         self._rxq: queue.Queue[tuple[float, can.Message]] = queue.Queue(maxsize=rx_queue_size)
         self._notifier: can.Notifier | None = None
         if mode == "notifier":
@@ -201,7 +204,7 @@ class CanLink:
         """
         buckets: tuple[list[Any], ...] = ([], [], [], [], [])
         if not self._closed:
-            if self._drain is not None and self._log is None:
+            if self._drain is not None:  # a LockstepBus in poll mode, no raw log
                 self._process_drained(buckets)
             else:
                 self._process(self._poll_frames() if self.mode == "poll"
@@ -315,12 +318,7 @@ class CanLink:
             self._last_tx_error = "link closed"
             return False
         try:
-            if self._send_frame is not None:  # LockstepBus: no can.Message built
-                self._send_frame(arb_id, data)
-            else:
-                self.bus.send(FastCopyMessage(arbitration_id=arb_id, data=data,
-                                              is_extended_id=False),
-                              timeout=self._send_timeout_s)
+            self._send_frame(arb_id, data)
         except (can.CanError, OSError) as exc:
             self._tx_errors += 1
             self._tx_consecutive_errors += 1
@@ -332,6 +330,11 @@ class CanLink:
             self._log_frame(self._now(), can.Message(arbitration_id=arb_id, data=data,
                                                      is_extended_id=False), is_rx=False)
         return True
+
+    def _send_message(self, arb_id: int, data: bytes) -> None:
+        """bus.send of a classic data frame (the send of a bus without send_frame)."""
+        self.bus.send(FastCopyMessage(arbitration_id=arb_id, data=data, is_extended_id=False),
+                      timeout=self._send_timeout_s)
 
     # ------------------------------------------------------------------ logging
     def _log_frame(self, t_s: float, msg: can.Message, is_rx: bool) -> None:

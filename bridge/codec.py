@@ -274,10 +274,10 @@ class FrameDecoder:
         status = self._check(arb_id, data, t_s)
         if status is not _E2E_OK and status is not _E2E_OK_SOME_LOST:
             return
-        route = self._routes.get(arb_id)
-        if route is None:
+        try:
+            k, unpack, build, vt_index = self._routes[arb_id]
+        except KeyError:  # an accepted frame that is no measurement
             return
-        k, unpack, build, vt_index = route
         values = unpack(data)
         tv = None if vt_index is None else self.unwrap.update(values[vt_index])
         buckets[k].append(build(values, t_s, tv))

@@ -186,7 +186,7 @@ class Unpacker:
     at start-up, instead of unpacking everything and picking per frame).
     """
 
-    __slots__ = ("name", "names", "_fields")
+    __slots__ = ("name", "names", "_fields", "_sign_bits")
 
     def __init__(self, layout: FrameLayout, names: Sequence[str] | None = None) -> None:
         """Keep (start, mask, sign bit, scale, offset) of the selected signals of `layout`."""
@@ -198,22 +198,26 @@ class Unpacker:
                              f"{list(by_name)}")
         self.name = layout.name
         self.names = picked
-        self._fields = tuple((s.start, s.mask, s.sign_bit, s.scale, s.offset)
-                             for s in (by_name[n] for n in picked))
+        fields = [by_name[n] for n in picked]
+        self._fields = tuple((s.start, s.mask, s.sign_bit, s.scale, s.offset) for s in fields)
+        self._sign_bits = sum(s.sign_bit << s.start for s in fields)
+        """The sign bit of every selected signed signal, at its place in the frame word."""
 
     def __call__(self, data: bytes | bytearray) -> tuple[Any, ...]:
         """Physical values of the 8 bytes `data` (no E2E check, no length check)."""
-        v = int.from_bytes(data, "little")
-        # (raw ^ sign_bit) - sign_bit: two's complement of a signed field; raw itself for an
-        # unsigned one (sign_bit 0)
-        return tuple([(((v >> start & mask) ^ sign_bit) - sign_bit) * scale + offset
-                      for start, mask, sign_bit, scale, offset in self._fields])
+        # two's complement, once per frame: with its sign bit flipped, a signed field's raw
+        # bits minus its sign bit are its value; an unsigned field has neither (sign_bit 0)
+        v = int.from_bytes(data, "little") ^ self._sign_bits
+        out = []
+        for start, mask, sign_bit, scale, offset in self._fields:
+            out.append(((v >> start & mask) - sign_bit) * scale + offset)
+        return tuple(out)
 
 
 class Packer:
     """pack(counter, *values in `order`) -> 8 bytes with counter and CRC, or None (module doc)."""
 
-    __slots__ = ("name", "order", "_fields", "_crc", "_crc_id")
+    __slots__ = ("name", "order", "_fields", "_count", "_crc", "_crc_id")
 
     def __init__(self, layout: FrameLayout, order: Sequence[str] | None = None,
                  poly: int = e2e.CRC_POLY) -> None:
@@ -230,19 +234,24 @@ class Packer:
         self._fields = tuple(
             (s.start, s.mask, s.pack_min, s.pack_max, s.scale, s.offset, s.is_integer)
             for s in (user[n] for n in names))
+        self._count = len(names)
         self._crc = e2e.crc_function(poly)
         self._crc_id = e2e.crc_of_data_id(layout.frame_id, poly)
 
     def __call__(self, counter: int, *values: Any) -> bytes | None:
         """The frame of `values` with alive `counter`; None if the checked path must decide.
 
-        ValueError (zip strict) if the number of values is not len(order): a caller bug.
+        TypeError if the number of values is not len(order) (a caller bug).
         """
+        if len(values) != self._count:
+            raise TypeError(f"{self.name} packer: {len(values)} values given: expected "
+                            f"{self._count} ({', '.join(self.order)})")
         if counter.__class__ is not int or counter >> 4:  # counter >> 4 == 0 iff 0..15
             return None
         word = counter << 8
-        for (start, mask, lo, hi, scale, offset, is_integer), value in zip(
-                self._fields, values, strict=True):
+        # lengths checked above; zip without keywords: a keyword argument costs zip a dict
+        for (start, mask, lo, hi, scale, offset, is_integer), value in zip(  # noqa: B905
+                self._fields, values):
             if is_integer:  # an int, or an integral float (inf and nan are not integral)
                 cls = value.__class__
                 if cls is int:
