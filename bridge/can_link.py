@@ -144,11 +144,11 @@ class CanLink:
         self._deliver = self._decoder.deliver
         self._unwrap = self._decoder.unwrap
         self._last_t = self._decoder.last_t  # newest accepted frame per stream [s]
-        self._tx_next: dict[int, int] = {}
         # CAN ID of each command type this link writes (one lookup per write)
         self._tx_ids = {typ: self.wire.message(name).arb_id
                         for typ, name in MESSAGE_OF_TYPE.items()
                         if name in _COMMANDS and name in self.wire.messages}
+        self._tx_next = dict.fromkeys(self._tx_ids.values(), 0)  # alive counter per CAN ID
         self._send_timeout_s = float(send_timeout_s)
         self._own_bus = own_bus
         self._detail_key: tuple[Any, ...] | None = None
@@ -292,12 +292,11 @@ class CanLink:
     def _measurements(self, now: float, buckets: tuple[list[Any], ...]) -> Measurements:
         """Measurements at `now` [s]: the buckets (STREAMS order) as tuples, ages, health."""
         # ages_s: now - newest accepted frame per stream (now - (-inf) = inf: none yet);
-        # positional; the field order is pinned by
+        # _last_t has one entry per _CAN_STREAMS name (zip without keywords: a keyword
+        # argument costs zip a dict per call). Positional; the field order is pinned by
         # tests/bridge/test_can_link.py::test_seam_field_order_used_positionally
-        return Measurements(now, *map(tuple, buckets),
-                            dict(zip(_CAN_STREAMS, map(sub, repeat(now), self._last_t),
-                                     strict=True)),
-                            self.health)
+        ages = dict(zip(_CAN_STREAMS, map(sub, repeat(now), self._last_t)))  # noqa: B905
+        return Measurements(now, *map(tuple, buckets), ages, self.health)
 
     # ------------------------------------------------------------------ send
     def write(self, cmd: Writable) -> bool:
@@ -305,12 +304,13 @@ class CanLink:
 
         ValueError if a field is outside its DBC range (a caller bug).
         """
-        arb_id = self._tx_ids.get(type(cmd))
-        if arb_id is None:
+        try:
+            arb_id = self._tx_ids[type(cmd)]
+        except KeyError:
             self.codec.message_name(cmd)  # ValueError for a type the codec does not know
             raise ValueError(f"cmd of type {type(cmd).__name__}: expected DiffDriveCommand, "
-                             "AckermannCommand or ControllerHeartbeat")
-        counter = self._tx_next.get(arb_id, 0)
+                             "AckermannCommand or ControllerHeartbeat") from None
+        counter = self._tx_next[arb_id]
         _, data = self.codec.encode(cmd, counter)  # ValueError (naming the field) before counting
         self._tx_next[arb_id] = (counter + 1) % COUNTER_MODULO
         if self._closed:

@@ -173,14 +173,15 @@ class Codec:
 
     def encode(self, obj: object, counter: int) -> tuple[int, bytes]:
         """Encode a typed value with alive `counter` (0..15) -> (arb_id, 8 bytes)."""
-        enc = self._encoders.get(type(obj))
-        if enc is not None:
-            arb_id, values_of, pack = enc
-            values = values_of(obj)
-            if values is not None:
-                data = pack(counter, *values)
-                if data is not None:
-                    return arb_id, data
+        try:
+            arb_id, values_of, pack = self._encoders[type(obj)]
+        except KeyError:  # no packer for this type (or not a codec type: the checked error)
+            return self.encode_checked(obj, counter)
+        values = values_of(obj)
+        if values is not None:
+            data = pack(counter, *values)
+            if data is not None:
+                return arb_id, data
         return self.encode_checked(obj, counter)
 
     def encode_checked(self, obj: object, counter: int) -> tuple[int, bytes]:
