@@ -8,8 +8,9 @@ Frame layout (every dockpilot frame, DLC 8)::
 
 CRC (default): CRC-8H2F -- polynomial 0x2F (x^8 + x^5 + x^3 + x^2 + x + 1), init 0xFF,
 xor-out 0xFF, no reflection (check value of b"123456789" is 0xDF). This is the CRC of the
-AUTOSAR CRC library's Crc_CalculateCRC8H2F, the one AUTOSAR E2E Profile 2 uses. The CRC covers
-the 2-byte data ID -- the 11-bit CAN ID, low byte first then high byte (like Profile 1's
+AUTOSAR CRC library's Crc_CalculateCRC8H2F, the one AUTOSAR E2E Profile 2 uses (CRC-8/AUTOSAR
+in the CRC catalogue; frames are checked with fastcrc's C code, see `crc_function`). The CRC
+covers the 2-byte data ID -- the 11-bit CAN ID, low byte first then high byte (like Profile 1's
 "DATAID_BOTH"; Profile 2 would instead pick one data ID byte per counter value) -- followed by
 bytes 1..7 of the frame, i.e. everything but the CRC byte itself. Init 0xFF also makes an
 all-zero frame invalid.

@@ -16,8 +16,10 @@ checks them bit-exact against cantools' own encode/decode with hypothesis:
                                 bridge.e2e filled in, for the user signals in the packer's
                                 order; raw = round((value - offset) / scale) as in cantools.
                                 Returns None -- never raises -- when a value is not a plain
-                                int/float, not finite, outside its DBC range, not an integer
-                                for an integer signal, or the counter is not an int 0..15: the
+                                int/float, not finite, outside its DBC range (narrowed, once at
+                                layout time, to the values whose raw value fits the bit field:
+                                no raw-range check per value), not an integer for an integer
+                                signal, or the counter is not an int 0..15: the
                                 caller then takes the checked slow path (bridge.wire), which
                                 either accepts the value (e.g. a numpy float) or raises the
                                 ValueError naming message, signal, value and range.
