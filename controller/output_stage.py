@@ -32,11 +32,13 @@ from controller.types import (
     Measurements,
     Phase,
     TwistCommand,
-    WheelSpeeds,
 )
 
 _STOP_PHASES = frozenset({Phase.SAFE_STOP, Phase.ABORTED})
 """Phases in which the twist stage commands zero at once (the autopilot brakes itself)."""
+_DRIVE, _IDLE = DriveMode.DRIVE, DriveMode.IDLE
+"""Enum members every command picks from, looked up once (in CPython 3.11 reading a member
+off its Enum class costs about four plain attribute reads)."""
 
 
 def slew(target: float, current: float, max_step: float) -> float:
@@ -87,21 +89,23 @@ class EncoderWatch:
             if o.right_ticks != ticks[1]:
                 ticks[1] = o.right_ticks
                 changed[1] = o.t_s
-        frozen = []
+        frozen = ""
         cmd_since = self._cmd_since
         for i in (0, 1):
             if abs(commanded_mps[i]) < self.min_speed_mps:
                 cmd_since[i] = None
                 continue
-            since_cmd = cmd_since[i]
-            if since_cmd is None:
-                cmd_since[i] = since_cmd = t_s
-            since = max(since_cmd, changed[i])
+            since = cmd_since[i]
+            if since is None:
+                cmd_since[i] = since = t_s
+            if changed[i] > since:
+                since = changed[i]
             # judged on samples that keep arriving (no odometry at all is staleness instead)
             if ticks[i] is not None and self._last_t - since >= self.after_s:
-                frozen.append(f"{('left', 'right')[i]} wheel encoder frozen: counter unchanged "
-                              f"for more than {self.after_s:g} s while commanded to move")
-        return "; ".join(frozen) if frozen else ""
+                frozen += (f"{'; ' if frozen else ''}{('left', 'right')[i]} wheel encoder frozen:"
+                           f" counter unchanged for more than {self.after_s:g} s while commanded"
+                           " to move")
+        return frozen
 
 
 class WheelsStage:
@@ -117,37 +121,37 @@ class WheelsStage:
                             u_min=-cfg.max_wheel_speed_mps, u_max=cfg.max_wheel_speed_mps,
                             rate_max=cfg.accel_limit_mps2)
         self._pi = (PIController(wheel_pi), PIController(wheel_pi))
-        self.wheels = WheelSpeeds(0.0, 0.0)
+        self.left_mps = 0.0
+        """Left wheel speed commanded last [m/s]."""
+        self.right_mps = 0.0
+        """Right wheel speed commanded last [m/s]."""
 
     def check(self, meas: Measurements, t_s: float) -> str:
         """Frozen-encoder fault against the wheel speeds commanded so far."""
-        w = self.wheels
-        return self._encoders.update(meas, (w.left_mps, w.right_mps), t_s)
+        return self._encoders.update(meas, (self.left_mps, self.right_mps), t_s)
 
     def command(self, out: MissionOutput, est: PoseEstimate, dt_s: float) -> DiffDriveCommand:
         """Wheel setpoints [m/s]: mixer, then a PI loop on the estimated wheel speeds.
 
         A zero twist: ramp to zero at the acceleration limit, integrators reset.
         """
-        w = self.wheels
         tw = out.twist
         moving = tw.v_mps != 0.0 or tw.omega_radps != 0.0  # e.g. a scan in place while waiting
-        mode = DriveMode.DRIVE if (moving or w.left_mps != 0.0 or w.right_mps != 0.0) \
-            else DriveMode.IDLE
+        mode = _DRIVE if (moving or self.left_mps != 0.0 or self.right_mps != 0.0) else _IDLE
         pl, pr = self._pi
         if moving:
             target_l, target_r = self._mixer.mix_lr(tw.v_mps, tw.omega_radps)
             w_half = est.omega_radps * self._half_track_m
             v = est.v_mps
-            self.wheels = w = WheelSpeeds(pl.step_output(target_l, v - w_half, dt_s),
-                                          pr.step_output(target_r, v + w_half, dt_s))
+            self.left_mps = left = pl.step_output(target_l, v - w_half, dt_s)
+            self.right_mps = right = pr.step_output(target_r, v + w_half, dt_s)
         else:
             max_dv = self._accel_mps2 * dt_s
-            self.wheels = w = WheelSpeeds(slew(0.0, w.left_mps, max_dv),
-                                          slew(0.0, w.right_mps, max_dv))
-            pl.reset(w.left_mps)
-            pr.reset(w.right_mps)
-        return DiffDriveCommand(mode, w.left_mps, w.right_mps)
+            self.left_mps = left = slew(0.0, self.left_mps, max_dv)
+            self.right_mps = right = slew(0.0, self.right_mps, max_dv)
+            pl.reset(left)
+            pr.reset(right)
+        return DiffDriveCommand(mode, left, right)
 
 
 class AckermannStage:
@@ -168,7 +172,7 @@ class AckermannStage:
         """Speed setpoint slewed at the acceleration limit; the mission's steering angle."""
         tw = out.twist
         moving = tw.v_mps != 0.0 or tw.omega_radps != 0.0
-        mode = DriveMode.DRIVE if (moving or self.speed_mps != 0.0) else DriveMode.IDLE
+        mode = _DRIVE if (moving or self.speed_mps != 0.0) else _IDLE
         self.speed_mps = slew(tw.v_mps, self.speed_mps, self._accel_mps2 * dt_s)
         steer = out.steer_rad if out.steer_rad is not None else self._mixer.mix(tw).steer_rad
         return AckermannCommand(mode, self.speed_mps, steer, True)
@@ -194,13 +198,13 @@ class TwistStage:
         """Saturate (common factor), then slew v and omega; zero at once in a stop phase."""
         if out.phase in _STOP_PHASES:
             self.v_mps = self.omega_radps = 0.0
-            return TwistCommand(DriveMode.IDLE, 0.0, 0.0)
+            return TwistCommand(_IDLE, 0.0, 0.0)
         tw = out.twist
         v, omega, _ = saturate_twist(tw.v_mps, tw.omega_radps, self._v_max_mps,
                                      self._omega_max_radps)
         self.v_mps = v = slew(v, self.v_mps, self._accel_mps2 * dt_s)
         self.omega_radps = omega = slew(omega, self.omega_radps, self._yaw_accel_radps2 * dt_s)
-        mode = DriveMode.DRIVE if (v != 0.0 or omega != 0.0) else DriveMode.IDLE
+        mode = _DRIVE if (v != 0.0 or omega != 0.0) else _IDLE
         return TwistCommand(mode, v, omega)
 
 
