@@ -32,11 +32,12 @@ with error frames: the link is down from the first one).
 from __future__ import annotations
 
 import contextlib
-import math
 import queue
 import threading
 import time
 from collections.abc import Callable, Iterable, Iterator
+from itertools import repeat
+from operator import sub
 from pathlib import Path
 from typing import Any
 
@@ -68,6 +69,8 @@ _OK = E2EStatus.OK
 _OK_SOME_LOST = E2EStatus.OK_SOME_LOST
 _UNKNOWN_ID = E2EStatus.UNKNOWN_ID
 _COMMANDS = ("DD_CMD", "ACK_CMD", "CTRL_HB")
+_CAN_STREAMS = STREAMS[:5]
+"""The streams a CAN link feeds (Measurements fields 1..5, the DBC's measurement messages)."""
 
 
 Writable = DiffDriveCommand | AckermannCommand | ControllerHeartbeat
@@ -126,23 +129,28 @@ class CanLink:
         self.bus = bus
         self.mode = mode
         # bridge.bus.LockstepBus frame API (poll mode only; None on any other bus)
-        self._send_frame: Callable[[int, bytes], None] | None = getattr(bus, "send_frame", None)
+        # LockstepBus.send_frame sends without building a can.Message; any other bus: send()
+        self._send_frame: Callable[[int, bytes], None] = getattr(bus, "send_frame",
+                                                                 self._send_message)
         self._drain: Callable[[], Any] | None = (getattr(bus, "drain_frames", None)
                                                  if mode == "poll" else None)
         self.poly = poly
         self.codec = Codec(wire, poly)
         self.wire = self.codec.wire
         self._now = clock_now
-        self._decoder = FrameDecoder(self.codec, STREAMS, VEHICLE_NODE, poly)
+        self._decoder = FrameDecoder(self.codec, _CAN_STREAMS, VEHICLE_NODE, poly)
         self._rx = self._decoder.receiver
-        self._decode = self._decoder.decode
+        self._counts = self._rx.counts  # frames per E2E status (the receiver's live dict)
+        self._deliver = self._decoder.deliver
         self._unwrap = self._decoder.unwrap
-        self._tx_next: dict[int, int] = {}
-        self._tx_ids = {name: self.wire.message(name).arb_id for name in _COMMANDS
-                        if name in self.wire.messages}
+        self._last_t = self._decoder.last_t  # newest accepted frame per stream [s]
+        # CAN ID of each command type this link writes (one lookup per write)
+        self._tx_ids = {typ: self.wire.message(name).arb_id
+                        for typ, name in MESSAGE_OF_TYPE.items()
+                        if name in _COMMANDS and name in self.wire.messages}
+        self._tx_next = dict.fromkeys(self._tx_ids.values(), 0)  # alive counter per CAN ID
         self._send_timeout_s = float(send_timeout_s)
         self._own_bus = own_bus
-        self._last_t = [-math.inf] * len(STREAMS)  # newest accepted frame per stream [s]
         self._detail_key: tuple[Any, ...] | None = None
         self._detail = ""
         self._closed = False
@@ -171,6 +179,7 @@ class CanLink:
         if self.log_path is not None:
             self.log_path.parent.mkdir(parents=True, exist_ok=True)
             self._log = can.Logger(str(self.log_path))
+            self._drain = None  # the raw log writes can.Messages: read() takes the recv() path
         self._rxq: queue.Queue[tuple[float, can.Message]] = queue.Queue(maxsize=rx_queue_size)
         self._notifier: can.Notifier | None = None
         if mode == "notifier":
@@ -195,7 +204,7 @@ class CanLink:
         """
         buckets: tuple[list[Any], ...] = ([], [], [], [], [])
         if not self._closed:
-            if self._drain is not None and self._log is None:
+            if self._drain is not None:  # a LockstepBus in poll mode, no raw log
                 self._process_drained(buckets)
             else:
                 self._process(self._poll_frames() if self.mode == "poll"
@@ -223,17 +232,6 @@ class CanLink:
                     continue
                 key &= ~FRAME_REMOTE
             deliver(key, data, t_s, buckets)
-
-    def _deliver(self, key: int, data: bytes, t_s: float,
-                 buckets: tuple[list[Any], ...]) -> None:
-        """E2E-check one frame; if OK (or OK_SOME_LOST) decode it into its stream's bucket."""
-        got = self._decode(key, data, t_s)
-        if got is None:
-            return
-        k, value = got
-        buckets[k].append(value)
-        if t_s > self._last_t[k]:
-            self._last_t[k] = t_s
 
     def _error_frame(self) -> None:
         """Count an error frame; the link is down until RECOVER_GOOD_FRAMES good frames follow."""
@@ -292,15 +290,13 @@ class CanLink:
             deliver(arb_id, data, t_s, buckets)
 
     def _measurements(self, now: float, buckets: tuple[list[Any], ...]) -> Measurements:
-        lt = self._last_t  # now - (-inf) = inf: no frame yet
-        # positional; the field order is pinned by
+        """Measurements at `now` [s]: the buckets (STREAMS order) as tuples, ages, health."""
+        # ages_s: now - newest accepted frame per stream (now - (-inf) = inf: none yet);
+        # _last_t has one entry per _CAN_STREAMS name (zip without keywords: a keyword
+        # argument costs zip a dict per call). Positional; the field order is pinned by
         # tests/bridge/test_can_link.py::test_seam_field_order_used_positionally
-        return Measurements(
-            now, tuple(buckets[0]), tuple(buckets[1]), tuple(buckets[2]), tuple(buckets[3]),
-            tuple(buckets[4]),
-            {STREAMS[0]: now - lt[0], STREAMS[1]: now - lt[1], STREAMS[2]: now - lt[2],
-             STREAMS[3]: now - lt[3], STREAMS[4]: now - lt[4]},
-            self.health)
+        ages = dict(zip(_CAN_STREAMS, map(sub, repeat(now), self._last_t)))  # noqa: B905
+        return Measurements(now, *map(tuple, buckets), ages, self.health)
 
     # ------------------------------------------------------------------ send
     def write(self, cmd: Writable) -> bool:
@@ -308,13 +304,13 @@ class CanLink:
 
         ValueError if a field is outside its DBC range (a caller bug).
         """
-        name = MESSAGE_OF_TYPE.get(type(cmd))
-        arb_id = self._tx_ids.get(name) if name is not None else None
-        if arb_id is None:
+        try:
+            arb_id = self._tx_ids[type(cmd)]
+        except KeyError:
             self.codec.message_name(cmd)  # ValueError for a type the codec does not know
             raise ValueError(f"cmd of type {type(cmd).__name__}: expected DiffDriveCommand, "
-                             "AckermannCommand or ControllerHeartbeat")
-        counter = self._tx_next.get(arb_id, 0)
+                             "AckermannCommand or ControllerHeartbeat") from None
+        counter = self._tx_next[arb_id]
         _, data = self.codec.encode(cmd, counter)  # ValueError (naming the field) before counting
         self._tx_next[arb_id] = (counter + 1) % COUNTER_MODULO
         if self._closed:
@@ -322,12 +318,7 @@ class CanLink:
             self._last_tx_error = "link closed"
             return False
         try:
-            if self._send_frame is not None:  # LockstepBus: no can.Message built
-                self._send_frame(arb_id, data)
-            else:
-                self.bus.send(FastCopyMessage(arbitration_id=arb_id, data=data,
-                                              is_extended_id=False),
-                              timeout=self._send_timeout_s)
+            self._send_frame(arb_id, data)
         except (can.CanError, OSError) as exc:
             self._tx_errors += 1
             self._tx_consecutive_errors += 1
@@ -339,6 +330,11 @@ class CanLink:
             self._log_frame(self._now(), can.Message(arbitration_id=arb_id, data=data,
                                                      is_extended_id=False), is_rx=False)
         return True
+
+    def _send_message(self, arb_id: int, data: bytes) -> None:
+        """bus.send of a classic data frame (the send of a bus without send_frame)."""
+        self.bus.send(FastCopyMessage(arbitration_id=arb_id, data=data, is_extended_id=False),
+                      timeout=self._send_timeout_s)
 
     # ------------------------------------------------------------------ logging
     def _log_frame(self, t_s: float, msg: can.Message, is_rx: bool) -> None:
@@ -360,7 +356,7 @@ class CanLink:
     @property
     def health(self) -> LinkHealth:
         """Link counters now (see module docstring)."""
-        c = self._rx.counts
+        c = self._counts
         ok, some_lost, unknown = c[_OK], c[_OK_SOME_LOST], c[_UNKNOWN_ID]
         total = sum(c.values())
         pending = self._rx_error_pending

@@ -13,7 +13,7 @@ unwrapped by VehicleTimeUnwrapper (the link keeps one).
 from __future__ import annotations
 
 import math
-from collections.abc import Callable, Mapping, Sequence
+from collections.abc import Callable, Mapping, MutableSequence, Sequence
 from operator import itemgetter
 from typing import Any
 
@@ -91,6 +91,7 @@ class VehicleTimeUnwrapper:
         if not period_s > 0:
             raise ValueError(f"period_s = {period_s!r}: expected > 0 s")
         self.period_s = period_s
+        self._half_period_s = 0.5 * period_s  # a larger forward step is a backward one
         self.backsteps = 0
         """Backward steps seen (held at delta 0)."""
         self._last_raw: float | None = None
@@ -106,7 +107,7 @@ class VehicleTimeUnwrapper:
             self._t = float(wrapped_s)  # first sample ever: the time base is the raw value
         elif self._last_raw is not None:
             delta = (wrapped_s - self._last_raw) % self.period_s
-            if delta > 0.5 * self.period_s:
+            if delta > self._half_period_s:
                 self.backsteps += 1
             else:
                 self._t += delta
@@ -172,14 +173,15 @@ class Codec:
 
     def encode(self, obj: object, counter: int) -> tuple[int, bytes]:
         """Encode a typed value with alive `counter` (0..15) -> (arb_id, 8 bytes)."""
-        enc = self._encoders.get(type(obj))
-        if enc is not None:
-            arb_id, values_of, pack = enc
-            values = values_of(obj)
-            if values is not None:
-                data = pack(counter, *values)
-                if data is not None:
-                    return arb_id, data
+        try:
+            arb_id, values_of, pack = self._encoders[type(obj)]
+        except KeyError:  # no packer for this type (or not a codec type: the checked error)
+            return self.encode_checked(obj, counter)
+        values = values_of(obj)
+        if values is not None:
+            data = pack(counter, *values)
+            if data is not None:
+                return arb_id, data
         return self.encode_checked(obj, counter)
 
     def encode_checked(self, obj: object, counter: int) -> tuple[int, bytes]:
@@ -233,12 +235,13 @@ class Codec:
 
 
 class FrameDecoder:
-    """One vehicle -> controller frame in, its typed value out: E2E check, unpack, build.
+    """Vehicle -> controller frames in, typed values out: E2E check, unpack, build, bucket.
 
-    The receive path of a link, laid out once per CAN ID: `decode(arb_id, data, t_s)` returns
-    (stream index in `streams`, typed value) for an ACCEPTED frame of a measurement message,
-    None for anything else (E2E failure, unknown ID, a message that is no measurement). ODOM's
-    VehicleTime is unwrapped by `unwrap`; `e2e` keeps the per-status counts.
+    The receive path of a link, laid out once per CAN ID: `deliver(arb_id, data, t_s,
+    buckets)` appends the typed value of an ACCEPTED frame of a measurement message to
+    buckets[stream index in `streams`] and keeps `last_t`; anything else (E2E failure,
+    unknown ID, a message that is no measurement) is only counted by the E2E receiver.
+    ODOM's VehicleTime is unwrapped by `unwrap`; `e2e` keeps the per-status counts.
     """
 
     def __init__(self, codec: Codec, streams: Sequence[str], sender: str = VEHICLE_NODE,
@@ -247,7 +250,10 @@ class FrameDecoder:
         wire = codec.wire
         self.receiver = wire.receiver(sender, poly=poly)
         self.e2e = self.receiver.e2e
+        self._check = self.e2e.check
         self.unwrap = VehicleTimeUnwrapper()
+        self.last_t = [-math.inf] * len(streams)
+        """Receive time [s] of the newest accepted frame per stream (-inf: none yet)."""
         index = {s: i for i, s in enumerate(streams)}
         # CAN ID -> (stream index, unpacker of the builder's fields, typed builder,
         # index of VehicleTime in those fields or None)
@@ -262,19 +268,22 @@ class FrameDecoder:
             self._routes[arb_id] = (index[stream], wire.unpacker(spec.name, fields),
                                     _DECODERS[spec.name], vt_index)
 
-    def decode(self, arb_id: int, data: bytes | bytearray,
-               t_s: float) -> tuple[int, Any] | None:
-        """(stream index, typed value received at t_s [s]) of an accepted frame, else None."""
-        status = self.e2e.check(arb_id, data, t_s)
+    def deliver(self, arb_id: int, data: bytes | bytearray, t_s: float,
+                buckets: Sequence[MutableSequence[Any]]) -> None:
+        """E2E-check one frame received at t_s [s]; if accepted, append its typed value to
+        its stream's bucket and note t_s in last_t."""
+        status = self._check(arb_id, data, t_s)
         if status is not _E2E_OK and status is not _E2E_OK_SOME_LOST:
-            return None
-        route = self._routes.get(arb_id)
-        if route is None:
-            return None
-        k, unpack, build, vt_index = route
+            return
+        try:
+            k, unpack, build, vt_index = self._routes[arb_id]
+        except KeyError:  # an accepted frame that is no measurement
+            return
         values = unpack(data)
         tv = None if vt_index is None else self.unwrap.update(values[vt_index])
-        return k, build(values, t_s, tv)
+        buckets[k].append(build(values, t_s, tv))
+        if t_s > self.last_t[k]:
+            self.last_t[k] = t_s
 
 
 def _getter(keys: tuple[Any, ...]) -> Callable[[Any], tuple[Any, ...]]:
