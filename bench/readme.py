@@ -26,9 +26,12 @@ ratio, target, meets). `make bench-quick` (`python -m bench --quick`, under a mi
 same rows from shorter runs (noisier); `python -m bench --only can,tick` runs some modules, and
 `python -m bench.readme` rewrites this section from `bench/results.json`. Figure and baseline
 are measured in alternating rounds and reported as medians of the repeats, so a change of the
-machine's load hits both; compute figures are CPU time of the thread (time other processes
-hold the core does not count), the real-time loop rows are wall time. How and why:
-[docs/performance.md](docs/performance.md).
+machine's load hits both (the SIL tick's baseline runs inside the run, a block every 100
+ticks); compute figures are CPU time of the thread (time other processes hold the core does
+not count), the real-time loop rows are wall time. To compare two versions of the hot path on
+a busy machine, `python -m bench.opcodes --vehicle diffdrive|ackermann` counts the Python
+opcodes per lockstep tick by module, the same on every machine and under any load. How and
+why: [docs/performance.md](docs/performance.md).
 """
 
 _MISSING = (
