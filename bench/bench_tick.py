@@ -74,38 +74,38 @@ def _interleaved_run(vehicle: str, max_time_s: float,
     docking, a baseline block timed after every BASELINE_EVERY_TICKS ticks (module doc)."""
     clock = SimClock()
     rig = SilRig(clock, vehicle=vehicle)
-    spent = {"ticks_s": 0.0, "baseline_s": 0.0, "calls": 0}
-    ticks_in_chunk = 0
-    chunk_t0 = cpu_s()
+    ticks_s = baseline_s = 0.0
+    ticks_in_chunk = blocks = 0
+    chunk_t0 = 0.0
 
     def tick(t_s: float, dt_s: float) -> None:
-        nonlocal ticks_in_chunk, chunk_t0
+        nonlocal ticks_s, baseline_s, ticks_in_chunk, blocks, chunk_t0
         rig.tick(t_s, dt_s)
         ticks_in_chunk += 1
         if ticks_in_chunk == BASELINE_EVERY_TICKS:
-            spent["ticks_s"] += cpu_s() - chunk_t0
+            ticks_s += cpu_s() - chunk_t0
             for _ in range(BASELINE_WARMUP_CALLS):
                 baseline()
             t0 = cpu_s()
             for _ in range(BASELINE_BLOCK_CALLS):
                 baseline()
             chunk_t0 = cpu_s()
-            spent["baseline_s"] += chunk_t0 - t0
-            spent["calls"] += BASELINE_BLOCK_CALLS
+            baseline_s += chunk_t0 - t0
+            blocks += 1
             ticks_in_chunk = 0
 
     runner = FixedRateRunner(clock, rig.rate_hz, tick)
     try:
         chunk_t0 = cpu_s()
         stats = runner.run(duration_s=max_time_s, stop_when=rig.done)
-        spent["ticks_s"] += cpu_s() - chunk_t0
+        ticks_s += cpu_s() - chunk_t0
     finally:
         rig.close()
-    if not spent["calls"]:  # a run shorter than one chunk: one block after it
+    if blocks:
+        base_us = baseline_s / (blocks * BASELINE_BLOCK_CALLS) * 1e6
+    else:  # a run shorter than one chunk: one block after it
         base_us = mean_call_us(baseline, BASELINE_BLOCK_CALLS)
-    else:
-        base_us = spent["baseline_s"] / spent["calls"] * 1e6
-    return spent["ticks_s"] / stats.ticks * 1e6, base_us
+    return ticks_s / stats.ticks * 1e6, base_us
 
 
 def _lockstep_run(vehicle: str, max_time_s: float) -> tuple[float, SilRig]:

@@ -407,13 +407,6 @@ class VehicleSim(LockstepVehicle):
     def stats(self) -> dict[str, int]:
         """Counters: frames sent/received, tx errors, fault-injector and firmware counts."""
         fw = self.firmware
-        if self._direct_tx:  # the injector was bypassed: every frame offered was delivered
-            tx_stats = self.tx_faults.stats
-            tx_stats.offered = tx_stats.delivered = self.frames_sent + self.tx_errors
-        if self._direct_rx:  # likewise: every command read was offered, delivered at its tick
-            rx_stats = self.rx_faults.stats
-            rx_stats.offered = self.frames_received
-            rx_stats.delivered = self.frames_received - len(self._rx_direct)
         out = {
             "frames_sent": self.frames_sent,
             "frames_received": self.frames_received,
@@ -433,4 +426,10 @@ class VehicleSim(LockstepVehicle):
             for name in ("offered", "lost", "busoff_dropped", "outage_dropped", "corrupted",
                          "duplicated", "reordered", "delivered"):
                 out[f"{prefix}_{name}"] = getattr(ff.stats, name)
+        # a bypassed injector counted nothing: its offered and delivered frames are these
+        if self._direct_tx:  # every frame offered was delivered
+            out["tx_offered"] = out["tx_delivered"] = self.frames_sent + self.tx_errors
+        if self._direct_rx:  # every command read was offered, delivered at its tick
+            out["rx_offered"] = self.frames_received
+            out["rx_delivered"] = self.frames_received - len(self._rx_direct)
         return out

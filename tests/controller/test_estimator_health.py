@@ -19,11 +19,17 @@ def _exact(clock: StreamClock, p: EstimatorParams, t_s: float) -> tuple[str, ...
     return tuple(s for s in watched if t_s - clock.last(s) > p.max_age_s(s))
 
 
-def test_a_stream_goes_stale_just_after_its_deadline_while_the_shortcut_holds() -> None:
+def _required_seen_at_1s() -> tuple[StreamClock, EstimatorParams]:
+    """A clock of default parameters whose required streams were last seen at 1.0 s."""
     p = EstimatorParams()
     clock = StreamClock(p)
     for s in ("odometry", "imu", "dock_pose"):
         clock.seen(s, 1.0)
+    return clock, p
+
+
+def test_a_stream_goes_stale_just_after_its_deadline_while_the_shortcut_holds() -> None:
+    clock, p = _required_seen_at_1s()
     assert clock.stale(1.0) == ()
     assert clock.stale(1.0 + 0.999 * p.max_age_odometry_s) == ()  # answered by the shortcut
     clock.seen("dock_pose", 1.05)  # a newer sample moves a deadline later: the shortcut stays
@@ -34,10 +40,7 @@ def test_a_stream_goes_stale_just_after_its_deadline_while_the_shortcut_holds() 
 
 
 def test_an_optional_stream_seen_joins_the_watched_set_at_once() -> None:
-    p = EstimatorParams()
-    clock = StreamClock(p)
-    for s in ("odometry", "imu", "dock_pose"):
-        clock.seen(s, 1.0)
+    clock, p = _required_seen_at_1s()
     assert clock.stale(1.01) == ()
     clock.seen("local_pose", 1.01)
     late = 1.01 + 1.001 * p.max_age_s("local_pose")

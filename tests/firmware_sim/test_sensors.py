@@ -201,11 +201,17 @@ def test_encoder_wraps_equal_the_bridge_helpers(t_s: float, offset_s: float, lef
     assert d["RightTicks"] == wrap_ticks(math.floor(right * per_rad))
 
 
-def test_block_draws_equal_single_draws() -> None:
-    """RandomSource.normals(n) gives the same numbers as n calls of normal() (across blocks)."""
-    a, b = RandomStreams(5).get("imu"), RandomStreams(5).get("imu")
-    singles = [a.normal() for _ in range(3000)]
-    blocks = b.normals(7) + b.normals(1500) + b.normals(1493)
+@pytest.mark.parametrize(("stream", "one", "many", "sizes"), [
+    ("imu", "normal", "normals", (7, 1500, 1493)),
+    ("dock", "uniform", "uniforms", (4, 1500, 1496)),
+])
+def test_block_draws_equal_single_draws(stream: str, one: str, many: str,
+                                        sizes: tuple[int, ...]) -> None:
+    """RandomSource.normals(n) / uniforms(n) give the same numbers as n calls of normal() /
+    uniform() (across blocks)."""
+    a, b = RandomStreams(5).get(stream), RandomStreams(5).get(stream)
+    singles = [getattr(a, one)() for _ in range(sum(sizes))]
+    blocks = [x for n in sizes for x in getattr(b, many)(n)]
     assert singles == blocks
 
 
@@ -224,14 +230,6 @@ def test_implausible_encoder_jump_is_detected_only_beyond_the_speed_limit() -> N
     assert enc.implausible
     enc.sample(0.51, s)
     assert not enc.implausible
-
-
-def test_block_uniform_draws_equal_single_draws() -> None:
-    """RandomSource.uniforms(n) gives the same numbers as n calls of uniform() (across blocks)."""
-    a, b = RandomStreams(5).get("dock"), RandomStreams(5).get("dock")
-    singles = [a.uniform() for _ in range(3000)]
-    blocks = b.uniforms(4) + b.uniforms(1500) + b.uniforms(1496)
-    assert singles == blocks
 
 
 def test_camera_values_are_the_sample_without_latency() -> None:
