@@ -25,6 +25,7 @@ one update's work.
 from __future__ import annotations
 
 import math
+import struct
 
 import numpy as np
 
@@ -144,7 +145,7 @@ def border_inverse(Si: Flat, Si_y: list[float], col: list[float], s_last: float,
 class _UpdateWork:
     """Work arrays of an m-row update, allocated once."""
 
-    __slots__ = ("HP", "HPt", "HP_lead", "S", "G", "G_flat", "KtKy", "K", "Ky")
+    __slots__ = ("HP", "HPt", "HP_lead", "S", "G", "G_layout", "G_bytes", "KtKy", "K", "Ky")
 
     def __init__(self, m: int) -> None:
         """Arrays for m measurement rows."""
@@ -153,7 +154,10 @@ class _UpdateWork:
         self.HP_lead = self.HP[:m - 1]  # H P of all rows but the last (a view)
         self.S = np.zeros((m, m))  # H P H' (without R)
         self.G = np.zeros((m + 1, m))  # [S^-1 ; (S^-1 y)']
-        self.G_flat = self.G.reshape((m + 1) * m)  # G row-major (a view: one write per update)
+        # G's memory as (m + 1) * m row-major doubles: one write per update from Python floats
+        # (struct writes a list of floats about twice as fast as numpy's sequence assignment)
+        self.G_layout = struct.Struct(f"{(m + 1) * m}d")
+        self.G_bytes = memoryview(self.G).cast("B")
         self.KtKy = np.zeros((m + 1, NX))  # G H P = [K' ; (K y)']
         self.K = self.KtKy[:m].T  # K (NX x m, a view)
         self.Ky = self.KtKy[m]  # K y (a view)
@@ -210,7 +214,7 @@ class GatedEkf:
         w = self._work[len(Si_y)]
         if HP is None:
             HP = w.HP
-        w.G_flat[:] = Si + Si_y
+        w.G_layout.pack_into(w.G_bytes, 0, *Si, *Si_y)
         w.G.dot(HP, out=w.KtKy)
         x = self.x
         x += w.Ky

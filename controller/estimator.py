@@ -235,6 +235,10 @@ class DockEstimator:
         self.delay = DelayCompensation(p.vehicle_clock_synchronised, p.max_transport_delay_s)
         self._observe_delay = p.compensate_transport_delay
         self._half_track_m = 0.5 * p.track_width_m
+        self._handlers = (self.add_odometry, self.add_wheel_distance, self.add_body_velocity,
+                          self.add_imu, self.add_steering, self.add_local_pose,
+                          self.add_dock_pose)
+        """The sample handlers in the order of _apply_in_order's groups (bound once)."""
         self.reset()
 
     # ------------------------------------------------------------------ lifecycle
@@ -380,10 +384,9 @@ class DockEstimator:
     def _apply_in_order(self, groups: tuple[tuple[object, ...], ...]) -> None:
         """Apply the samples of groups (speeds, imu, steering, local pose, dock pose) in
         receive-time order; ties in group order, then arrival order."""
-        handlers = (self.add_odometry, self.add_wheel_distance, self.add_body_velocity,
-                    self.add_imu, self.add_steering, self.add_local_pose, self.add_dock_pose)
+        handlers = self._handlers
         events = [(s.t_s, k, i, s) for k, group in enumerate(groups)  # type: ignore[attr-defined]
-                  for i, s in enumerate(group)]
+                  if group for i, s in enumerate(group)]
         events.sort()  # (t, group, index) are unique: the samples themselves are never compared
         for _, kind, _, sample in events:
             handlers[kind](sample)  # type: ignore[operator]
