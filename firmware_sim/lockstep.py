@@ -1,7 +1,7 @@
 """What both lockstep SIL vehicles (CAN VehicleSim, MAVLink MavlinkVehicle) share.
 
 - `Truth`: the ground truth a vehicle reports (side API, never on the wire).
-- `Schedule`: due times k * period in integer microseconds, without drift.
+- `due_times_us`: due times k * period in integer microseconds, without drift.
 - `LockstepVehicle`: `step(dt_s)` on the firmware's substep grid: read the inputs, then at
   each grid time tick the firmware, advance the plant to the next grid time (split where
   the caller's step ends inside a substep) and run the end-of-substep work.
@@ -11,7 +11,9 @@
 
 from __future__ import annotations
 
+import itertools
 import math
+from collections.abc import Iterator
 from typing import NamedTuple
 
 from firmware_sim.car_plant import AckermannPlant
@@ -55,33 +57,18 @@ class Truth(NamedTuple):
         return (self.x_m, self.y_m, self.yaw_rad)
 
 
-class Schedule:
-    """Due times k * period (k >= 1) in integer microseconds, without drift."""
+def due_times_us(rate_hz: float) -> Iterator[int]:
+    """Due times k * period [us] (k = 1, 2, ...) of a stream at rate_hz, rounded, without drift.
 
-    __slots__ = ("period_us", "k", "next_us", "_step_us")
-
-    def __init__(self, rate_hz: float) -> None:
-        self.period_us = 1e6 / rate_hz
-        self.k = 1
-        """Index of the next due time (counted only for a period of fractional microseconds)."""
-        self.next_us = round(self.period_us)
-        # whole-microsecond period (100 Hz: 10000): k * period is exact, so next += period
-        self._step_us = self.next_us if self.period_us == self.next_us else 0
-
-    def due(self, t_us: int) -> bool:
-        """True (and advance) if the next due time is <= t_us."""
-        if t_us >= self.next_us:
-            self.advance()
-            return True
-        return False
-
-    def advance(self) -> None:
-        """Move on to the next due time."""
-        if self._step_us:
-            self.next_us += self._step_us
-        else:
-            self.k += 1
-            self.next_us = round(self.k * self.period_us)
+    Each is computed from k (15 Hz: 66667, 133333, 200000, ...), or counted on in steps of a
+    whole-microsecond period (100 Hz: 10000, 20000, ...); an iterator, so the next due time
+    is one next() (no Python call per frame).
+    """
+    period_us = 1e6 / rate_hz
+    step_us = round(period_us)
+    if period_us == step_us:  # k * period is exact: counting gives the same integers
+        return itertools.count(step_us, step_us)
+    return map(round, map(period_us.__mul__, itertools.count(1)))
 
 
 class LockstepVehicle:

@@ -53,7 +53,7 @@ from firmware_sim.ahrs import Ahrs
 from firmware_sim.autopilot import Autopilot
 from firmware_sim.faults import FrameFaults
 from firmware_sim.firmware import FirmwareState
-from firmware_sim.lockstep import LockstepVehicle, PlantTracker, Schedule, Truth
+from firmware_sim.lockstep import LockstepVehicle, PlantTracker, Truth, due_times_us
 from firmware_sim.mavlink_commands import CommandHandler
 from firmware_sim.mavlink_io import PacketFramer, PacketSink, Transport
 from firmware_sim.mavlink_telemetry import MESSAGE_IDS, StreamScheduler
@@ -104,9 +104,13 @@ class MavlinkVehicle(LockstepVehicle):
         """False: the autopilot sends no HEARTBEAT (a heartbeat-loss fault); all else goes on."""
         self._hb_loss = tuple((round(w.start_s * 1e6), round((w.start_s + w.duration_s) * 1e6))
                               for w in f.heartbeat_loss)
-        self._sched_imu = Schedule(sens.imu.rate_hz)
-        self._sched_dock = Schedule(sens.dock.rate_hz)
-        self._sched_cam_hb = Schedule(1.0)
+        # per stream: the next due time [us] and the iterator of the ones after it
+        self._imu_times = due_times_us(sens.imu.rate_hz)
+        self._imu_due_us = next(self._imu_times)
+        self._dock_times = due_times_us(sens.dock.rate_hz)
+        self._dock_due_us = next(self._dock_times)
+        self._cam_hb_times = due_times_us(1.0)
+        self._cam_hb_due_us = next(self._cam_hb_times)
         self._dock_latency_us = round(sens.dock.latency_s * 1e6)
         self._dock_pending: deque[tuple[int, int, dict[str, float]]] = deque()
         self._imu_sample = (0.0, 0.0, 0.0)
@@ -237,8 +241,8 @@ class MavlinkVehicle(LockstepVehicle):
         self.tracker.at_grid()
         s = self.plant.s
         t_s = t_us * 1e-6
-        if t_us >= self._sched_imu.next_us:
-            self._sched_imu.advance()
+        if t_us >= self._imu_due_us:
+            self._imu_due_us = next(self._imu_times)
             self._imu_sample = self.imu.values(t_s, s)
         self.ahrs.update(s)
         for name in self.streams.due(t_us):
@@ -258,12 +262,12 @@ class MavlinkVehicle(LockstepVehicle):
 
     def _camera(self, t_us: int, t_s: float) -> None:
         """Dock camera: images on its schedule, LANDING_TARGET latency_s later, 1 Hz heartbeat."""
-        if t_us >= self._sched_cam_hb.next_us:
-            self._sched_cam_hb.advance()
+        if t_us >= self._cam_hb_due_us:
+            self._cam_hb_due_us = next(self._cam_hb_times)
             self._send(msgs.camera_heartbeat(), t_us, camera=True)
         pending = self._dock_pending
-        if t_us >= self._sched_dock.next_us:
-            self._sched_dock.advance()
+        if t_us >= self._dock_due_us:
+            self._dock_due_us = next(self._dock_times)
             image = self.camera.sample(t_s, self.plant.s)
             pending.append((t_us + self._dock_latency_us, t_us, image))
         while pending and pending[0][0] <= t_us:

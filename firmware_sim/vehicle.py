@@ -57,7 +57,7 @@ from bridge.wire import Wire
 from firmware_sim.car_plant import AckermannPlant
 from firmware_sim.faults import FrameFaults
 from firmware_sim.firmware import Firmware
-from firmware_sim.lockstep import LockstepVehicle, PlantTracker, Schedule, Truth
+from firmware_sim.lockstep import LockstepVehicle, PlantTracker, Truth, due_times_us
 from firmware_sim.plant import DiffDrivePlant, Dock, Floor, PlantState
 from firmware_sim.rng import RandomStreams
 from firmware_sim.scenario import Scenario
@@ -140,15 +140,28 @@ class VehicleSim(LockstepVehicle):
         self._emit_steer = self._emitters["STEER_FB"]
         self._emit_dock = self._emitters["DOCK_POSE"]
         self._emit_veh_status = self._emitters["VEH_STATUS"]
-        self._sched_odom = Schedule(sens.encoder.rate_hz)
-        self._sched_imu = Schedule(sens.imu.rate_hz)
-        self._sched_dock = Schedule(sens.dock.rate_hz)
-        self._sched_steer = Schedule(sens.steer.rate_hz)
-        self._sched_status = Schedule(sens.status.rate_hz)
+        # per stream: the next due time [us] and the iterator of the ones after it
+        self._odom_times = due_times_us(sens.encoder.rate_hz)
+        self._odom_due_us = next(self._odom_times)
+        self._imu_times = due_times_us(sens.imu.rate_hz)
+        self._imu_due_us = next(self._imu_times)
+        self._steer_times = due_times_us(sens.steer.rate_hz)
+        # the diff drive has no steering sensor: never due
+        self._steer_due_us: float = next(self._steer_times) if self.is_car else math.inf
+        self._dock_times = due_times_us(sens.dock.rate_hz)
+        self._dock_due_us = next(self._dock_times)
+        self._status_times = due_times_us(sens.status.rate_hz)
+        self._status_due_us = next(self._status_times)
+        rates = [sens.encoder.rate_hz, sens.imu.rate_hz, sens.dock.rate_hz, sens.status.rate_hz]
+        if self.is_car:
+            rates.append(sens.steer.rate_hz)
+        # a stream whose period is the substep is due at every grid time (the grid is k * h):
+        # then the sensors are sampled at each one and no next sensor time is kept
+        self._sample_every_grid = any(1e6 / rate == self.h_us for rate in rates)
         self._dock_latency_us = round(sens.dock.latency_s * 1e6)
         # images waiting for their latency: (send time, image time [us], values but Latency)
         self._dock_pending: deque[tuple[int, int, tuple[float, ...]]] = deque()
-        self._next_sensor_us = 0
+        self._next_sensor_us: float = 0
         self._ctrl_ids = frozenset(self.wire.ids_sent_by("CTRL"))
         self.tracker = PlantTracker(scenario, self.plant.s, dock, self.battery, self.h_s)
         self._next_tick_us = 0
@@ -254,32 +267,29 @@ class VehicleSim(LockstepVehicle):
                 self._flush_tx(t_us)
 
     def _sample_sensors(self, t_us: int) -> None:
+        """Sample every sensor due at grid time t_us [us] and emit its frame (fixed order)."""
         t_s = t_us * 1e-6
         s = self.plant.s
         fw = self.firmware
-        so = self._sched_odom
-        if t_us >= so.next_us:
-            so.advance()
+        if t_us >= self._odom_due_us:
+            self._odom_due_us = next(self._odom_times)
             enc = self.encoders
             self._emit_odom(t_us, enc.values(t_s, s))
             if enc.implausible or enc.frozen:
                 fw.note_sensor_fault()
-        si = self._sched_imu
-        if t_us >= si.next_us:
-            si.advance()
+        if t_us >= self._imu_due_us:
+            self._imu_due_us = next(self._imu_times)
             self._emit_imu(t_us, self.imu.values(t_s, s))
             if self.imu.frozen:
                 fw.note_sensor_fault()
-        st = self._sched_steer
-        if self.is_car and t_us >= st.next_us:
-            st.advance()
+        if t_us >= self._steer_due_us:
+            self._steer_due_us = next(self._steer_times)
             self._emit_steer(t_us, self.steer_sensor.values(t_s, s))
             if self.steer_sensor.frozen:
                 fw.note_sensor_fault()
         pending = self._dock_pending
-        sd = self._sched_dock
-        if t_us >= sd.next_us:
-            sd.advance()
+        if t_us >= self._dock_due_us:
+            self._dock_due_us = next(self._dock_times)
             pending.append((t_us + self._dock_latency_us, t_us, self.camera.values(t_s, s)))
             if self.camera.frozen:
                 fw.note_sensor_fault()
@@ -288,16 +298,20 @@ class VehicleSim(LockstepVehicle):
             # Latency = image time to transmission, as the sensor knows it (substep grid)
             latency_s = min((t_us - t_image_us) * 1e-6, self.camera.latency_max_s)
             self._emit_dock(t_us, (*values, latency_s))
-        ss = self._sched_status
-        if t_us >= ss.next_us:
-            ss.advance()
+        if t_us >= self._status_due_us:
+            self._status_due_us = next(self._status_times)
             self._emit_status(t_us, t_s)
-        nxt = min(so.next_us, si.next_us, sd.next_us, ss.next_us)
-        if self.is_car and st.next_us < nxt:
-            nxt = st.next_us
+        if not self._sample_every_grid:
+            self._next_sensor_us = self._earliest_due_us()
+
+    def _earliest_due_us(self) -> float:
+        """The earliest due time [us] of any stream or waiting image (when to sample next)."""
+        nxt = min(self._odom_due_us, self._imu_due_us, self._steer_due_us, self._dock_due_us,
+                  self._status_due_us)
+        pending = self._dock_pending
         if pending and pending[0][0] < nxt:
             nxt = pending[0][0]
-        self._next_sensor_us = nxt
+        return nxt
 
     def _emit_status(self, t_us: int, t_s: float) -> None:
         """Encode the VEH_STATUS frame: state, dock contact, charging, battery, error flags."""
