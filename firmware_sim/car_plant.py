@@ -11,6 +11,7 @@ firmware_sim.plant (its module docstring).
 from __future__ import annotations
 
 import math
+from collections.abc import Iterator
 
 from firmware_sim.plant import (
     G_MPS2,
@@ -65,6 +66,8 @@ class AckermannPlant:
         self.slip_right = Slip(vp.slip_noise_std, vp.slip_corr_time_s, h_s, slip_right)
         self._kl = self.inv_r_left / (1.0 + self.slip_left.value)
         self._kr = self.inv_r_right / (1.0 + self.slip_right.value)
+        self._slip_factors: Iterator[tuple[float, float]] = iter(())
+        """(left, right) wheel angle / ground distance factors of the coming substeps."""
         yaw = wrap_angle(yaw_rad)
         self.speed_cg_mps = 0.0
         """Longitudinal state of (5.8): speed of the centre of gravity [m/s]."""
@@ -82,10 +85,18 @@ class AckermannPlant:
         return d
 
     def begin_substep(self) -> None:
-        """Start a substep (once per firmware tick): draw its wheel slip (held over it)."""
-        self._kl = self.inv_r_left / (1.0 + self.slip_left.step())
-        self._kr = self.inv_r_right / (1.0 + self.slip_right.step())
+        """Start a substep (once per firmware tick): its wheel slip factors (held over it)."""
+        k = next(self._slip_factors, None)
+        if k is None:
+            self._slip_factors = iter(self._slip_factor_block())
+            k = next(self._slip_factors)
+        self._kl, self._kr = k
 
+    def _slip_factor_block(self) -> list[tuple[float, float]]:
+        """(left, right) factors 1 / (r (1 + slip)) of the next slip block."""
+        il, ir = self.inv_r_left, self.inv_r_right
+        return [(il / (1.0 + a), ir / (1.0 + b))
+                for a, b in zip(self.slip_left.block(), self.slip_right.block(), strict=True)]
 
     def step(self, force_n: float, steer_cmd_rad: float, brake_decel_mps2: float = 0.0) -> None:
         """Advance one substep: drive force u [N], steering command [rad]; brake if decel > 0."""

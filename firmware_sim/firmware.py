@@ -112,6 +112,9 @@ class Firmware:
         self.brake_decel_mps2 = 0.0
         self.brake_engaged = False
         """Diff drive: holding brake engaged, motors off (ESTOP / WATCHDOG once ramped to zero)."""
+        self.motors_driving = False
+        """The actuators are being driven since the latest tick (a drive force or a wheel speed
+        setpoint; for the battery drain)."""
         self._integral = 0.0
         self.phase = 0
         self.fault_code = 0
@@ -261,12 +264,15 @@ class Firmware:
             self._flags |= ErrorFlag.WATCHDOG_TRIPPED
             self._zero_targets()
         driving = state is _OK and self.mode == MODE_DRIVE
-        if self.is_car:
+        if self.is_car:  # it brakes at the ramp rate (brake_decel_mps2), brake_engaged stays off
             decel = self._estop_decel if state is _ESTOP else self._decel
             self._tick_car(driving, decel, 0.5 * (left_rim_mps + right_rim_mps))
-        elif driving:
+            self.motors_driving = self.force_n != 0.0
+            return
+        if driving:
             self.setpoint_left_mps = self.target_left_mps
             self.setpoint_right_mps = self.target_right_mps
+            self.brake_engaged = False
         else:
             if self.setpoint_left_mps or self.setpoint_right_mps:
                 step = (self._estop_decel if state is _ESTOP else self._decel) * self.h_s
@@ -275,8 +281,7 @@ class Firmware:
             # stop category 1: the holding brake closes (motors off) once the ramp is done
             self.brake_engaged = state is not _OK and not (
                 self.setpoint_left_mps or self.setpoint_right_mps)
-            return
-        self.brake_engaged = False
+        self.motors_driving = self.setpoint_left_mps != 0.0 or self.setpoint_right_mps != 0.0
 
     def _tick_car(self, driving: bool, decel: float, speed_mps: float) -> None:
         vp = self.vp
@@ -326,11 +331,4 @@ class Firmware:
         if low_battery:
             flags |= ErrorFlag.LOW_BATTERY
         return int(flags)
-
-    @property
-    def motors_driving(self) -> bool:
-        """True if the actuators are being driven (for the battery drain)."""
-        if self.is_car:
-            return self.force_n != 0.0
-        return self.setpoint_left_mps != 0.0 or self.setpoint_right_mps != 0.0
 

@@ -342,40 +342,33 @@ class Slip:
     """Ornstein-Uhlenbeck slip fraction with stationary std `std` and correlation time.
 
     value_k = phi value_(k-1) + q n_k (n_k standard normal, phi = exp(-h / corr),
-    q = std sqrt(1 - phi^2)), computed SLIP_BLOCK values at a time from the source and
-    handed out one per substep by a list iterator.
+    q = std sqrt(1 - phi^2)), one value per substep, computed SLIP_BLOCK values at a time
+    (`block()`) from the source; a zero std draws nothing and stays at 0.
     """
 
     SLIP_BLOCK = 256
 
-    __slots__ = ("value", "_phi", "_q", "_rng", "_values")
+    __slots__ = ("value", "_phi", "_q", "_rng")
 
     def __init__(self, std: float, corr_time_s: float, h_s: float, rng: RandomSource) -> None:
         self._phi = math.exp(-h_s / corr_time_s)
         self._q = std * math.sqrt(1.0 - self._phi * self._phi)
         self._rng = rng
         self.value = std * rng.normal() if std > 0.0 else 0.0
-        self._values: Iterator[float] = iter(())
+        """The latest value (the last one of the latest block; the initial one before)."""
 
-    def step(self) -> float:
-        """Advance one substep; return the slip fraction."""
-        v = next(self._values, None)
-        if v is None:
-            if not self._q:
-                return self.value
-            self._values = iter(self._block())
-            v = next(self._values)
-        self.value = v
-        return v
-
-    def _block(self) -> list[float]:
-        """The next SLIP_BLOCK values of the process (SLIP_BLOCK normal draws)."""
-        phi, q = self._phi, self._q
+    def block(self) -> list[float]:
+        """The values of the next SLIP_BLOCK substeps (SLIP_BLOCK normal draws if std > 0)."""
         v = self.value
+        if not self._q:
+            return [v] * self.SLIP_BLOCK
+        phi, q = self._phi, self._q
         out = []
+        append = out.append
         for n in self._rng.normals(self.SLIP_BLOCK):
             v = v * phi + q * n
-            out.append(v)
+            append(v)
+        self.value = v
         return out
 
 
@@ -431,6 +424,8 @@ class DiffDrivePlant:
         self.slip_right = Slip(vp.slip_noise_std, vp.slip_corr_time_s, h_s, slip_right)
         self._kl = self.scale_left * (1.0 + self.slip_left.value)
         self._kr = self.scale_right * (1.0 + self.slip_right.value)
+        self._slip_factors: Iterator[tuple[float, float]] = iter(())
+        """(left, right) ground/rim factors of the coming substeps of the current slip block."""
         self.s = PlantState(x_m=x_m, y_m=y_m, yaw_rad=wrap_angle(yaw_rad))
         self.s.press_m = dock.press_m(x_m, y_m, self.s.yaw_rad)
 
@@ -444,9 +439,18 @@ class DiffDrivePlant:
         return a
 
     def begin_substep(self) -> None:
-        """Start a substep (once per firmware tick): draw its slip (held over it)."""
-        self._kl = self.scale_left * (1.0 + self.slip_left.step())
-        self._kr = self.scale_right * (1.0 + self.slip_right.step())
+        """Start a substep (once per firmware tick): its wheel slip factors (held over it)."""
+        k = next(self._slip_factors, None)
+        if k is None:
+            self._slip_factors = iter(self._slip_factor_block())
+            k = next(self._slip_factors)
+        self._kl, self._kr = k
+
+    def _slip_factor_block(self) -> list[tuple[float, float]]:
+        """(left, right) ground/rim factors scale * (1 + slip) of the next slip block."""
+        sl, sr = self.scale_left, self.scale_right
+        return [(sl * (1.0 + a), sr * (1.0 + b))
+                for a, b in zip(self.slip_left.block(), self.slip_right.block(), strict=True)]
 
 
     def step(self, left_set_mps: float, right_set_mps: float, braked: bool = False) -> None:

@@ -62,7 +62,7 @@ _TIME_RAW_MOD = 1 << 20
 
 
 class _Clip:
-    """Clamp values to a DBC signal's [minimum, maximum]."""
+    """The DBC [minimum, maximum] of a message's signals, what a sensor clamps its values to."""
 
     def __init__(self, wire: Wire, message: str) -> None:
         self._ranges = {s.name: (s.minimum, s.maximum) for s in wire.message(message).user_signals}
@@ -70,10 +70,6 @@ class _Clip:
     def bounds(self, signal: str) -> tuple[float, float]:
         """(minimum, maximum) of a signal."""
         return self._ranges[signal]
-
-    def __call__(self, signal: str, value: float) -> float:
-        lo, hi = self._ranges[signal]
-        return lo if value < lo else hi if value > hi else value
 
 
 _NO_DETECTION = (0.0, 0.0, 0.0, 0, 0)
@@ -325,7 +321,7 @@ class SteeringSensor:
         self._std = math.radians(p.noise_std_deg)
         self._rng = rng
         self._freeze = _freeze_windows(faults, "steer")
-        self._clip = _Clip(wire, "STEER_FB")
+        self._bounds = _Clip(wire, "STEER_FB").bounds("SteerAngle")
         self._last: tuple[float] | None = None
         self.frozen = False
         """The latest sample repeated the previous one (freeze fault)."""
@@ -344,7 +340,8 @@ class SteeringSensor:
             self.frozen = True
             return self._last
         self.frozen = False
-        out = (self._clip("SteerAngle", value),)
+        lo, hi = self._bounds
+        out = (lo if value < lo else hi if value > hi else value,)
         self._last = out
         return out
 

@@ -458,8 +458,8 @@ def test_reported_velocities_and_acceleration_are_the_values_at_the_step_end() -
 
 
 def test_slip_is_the_ou_recursion_of_its_normal_draws_across_blocks() -> None:
-    """Slip.step() hands out v_k = phi v_(k-1) + q n_k of its source's normals, block after block;
-    a zero std draws nothing and stays 0."""
+    """Slip.block() hands out v_k = phi v_(k-1) + q n_k of its source's normals, block after
+    block; a zero std draws nothing and stays 0."""
     std, corr, h = 0.02, 0.5, 0.01
     slip = Slip(std, corr, h, RandomStreams(9).get("slip_left"))
     twin = RandomStreams(9).get("slip_left")
@@ -467,10 +467,15 @@ def test_slip_is_the_ou_recursion_of_its_normal_draws_across_blocks() -> None:
     q = std * math.sqrt(1.0 - phi * phi)
     v = std * twin.normal()
     assert slip.value == v
-    for _ in range(3 * Slip.SLIP_BLOCK + 5):
-        v = v * phi + q * twin.normal()
-        assert slip.step() == v == slip.value
+    for _ in range(3):
+        block = slip.block()
+        assert len(block) == Slip.SLIP_BLOCK
+        for got in block:
+            v = v * phi + q * twin.normal()
+            assert got == v
+        assert slip.value == v
     quiet_source = RandomStreams(9).get("slip_right")
     quiet = Slip(0.0, corr, h, quiet_source)
-    assert [quiet.step() for _ in range(5)] == [0.0] * 5
+    assert quiet.block() == [0.0] * Slip.SLIP_BLOCK
+    assert quiet.block() == [0.0] * Slip.SLIP_BLOCK
     assert quiet_source.normal() == RandomStreams(9).get("slip_right").normal()  # no draw taken
