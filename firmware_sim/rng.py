@@ -8,6 +8,9 @@ numbers any existing source produces for a given seed.
 
 from __future__ import annotations
 
+import itertools
+from collections.abc import Iterator
+
 import numpy as np
 
 SOURCE_NAMES: tuple[str, ...] = (
@@ -41,7 +44,7 @@ class RandomSource:
     def normal(self) -> float:
         """One standard normal draw (mean 0, std 1)."""
         if self._ni >= len(self._normal):
-            self._normal = self._gen.standard_normal(_BLOCK).tolist()
+            self._normal = self._normal_block()
             self._ni = 0
         value = self._normal[self._ni]
         self._ni += 1
@@ -57,12 +60,29 @@ class RandomSource:
         out: list[float] = []
         while len(out) < n:
             if self._ni >= len(self._normal):
-                self._normal = self._gen.standard_normal(_BLOCK).tolist()
+                self._normal = self._normal_block()
                 self._ni = 0
             take = min(n - len(out), len(self._normal) - self._ni)
             out.extend(self._normal[self._ni:self._ni + take])
             self._ni += take
         return out
+
+    def normal_groups(self, n: int) -> Iterator[tuple[float, ...]]:
+        """Endless n-tuples of the next standard normal draws (the numbers successive
+        normals(n) calls would give); a C iterator: one next() per group, no Python call.
+
+        It owns the source's normals from then on (draw them through it alone).
+        """
+        rest = self._normal[self._ni:]
+        self._normal, self._ni = [], 0
+        blocks = iter(self._normal_block, None)  # a list is never None: endless
+        draws = itertools.chain(rest, itertools.chain.from_iterable(blocks))
+        # n references to one iterator: each tuple is n consecutive draws
+        return zip(*[draws] * n, strict=True)
+
+    def _normal_block(self) -> list[float]:
+        """The generator's next block of standard normal draws."""
+        return self._gen.standard_normal(_BLOCK).tolist()
 
     def uniform(self) -> float:
         """One uniform draw in [0, 1)."""

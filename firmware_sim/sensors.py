@@ -173,7 +173,7 @@ class Imu:
 
     def __init__(self, p: ImuParams, faults: FaultSpec, rng: RandomSource, wire: Wire) -> None:
         self.p = p
-        self._rng = rng
+        self._noise = rng.normal_groups(4)  # per sample: bias walk, gyro, accel x, accel y
         self.bias_radps = p.yaw_rate_bias_radps
         self._rw_step = p.yaw_rate_bias_rw_radps_rt_s * math.sqrt(1.0 / p.rate_hz)
         self._freeze = _freeze_windows(faults, "imu")
@@ -195,7 +195,7 @@ class Imu:
 
     def values(self, t_s: float, state: PlantState) -> tuple[float, float, float]:
         """IMU signal values at sim time t_s [s], in FIELDS order."""
-        n0, n1, n2, n3 = self._rng.normals(4)  # bias walk, gyro, accel x, accel y
+        n0, n1, n2, n3 = next(self._noise)  # bias walk, gyro, accel x, accel y
         self.bias_radps += self._rw_step * n0
         w = state.omega_radps
         yaw = w + self.bias_radps + self._gyro_std * n1
@@ -319,7 +319,7 @@ class SteeringSensor:
         self, p: SteerSensorParams, faults: FaultSpec, rng: RandomSource, wire: Wire
     ) -> None:
         self._std = math.radians(p.noise_std_deg)
-        self._rng = rng
+        self._noise = rng.normal_groups(1)
         self._freeze = _freeze_windows(faults, "steer")
         self._bounds = _Clip(wire, "STEER_FB").bounds("SteerAngle")
         self._last: tuple[float] | None = None
@@ -335,7 +335,8 @@ class SteeringSensor:
 
     def values(self, t_s: float, state: PlantState) -> tuple[float]:
         """STEER_FB signal values at sim time t_s [s], in FIELDS order."""
-        value = state.steer_rad + self._std * self._rng.normal()
+        (n,) = next(self._noise)
+        value = state.steer_rad + self._std * n
         if self._freeze and self._last is not None and _in_any(self._freeze, t_s):
             self.frozen = True
             return self._last

@@ -215,6 +215,19 @@ def test_block_draws_equal_single_draws(stream: str, one: str, many: str,
     assert singles == blocks
 
 
+@pytest.mark.parametrize(("n", "taken"), [(1, 0), (4, 0), (3, 5)])
+def test_normal_groups_are_the_normals_in_order(n: int, taken: int) -> None:
+    """RandomSource.normal_groups(n) hands out n-tuples of the numbers normal() would give,
+    across blocks, going on from draws already taken."""
+    a, b = RandomStreams(5).get("imu"), RandomStreams(5).get("imu")
+    singles = [a.normal() for _ in range(taken + 3000)]
+    head = [b.normal() for _ in range(taken)]
+    groups = b.normal_groups(n)
+    tuples = [next(groups) for _ in range(3000 // n)]
+    assert all(len(t) == n for t in tuples)
+    assert head + [x for t in tuples for x in t] == singles[:taken + n * (3000 // n)]
+
+
 def test_implausible_encoder_jump_is_detected_only_beyond_the_speed_limit() -> None:
     """A count change above 3 x the speed-limit motion per sample is implausible."""
     vp = VehicleParams()
