@@ -13,6 +13,8 @@ from __future__ import annotations
 import math
 from collections.abc import Iterator
 
+import numpy as np
+
 from firmware_sim.plant import (
     G_MPS2,
     Dock,
@@ -93,10 +95,11 @@ class AckermannPlant:
         self._kl, self._kr = k
 
     def _slip_factor_block(self) -> list[tuple[float, float]]:
-        """(left, right) factors 1 / (r (1 + slip)) of the next slip block."""
-        il, ir = self.inv_r_left, self.inv_r_right
-        return [(il / (1.0 + a), ir / (1.0 + b))
-                for a, b in zip(self.slip_left.block(), self.slip_right.block(), strict=True)]
+        """(left, right) factors 1 / (r (1 + slip)) of the next slip block (numpy: the same
+        IEEE operations per element)."""
+        left = self.inv_r_left / (1.0 + np.array(self.slip_left.block()))
+        right = self.inv_r_right / (1.0 + np.array(self.slip_right.block()))
+        return list(zip(left.tolist(), right.tolist(), strict=True))
 
     def step(self, force_n: float, steer_cmd_rad: float, brake_decel_mps2: float = 0.0) -> None:
         """Advance one substep: drive force u [N], steering command [rad]; brake if decel > 0."""

@@ -73,6 +73,8 @@ import math
 from collections.abc import Iterator
 from dataclasses import dataclass
 
+import numpy as np
+
 from firmware_sim.rng import RandomSource
 from firmware_sim.scenario import DockGeometry, SlopeRegion, VehicleParams
 
@@ -447,10 +449,11 @@ class DiffDrivePlant:
         self._kl, self._kr = k
 
     def _slip_factor_block(self) -> list[tuple[float, float]]:
-        """(left, right) ground/rim factors scale * (1 + slip) of the next slip block."""
-        sl, sr = self.scale_left, self.scale_right
-        return [(sl * (1.0 + a), sr * (1.0 + b))
-                for a, b in zip(self.slip_left.block(), self.slip_right.block(), strict=True)]
+        """(left, right) ground/rim factors scale * (1 + slip) of the next slip block (numpy:
+        the same IEEE operations per element)."""
+        left = self.scale_left * (1.0 + np.array(self.slip_left.block()))
+        right = self.scale_right * (1.0 + np.array(self.slip_right.block()))
+        return list(zip(left.tolist(), right.tolist(), strict=True))
 
 
     def step(self, left_set_mps: float, right_set_mps: float, braked: bool = False) -> None:
