@@ -113,14 +113,17 @@ class AckermannPlant:
         s = self.s
         h = h_s
         std = h == self.h_s
-        # steering actuator: clamp, first-order lag, rate limit
-        target = min(max(steer_cmd_rad, -self.steer_limit), self.steer_limit)
+        # steering actuator: clamp, first-order lag, rate limit (each min(max()), no calls)
+        lim = self.steer_limit
+        cmd = steer_cmd_rad
+        target = -lim if cmd < -lim else lim if cmd > lim else cmd
         delta0 = s.steer_rad
         if delta0 != target:
             e_s = self.steer_e if std else self._steer_e(h)
             delta = target + (delta0 - target) * e_s
             max_d = self._max_steer_step_rad if std else self.steer_rate * h
-            delta = min(max(delta, delta0 - max_d), delta0 + max_d)
+            lo, hi = delta0 - max_d, delta0 + max_d
+            delta = lo if delta < lo else hi if delta > hi else delta
             s.steer_rad = delta
         else:
             delta = target

@@ -161,7 +161,7 @@ class Firmware:
             return
         self.commands_accepted += 1
         sig = unpack(data)  # the _USED signals of the command, Mode first
-        mode = int(sig[0])
+        mode = sig[0]  # Mode and LongType are (1,0) integer signals: unpacked as ints
         if self.state is _OK:
             self._apply(t_us, mode, sig)
             return
@@ -202,7 +202,7 @@ class Firmware:
         if self.is_car:
             _, long_type, longitudinal, steer = sig
             self.target_steer_rad = self._clamp(steer, self._steer_limit)
-            self.speed_mode = int(long_type) == 0
+            self.speed_mode = long_type == 0
             lim = self.vp.max_speed_mps if self.speed_mode else self.vp.max_throttle_n
             value = self._clamp(longitudinal, lim)
             if self.speed_mode:
@@ -308,7 +308,7 @@ class Firmware:
         )
         if -u_lim < u < u_lim or (u >= u_lim and err < 0.0) or (u <= -u_lim and err > 0.0):
             self._integral += err * self.h_s
-        self.force_n = min(max(u, -u_lim), u_lim)
+        self.force_n = -u_lim if u < -u_lim else u_lim if u > u_lim else u  # min(max()), no calls
         self.brake_decel_mps2 = 0.0
 
     # ------------------------------------------------------------------ status

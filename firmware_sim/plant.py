@@ -100,7 +100,7 @@ def wrap_angle(a_rad: float) -> float:
 
 def sinc(z: float) -> float:
     """sin(z)/z, 1 at z = 0."""
-    if abs(z) < 1e-6:
+    if -1e-6 < z < 1e-6:  # |z| < 1e-6
         return 1.0 - z * z / 6.0
     return math.sin(z) / z
 

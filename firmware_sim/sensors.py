@@ -306,7 +306,8 @@ class DockCamera:
                 self.last_outlier = True
                 self.outliers_injected += 1
             if abs(mx) <= self._xy_max and abs(my) <= self._xy_max and abs(myaw) <= self._yaw_max:
-                quality = max(1, min(7, 7 - int(6.0 * r / p.max_range_m)))
+                q = 7 - int(6.0 * r / p.max_range_m)
+                quality = 1 if q < 1 else 7 if q > 7 else q
                 out = (mx, my, myaw, quality, 1)
         self._last = out
         return out
@@ -374,11 +375,14 @@ class Battery:
             v -= p.drain_v_per_s * h_s
         if charging:
             v += p.charge_v_per_s * h_s
-        self.voltage_v = min(max(v, p.empty_v), p.full_v)
+        lo, hi = p.empty_v, p.full_v
+        self.voltage_v = lo if v < lo else hi if v > hi else v  # min(max()) without calls
 
     def measure(self, t_s: float) -> float:
         """Measured voltage [V] at sim time t_s [s] (>= 0)."""
-        value = max(0.0, self.voltage_v + self._std * self._rng.normal())
+        value = self.voltage_v + self._std * self._rng.normal()
+        if not value > 0.0:  # max(0.0, value)
+            value = 0.0
         if self._freeze and self._last is not None and _in_any(self._freeze, t_s):
             self.frozen = True
             return self._last

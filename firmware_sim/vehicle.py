@@ -296,7 +296,10 @@ class VehicleSim(LockstepVehicle):
         while pending and pending[0][0] <= t_us:
             _, t_image_us, values = pending.popleft()
             # Latency = image time to transmission, as the sensor knows it (substep grid)
-            latency_s = min((t_us - t_image_us) * 1e-6, self.camera.latency_max_s)
+            latency_s = (t_us - t_image_us) * 1e-6
+            cap_s = self.camera.latency_max_s
+            if latency_s > cap_s:
+                latency_s = cap_s
             self._emit_dock(t_us, (*values, latency_s))
         if t_us >= self._status_due_us:
             self._status_due_us = next(self._status_times)
@@ -316,7 +319,9 @@ class VehicleSim(LockstepVehicle):
     def _emit_status(self, t_us: int, t_s: float) -> None:
         """Encode the VEH_STATUS frame: state, dock contact, charging, battery, error flags."""
         fw = self.firmware
-        voltage = min(self.battery.measure(t_s), 655.35)
+        voltage = self.battery.measure(t_s)
+        if voltage > 655.35:  # the largest VEH_STATUS BatteryVoltage
+            voltage = 655.35
         if self.battery.frozen:
             fw.note_sensor_fault()
         self._emit_veh_status(t_us, (  # in STATUS_FIELDS order
