@@ -185,7 +185,8 @@ class VehicleSim(LockstepVehicle):
     # ------------------------------------------------------------------ lockstep
     def _read_inputs(self) -> None:
         """Read every frame waiting on the bus into the rx fault injector (now; without rx
-        faults straight into the list the next tick hands to the firmware)."""
+        faults into the list the next tick hands to the firmware, or on a LockstepBus at a grid
+        time straight to the firmware: step() ticks it right after, at this time)."""
         ctrl = self._ctrl_ids
         drain = self._drain_frames
         if drain is not None:  # bridge.bus.LockstepBus: (key, data, ...) tuples, no Message
@@ -195,6 +196,14 @@ class VehicleSim(LockstepVehicle):
                 return
             if frames:
                 if self._direct_rx:
+                    t_us = self._t_us
+                    if t_us == self._next_tick_us and not self._rx_direct:  # lockstep: usual
+                        fw = self.firmware  # what the tick at t_us would hand it first
+                        for key, data, _, _ in frames:
+                            if key in ctrl:
+                                self.frames_received += 1
+                                fw.receive(t_us, key, data)
+                        return
                     keep = self._rx_direct.append
                     for key, data, _, _ in frames:  # flagged keys (extended/remote/error)
                         if key in ctrl:

@@ -236,3 +236,32 @@ def test_no_fault_counters_on_a_lockstep_bus() -> None:
     finally:
         bus_v.shutdown()
         bus_c.shutdown()
+
+
+def test_lockstep_bus_commands_reach_the_firmware_at_the_same_ticks_as_on_a_virtual_bus() -> None:
+    """Without faults, commands read at a grid time go to the firmware at once (LockstepBus)
+    and ones read inside a substep wait for the next tick, before any read later: the run is
+    the virtual bus's (a step of 5 ms ends on the grid with a command still waiting)."""
+    steps = [(0.005, 0.005, 0.01, 0.015)[i % 4] for i in range(400)]
+    virtual = Harness(Scenario(), seed=4)
+    channel = f"fwsim-test-grid-{uuid.uuid4().hex[:8]}"
+    bus_v, bus_c = LockstepBus(channel=channel), LockstepBus(channel=channel)
+    try:
+        sim = VehicleSim(Scenario(), bus_v, seed=4, wire=WIRE)
+        snd = WIRE.sender()
+        truth_v, truth_l = [], []
+        for i, dt_s in enumerate(steps):
+            cmd = {"Mode": 1, "LeftSpeed": 0.2 + 0.001 * i, "RightSpeed": 0.25}
+            virtual.send("DD_CMD", cmd)
+            bus_c.send_frame(*snd.encode("DD_CMD", cmd))
+            virtual.sim.step(dt_s)
+            sim.step(dt_s)
+            bus_c.drain_frames()
+            truth_v.append(virtual.sim.truth)
+            truth_l.append(sim.truth)
+        assert truth_l == truth_v
+        assert sim.stats()["commands_accepted"] == virtual.sim.stats()["commands_accepted"] > 350
+    finally:
+        virtual.close()
+        bus_v.shutdown()
+        bus_c.shutdown()
