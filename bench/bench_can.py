@@ -79,8 +79,8 @@ def _sensor_rows(wire: Wire, codec: Codec, rounds: int, calls: int) -> list[Row]
     for name, values in SENSOR_VALUES.items():
         pack = wire.packer(name)
         assert pack is not None
-        data = pack(3, *values)
-        frames = [pack(c, *values) for c in range(16)]
+        data = pack(3, values)
+        frames = [pack(c, values) for c in range(16)]
         decoder = FrameDecoder(codec, STREAMS)
         # buckets that keep only the newest value: the link's lists, without their growth
         buckets = tuple(deque(maxlen=1) for _ in STREAMS)
@@ -88,7 +88,7 @@ def _sensor_rows(wire: Wire, codec: Codec, rounds: int, calls: int) -> list[Row]
         frame = _cycling(frames)  # type: ignore[arg-type]
         t = interleaved({
             "base": _cantools_decode(wire, name, data),  # type: ignore[arg-type]
-            "enc": lambda pack=pack, values=values: pack(3, *values),
+            "enc": lambda pack=pack, values=values: pack(3, values),
             "dec": lambda d=decoder, arb_id=arb_id, frame=frame, b=buckets: d.deliver(
                 arb_id, frame(), 1.0, b),
         }, rounds, calls)
@@ -107,7 +107,7 @@ def _codec_vs_cantools(wire: Wire, rounds: int, calls: int) -> list[Row]:
     arb_id = wire.message(name).arb_id
     pack, unpack = wire.packer(name), wire.unpacker(name)
     assert pack is not None
-    data = pack(3, *values)
+    data = pack(3, values)
     signals = {"CRC": 0, "Counter": 0,
                **dict(zip([s.name for s in wire.message(name).user_signals], values,
                           strict=True))}
@@ -120,7 +120,7 @@ def _codec_vs_cantools(wire: Wire, rounds: int, calls: int) -> list[Row]:
     t = interleaved({"ct_dec": lambda: msg.decode(data, decode_choices=False, scaling=True),
                      "unpack": lambda: unpack(data),
                      "ct_enc": cantools_encode,
-                     "pack": lambda: pack(3, *values)}, rounds, calls)
+                     "pack": lambda: pack(3, values)}, rounds, calls)
     return [ratio_row("ODOM Unpacker vs cantools Message.decode", t["unpack"], t["ct_dec"],
                       "us"),
             ratio_row("ODOM Packer+E2E vs cantools Message.encode+E2E", t["pack"], t["ct_enc"],

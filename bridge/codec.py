@@ -179,7 +179,7 @@ class Codec:
             return self.encode_checked(obj, counter)
         values = values_of(obj)
         if values is not None:
-            data = pack(counter, *values)
+            data = pack(counter, values)
             if data is not None:
                 return arb_id, data
         return self.encode_checked(obj, counter)
@@ -213,7 +213,8 @@ class Codec:
         except KeyError:
             raise ValueError(f"message = {name!r}: expected one of {sorted(_DECODERS)}") \
                 from None
-        return fn(tuple(signals[f] for f in _DEC_FIELDS[name]), t_s, t_vehicle_s)
+        return fn(t_s, *_with_vehicle_time(name, [signals[f] for f in _DEC_FIELDS[name]],
+                                           t_vehicle_s))
 
     def decode_values(self, name: str, values: Sequence[Any], t_s: float = 0.0,
                       t_vehicle_s: float | None = None) -> Any:
@@ -226,7 +227,7 @@ class Codec:
         except KeyError:
             raise ValueError(f"message = {name!r}: expected one of {sorted(_DECODERS)}") \
                 from None
-        return _DECODERS[name](get(values), t_s, t_vehicle_s)
+        return _DECODERS[name](t_s, *_with_vehicle_time(name, list(get(values)), t_vehicle_s))
 
     def decode_frame(self, arb_id: int, data: bytes | bytearray, t_s: float = 0.0) -> Any:
         """Decode one frame without E2E check into its typed value (tests and tools)."""
@@ -255,18 +256,20 @@ class FrameDecoder:
         self.last_t = [-math.inf] * len(streams)
         """Receive time [s] of the newest accepted frame per stream (-inf: none yet)."""
         index = {s: i for i, s in enumerate(streams)}
-        # CAN ID -> (stream index, unpacker of the builder's fields, typed builder,
-        # index of VehicleTime in those fields or None)
-        self._routes: dict[int, tuple[int, Any, Any, int | None]] = {}
+        # CAN ID -> (stream index, unpacker of the builder's fields, build(t_s, *fields))
+        self._routes: dict[int, tuple[int, Any, Callable[..., Any]]] = {}
         for arb_id in self.e2e.known_ids:
             spec = wire.message_by_id(arb_id)
             stream = STREAM_OF_MESSAGE.get(spec.name)
             if stream is None:  # an accepted frame that is no measurement
                 continue
             fields = _DEC_FIELDS[spec.name]
-            vt_index = fields.index("VehicleTime") if spec.name == "ODOM" else None
-            self._routes[arb_id] = (index[stream], wire.unpacker(spec.name, fields),
-                                    _DECODERS[spec.name], vt_index)
+            build = _DECODERS[spec.name]
+            if spec.name == "ODOM":
+                build = self._odometry
+            elif spec.name in _SAMPLE_OF_FLOATS and wire.decodes_floats(spec.name, fields):
+                build = _SAMPLE_OF_FLOATS[spec.name]  # the fields need no float() (proved)
+            self._routes[arb_id] = (index[stream], wire.unpacker(spec.name, fields), build)
 
     def deliver(self, arb_id: int, data: bytes | bytearray, t_s: float,
                 buckets: Sequence[MutableSequence[Any]]) -> None:
@@ -276,14 +279,16 @@ class FrameDecoder:
         if status is not _E2E_OK and status is not _E2E_OK_SOME_LOST:
             return
         try:
-            k, unpack, build, vt_index = self._routes[arb_id]
+            k, unpack, build = self._routes[arb_id]
         except KeyError:  # an accepted frame that is no measurement
             return
-        values = unpack(data)
-        tv = None if vt_index is None else self.unwrap.update(values[vt_index])
-        buckets[k].append(build(values, t_s, tv))
+        buckets[k].append(build(t_s, *unpack(data)))
         if t_s > self.last_t[k]:
             self.last_t[k] = t_s
+
+    def _odometry(self, t_s: float, vt: float, left: int, right: int) -> WheelOdometry:
+        """WheelOdometry of an ODOM frame's fields, its VehicleTime unwrapped by `unwrap`."""
+        return WheelOdometry(t_s, self.unwrap.update(vt), int(left), int(right))
 
 
 def _getter(keys: tuple[Any, ...]) -> Callable[[Any], tuple[Any, ...]]:
@@ -401,8 +406,8 @@ def _enum(cls: type, value: float, where: str) -> Any:
                          f"{[(int(m), m.name) for m in cls]}") from None
 
 
-# Decoders take the signal values in _DEC_FIELDS order, the receive time t_s [s] and the
-# unwrapped vehicle time tv [s] (ODOM only; None = use the wrapped field).
+# Decoders take the receive time t_s [s] and then the signal values in _DEC_FIELDS order
+# (ODOM's VehicleTime: the wrapped field, or the unwrapped vehicle time in its place).
 _DEC_FIELDS: dict[str, tuple[str, ...]] = {
     "DD_CMD": ("Mode", "LeftSpeed", "RightSpeed"),
     "ACK_CMD": ("Mode", "Longitudinal", "SteerAngle", "LongType"),
@@ -416,6 +421,16 @@ _DEC_FIELDS: dict[str, tuple[str, ...]] = {
 
 _DRIVE_MODES = {int(m): m for m in DriveMode}
 _VEHICLE_STATES = {int(m): m for m in VehicleState}
+_LOW_BATTERY = int(ErrorFlag.LOW_BATTERY)
+"""The flag as a plain int: int & int, no IntFlag operator per status frame."""
+
+
+def _with_vehicle_time(name: str, fields: list[Any], t_vehicle_s: float | None) -> list[Any]:
+    """`fields` of message `name` (_DEC_FIELDS order), with ODOM's VehicleTime replaced by
+    t_vehicle_s if given."""
+    if t_vehicle_s is not None and name == "ODOM":
+        fields[0] = t_vehicle_s
+    return fields
 
 
 def _member(table: dict[int, Any], cls: type, value: Any, where: str) -> Any:
@@ -423,54 +438,56 @@ def _member(table: dict[int, Any], cls: type, value: Any, where: str) -> Any:
     return m if m is not None else _enum(cls, value, where)
 
 
-def _dec_dd(f: Sequence[Any], t_s: float, tv: float | None) -> DiffDriveCommand:
-    mode, left, right = f
+def _dec_dd(t_s: float, mode: int, left: float, right: float) -> DiffDriveCommand:
     return DiffDriveCommand(_member(_DRIVE_MODES, DriveMode, mode, "DD_CMD.Mode"),
                             float(left), float(right))
 
 
-def _dec_ack(f: Sequence[Any], t_s: float, tv: float | None) -> AckermannCommand:
-    mode, lon, steer, long_type = f
+def _dec_ack(t_s: float, mode: int, lon: float, steer: float,
+             long_type: int) -> AckermannCommand:
     return AckermannCommand(_member(_DRIVE_MODES, DriveMode, mode, "ACK_CMD.Mode"),
                             float(lon), float(steer), is_speed=int(long_type) == 0)
 
 
-def _dec_hb(f: Sequence[Any], t_s: float, tv: float | None) -> ControllerHeartbeat:
-    phase, fault, clear = f
+def _dec_hb(t_s: float, phase: int, fault: int, clear: int) -> ControllerHeartbeat:
     return ControllerHeartbeat(_enum(Phase, phase, "CTRL_HB.Phase"), int(fault), bool(clear))
 
 
+def _dec_odom(t_s: float, vt: float, left: int, right: int) -> WheelOdometry:
+    return WheelOdometry(t_s, float(vt), int(left), int(right))
 
 
-def _dec_odom(f: Sequence[Any], t_s: float, tv: float | None) -> WheelOdometry:
-    vt, left, right = f
-    return WheelOdometry(t_s, float(vt) if tv is None else tv, int(left), int(right))
-
-
-def _dec_imu(f: Sequence[Any], t_s: float, tv: float | None) -> ImuSample:
-    yaw_rate, ax, ay = f
+def _dec_imu(t_s: float, yaw_rate: float, ax: float, ay: float) -> ImuSample:
     return ImuSample(t_s, float(yaw_rate), float(ax), float(ay))
 
 
-def _dec_dock(f: Sequence[Any], t_s: float, tv: float | None) -> DockPoseSample:
-    latency, x, y, yaw, quality, valid = f
+def _dec_dock(t_s: float, latency: float, x: float, y: float, yaw: float, quality: int,
+              valid: int) -> DockPoseSample:
     return DockPoseSample(t_s, float(latency), Pose2D(float(x), float(y), float(yaw)),
-                     int(quality), bool(valid))
+                          int(quality), bool(valid))
 
 
-def _dec_steer(f: Sequence[Any], t_s: float, tv: float | None) -> SteeringFeedback:
-    return SteeringFeedback(t_s, float(f[0]))
+def _dec_steer(t_s: float, steer: float) -> SteeringFeedback:
+    return SteeringFeedback(t_s, float(steer))
 
 
-def _dec_status(f: Sequence[Any], t_s: float, tv: float | None) -> VehicleStatus:
-    state, contact, charging, battery, flags = f
+def _dec_status(t_s: float, state: int, contact: int, charging: int, battery: float,
+                flags: int) -> VehicleStatus:
     st = _member(_VEHICLE_STATES, VehicleState, state, "VEH_STATUS.State")
     flags = int(flags)
     return VehicleStatus(t_s, st, bool(contact), bool(charging), float(battery), flags,
-                         bool(flags & ErrorFlag.LOW_BATTERY))
+                         bool(flags & _LOW_BATTERY))
 
 
-_DECODERS = {
+_DECODERS: dict[str, Callable[..., Any]] = {
     "DD_CMD": _dec_dd, "ACK_CMD": _dec_ack, "CTRL_HB": _dec_hb, "ODOM": _dec_odom,
     "IMU": _dec_imu, "DOCK_POSE": _dec_dock, "STEER_FB": _dec_steer, "VEH_STATUS": _dec_status,
 }
+
+_SAMPLE_OF_FLOATS: dict[str, Callable[..., Any]] = {
+    "IMU": ImuSample,
+    "STEER_FB": SteeringFeedback,
+}
+"""Messages whose typed value is (t_s, *the _DEC_FIELDS values as floats): when the DBC
+proves every field decodes to a float, FrameDecoder builds the value with the class itself
+(the decoder's float() calls would change nothing)."""

@@ -322,39 +322,36 @@ class E2EReceiver:
             status = _WRONG_LENGTH
         elif frame[0] != self._crc(frame[1:], state.crc_id):
             status = _CRC_ERROR
-        else:
-            status = self._sequence(state, frame[1] & 0x0F, t_s)
+        else:  # CRC-valid: the alive counter decides; only an accepted frame moves the reference
+            counter = frame[1] & 0x0F
+            last = state.last
+            delta = 1 if last is None else (counter - last) % COUNTER_MODULO  # first frame: OK
+            status = _OK if delta == 1 else self._step_status(state, counter, delta, t_s)
+            if status is _OK or status is _OK_SOME_LOST:
+                state.last = counter
+                state.candidate = None
+                if t_s is not None:
+                    state.last_t = t_s
         self.counts[status] += 1
         state.counts[status] += 1
         return status
 
-    def _sequence(self, state: _IdState, counter: int, t_s: float | None) -> E2EStatus:
-        """Alive-counter status of a CRC-valid frame; moves the reference only if accepted."""
-        last = state.last
-        if last is None:
-            status = _OK
-        else:
-            delta = (counter - last) % COUNTER_MODULO
-            if delta == 1:
-                status = _OK
-            elif delta == 0:
-                return _REPEATED
-            elif delta <= self._max_delta or self._gap_explains(state, delta, t_s):
-                status = _OK_SOME_LOST
-            else:
-                cand = state.candidate
-                step = COUNTER_MODULO if cand is None else (counter - cand) % COUNTER_MODULO
-                if step == 0:
-                    return _REPEATED  # a copy of the previous (rejected) frame
-                if step > self._max_delta:
-                    state.candidate = counter
-                    return _WRONG_SEQUENCE
-                status = _OK_SOME_LOST  # in sequence after the candidate: resynchronised
-        state.last = counter
-        state.candidate = None
-        if t_s is not None:
-            state.last_t = t_s
-        return status
+    def _step_status(self, state: _IdState, counter: int, delta: int,
+                     t_s: float | None) -> E2EStatus:
+        """Status of a CRC-valid frame whose counter is `delta` (not 1) past the reference;
+        a WRONG_SEQUENCE frame becomes the resynchronisation candidate."""
+        if delta == 0:
+            return _REPEATED
+        if delta <= self._max_delta or self._gap_explains(state, delta, t_s):
+            return _OK_SOME_LOST
+        cand = state.candidate
+        step = COUNTER_MODULO if cand is None else (counter - cand) % COUNTER_MODULO
+        if step == 0:
+            return _REPEATED  # a copy of the previous (rejected) frame
+        if step > self._max_delta:
+            state.candidate = counter
+            return _WRONG_SEQUENCE
+        return _OK_SOME_LOST  # in sequence after the candidate: resynchronised
 
     @staticmethod
     def _gap_explains(state: _IdState, delta: int, t_s: float | None) -> bool:

@@ -2,16 +2,17 @@
 
 cantools stays the source of truth: bridge.wire loads the DBC with cantools, and this module
 reads each cantools Message once into a tuple of per-signal layouts (start bit, mask, sign bit,
-scale, offset, range). Packing and unpacking are then one `int.from_bytes` / `to_bytes` and a
+scale, offset, range). Packing and unpacking are then one `to_bytes` / struct unpack and a
 loop of shift/mask per signal, no dicts, no code generation; tests/bridge/test_fastpack.py
 checks them bit-exact against cantools' own encode/decode with hypothesis:
 
-  Unpacker(data) -> tuple       physical values of every signal in DBC order (CRC and Counter
+  Unpacker.unpack(data) -> tuple
+                                physical values of every signal in DBC order (CRC and Counter
                                 included), exactly what cantools' decode(scaling=True,
                                 decode_choices=False) returns: raw * scale + offset with the
                                 conversion's own scale and offset (ints for identity signals);
                                 or of just the signals a receiver named, in its order.
-  Packer(counter, *values) -> bytes | None
+  Packer.pack(counter, values) -> bytes | None
                                 the 8 bytes with the alive counter (0..15) and the CRC-8 of
                                 bridge.e2e filled in, for the user signals in the packer's
                                 order; raw = round((value - offset) / scale) as in cantools.
@@ -39,6 +40,7 @@ import math
 import struct
 import sys
 from collections.abc import Callable, Sequence
+from operator import add
 from typing import Any, NamedTuple
 
 import cantools
@@ -178,6 +180,10 @@ def frame_layout(m: cantools.database.Message) -> FrameLayout | None:
 
 _PLAIN_NUMBERS = (float, int)
 """The value classes a scaled signal packs directly (no subclass: bool, numpy scalars)."""
+_round_float = float.__round__
+"""round() of a float: round(x) calls type(x).__round__(x)."""
+_U64 = struct.Struct("<Q")
+"""The 8 frame bytes as one little-endian 64-bit word."""
 
 
 class Unpacker:
@@ -185,13 +191,15 @@ class Unpacker:
 
     With no `names`, every signal in DBC order (CRC and Counter first), as cantools decodes
     them; with `names`, just those signals in that order (a receiver picks what it uses once,
-    at start-up, instead of unpacking everything and picking per frame).
+    at start-up, instead of unpacking everything and picking per frame). Receivers hold the
+    bound method `unpack` (bridge.wire.Wire.unpacker returns it): calling a bound method
+    costs less than calling an object's __call__.
     """
 
-    __slots__ = ("name", "names", "_fields", "_sign_bits")
+    __slots__ = ("name", "names", "_fields", "_offsets", "_sign_bits")
 
     def __init__(self, layout: FrameLayout, names: Sequence[str] | None = None) -> None:
-        """Keep (start, mask, sign bit, scale, offset) of the selected signals of `layout`."""
+        """Keep (start, mask, sign bit, scale) and the offsets of the selected signals."""
         by_name = {s.name: s for s in layout.signals}
         picked = tuple(names) if names is not None else tuple(by_name)
         unknown = [n for n in picked if n not in by_name]
@@ -201,23 +209,51 @@ class Unpacker:
         self.name = layout.name
         self.names = picked
         fields = [by_name[n] for n in picked]
-        self._fields = tuple((s.start, s.mask, s.sign_bit, s.scale, s.offset) for s in fields)
+        self._fields = tuple((s.start, s.mask, s.sign_bit, s.scale) for s in fields)
+        # the offsets are added (one pass, in C) unless adding each changes nothing
+        self._offsets = None if all(_offset_adds_nothing(s.scale, s.offset)
+                                    for s in fields) else tuple(s.offset for s in fields)
         self._sign_bits = sum(s.sign_bit << s.start for s in fields)
         """The sign bit of every selected signed signal, at its place in the frame word."""
 
-    def __call__(self, data: bytes | bytearray) -> tuple[Any, ...]:
-        """Physical values of the 8 bytes `data` (no E2E check, no length check)."""
+    def unpack(self, data: bytes | bytearray) -> tuple[Any, ...]:
+        """Physical values of the 8 bytes `data` (no E2E check; struct.error if not 8 bytes)."""
         # two's complement, once per frame: with its sign bit flipped, a signed field's raw
         # bits minus its sign bit are its value; an unsigned field has neither (sign_bit 0)
-        v = int.from_bytes(data, "little") ^ self._sign_bits
+        v = _U64.unpack(data)[0] ^ self._sign_bits
         out = []
-        for start, mask, sign_bit, scale, offset in self._fields:
-            out.append(((v >> start & mask) - sign_bit) * scale + offset)
+        for start, mask, sign_bit, scale in self._fields:
+            out.append(((v >> start & mask) - sign_bit) * scale)
+        if self._offsets is not None:
+            return tuple(map(add, out, self._offsets))
         return tuple(out)
 
 
+def yields_float(scale: Any, offset: Any) -> bool:
+    """True if raw * scale + offset is a float for every int raw: a float scale or offset
+    (cantools' own scale and offset objects: ints for integer conversions)."""
+    return isinstance(scale, float) or isinstance(offset, float)
+
+
+def _offset_adds_nothing(scale: Any, offset: Any) -> bool:
+    """True if raw * scale + offset is raw * scale itself (value and type) for every int raw.
+
+    A zero offset changes nothing, except that -0.0 + 0 is 0.0 (raw 0 times a negative
+    scale) and that a float 0.0 turns an int product into a float.
+    """
+    return offset == 0 and scale > 0 and (isinstance(scale, float)
+                                          or not isinstance(offset, float))
+
+
+PackFunction = Callable[[int, Sequence[Any]], "bytes | None"]
+"""Packer.pack bound to its packer: pack(counter, values) -> frame or None."""
+
+
 class Packer:
-    """pack(counter, *values in `order`) -> 8 bytes with counter and CRC, or None (module doc)."""
+    """pack(counter, values in `order`) -> 8 bytes with counter and CRC, or None (module doc).
+
+    Senders hold the bound method `pack` (bridge.wire.Wire.packer returns it).
+    """
 
     __slots__ = ("name", "order", "_fields", "_count", "_crc", "_crc_id")
 
@@ -240,8 +276,9 @@ class Packer:
         self._crc = e2e.crc_function(poly)
         self._crc_id = e2e.crc_of_data_id(layout.frame_id, poly)
 
-    def __call__(self, counter: int, *values: Any) -> bytes | None:
-        """The frame of `values` with alive `counter`; None if the checked path must decide.
+    def pack(self, counter: int, values: Sequence[Any]) -> bytes | None:
+        """The frame of `values` (one per signal of `order`) with alive `counter`; None if the
+        checked path must decide.
 
         TypeError if the number of values is not len(order) (a caller bug).
         """
@@ -251,9 +288,10 @@ class Packer:
         if counter.__class__ is not int or counter >> 4:  # counter >> 4 == 0 iff 0..15
             return None
         word = counter << 8
-        # lengths checked above; zip without keywords: a keyword argument costs zip a dict
-        for (start, mask, lo, hi, scale, offset, is_integer), value in zip(  # noqa: B905
-                self._fields, values):
+        i = 0  # values[i] belongs to field i (indexing costs less than a zip per frame)
+        for start, mask, lo, hi, scale, offset, is_integer in self._fields:
+            value = values[i]
+            i += 1
             if is_integer:  # an int, or an integral float (inf and nan are not integral)
                 cls = value.__class__
                 if cls is int:
@@ -267,7 +305,10 @@ class Packer:
             elif value.__class__ in _PLAIN_NUMBERS:
                 if not lo <= value <= hi:  # also refuses nan and +-inf (finite bounds)
                     return None
-                raw = round((value - offset) / scale)  # as cantools
+                # raw = round((value - offset) / scale) as in cantools (value - 0 is value);
+                # the quotient is a float, and float.__round__ is round() for a float
+                # without round's lookup of the method on every call
+                raw = _round_float((value - offset) / scale if offset else value / scale)
             else:
                 return None
             word |= (raw & mask) << start

@@ -67,7 +67,14 @@ import cantools
 
 from bridge import e2e
 from bridge.e2e import ACCEPTED, E2EReceiver, E2ESender, E2EStatus
-from bridge.fastpack import FrameLayout, Packer, Unpacker, frame_layout
+from bridge.fastpack import (
+    FrameLayout,
+    Packer,
+    PackFunction,
+    Unpacker,
+    frame_layout,
+    yields_float,
+)
 
 DEFAULT_DBC_PATH = Path(__file__).resolve().parent / "dbc" / "dockpilot.dbc"
 """The packaged DBC, the single source of truth for every frame."""
@@ -180,10 +187,10 @@ class Wire:
         # table-driven fast paths (bridge.fastpack), checked against cantools in the tests
         self._layouts: dict[str, FrameLayout | None] = {
             m.name: frame_layout(m) for m in self.db.messages}
-        self._packers: dict[tuple[str, tuple[str, ...], int], Packer | None] = {}
+        self._packers: dict[tuple[str, tuple[str, ...], int], PackFunction | None] = {}
         self._unpackers: dict[tuple[str, tuple[str, ...] | None], Any] = {}
         self._decode_by_id: dict[int, tuple[str, int, tuple[str, ...], Any]] = {}
-        self._encode_by_name: dict[str, tuple[int, tuple[str, ...], Packer | None]] = {}
+        self._encode_by_name: dict[str, tuple[int, tuple[str, ...], PackFunction | None]] = {}
         for name, spec in specs.items():
             unpack = self.unpacker(name)
             self._decode_by_id[spec.arb_id] = (name, spec.length,
@@ -307,7 +314,7 @@ class Wire:
                 except KeyError:
                     values = None
                 if values is not None:
-                    data = pack(counter, *values)
+                    data = pack(counter, values)
                     if data is not None:
                         return arb_id, data
         return self.encode_checked(name, signals, counter, poly)
@@ -343,8 +350,8 @@ class Wire:
 
     # ------------------------------------------------------------------ table-driven fast paths
     def packer(self, name: str, order: tuple[str, ...] | None = None,
-               poly: int = e2e.CRC_POLY) -> Packer | None:
-        """Encoder of `name` (bridge.fastpack.Packer): f(counter, *values in `order`).
+               poly: int = e2e.CRC_POLY) -> PackFunction | None:
+        """Encoder of `name` (bridge.fastpack.Packer.pack): f(counter, values in `order`).
 
         Returns 8 bytes, or None when a value needs encode_checked (which accepts it or
         raises the ValueError). None instead of a packer if the message has no layout.
@@ -355,20 +362,22 @@ class Wire:
         if key not in self._packers:
             self.message(name)
             layout = self._layouts[name]
-            self._packers[key] = Packer(layout, order, poly) if layout is not None else None
+            self._packers[key] = (Packer(layout, order, poly).pack if layout is not None
+                                  else None)
         return self._packers[key]
 
     def unpacker(self, name: str, names: tuple[str, ...] | None = None
                  ) -> Callable[[bytes | bytearray], tuple[Any, ...]]:
         """Decoder of `name`: f(data) -> physical values of the signals `names` (default: all,
-        in DBC order)."""
+        in DBC order): bridge.fastpack.Unpacker.unpack, or cantools for a message with no
+        layout."""
         key = (name, names)
         unpack = self._unpackers.get(key)
         if unpack is None:
             self.message(name)
             layout = self._layouts[name]
             if layout is not None:
-                unpack = Unpacker(layout, names)
+                unpack = Unpacker(layout, names).unpack
             else:  # no layout (e.g. big-endian): cantools, same result
                 cmsg = self._cmsg[name]
                 picked = names if names is not None else tuple(s.name for s in cmsg.signals)
@@ -379,6 +388,13 @@ class Wire:
 
             self._unpackers[key] = unpack
         return unpack
+
+    def decodes_floats(self, name: str, names: tuple[str, ...]) -> bool:
+        """True if every signal `names` of message `name` decodes to a float (a float scale or
+        offset in the DBC), as both Wire.unpacker and cantools return it."""
+        signals = {s.name: s for s in self._cmsg[self.message(name).name].signals}
+        return all(yields_float(signals[n].conversion.scale, signals[n].conversion.offset)
+                   for n in names)
 
     # ------------------------------------------------------------------ E2E endpoints
     def receiver(self, sender: str | None = None,

@@ -52,7 +52,7 @@ from typing import Any
 import can
 
 from bridge.bus import FastCopyMessage
-from bridge.fastpack import Packer
+from bridge.fastpack import PackFunction
 from bridge.wire import Wire
 from firmware_sim.car_plant import AckermannPlant
 from firmware_sim.faults import FrameFaults
@@ -93,7 +93,7 @@ class VehicleSim(LockstepVehicle):
         self.tap = tap
         self.wire = wire if wire is not None else Wire()
         # DBC packers (bridge.wire.packer): name -> (arb_id, signal order, pack or None)
-        self._packers: dict[str, tuple[int, tuple[str, ...], Packer | None]] = {}
+        self._packers: dict[str, tuple[int, tuple[str, ...], PackFunction | None]] = {}
         fields = {"ODOM": Encoders.FIELDS, "IMU": Imu.FIELDS, "DOCK_POSE": DockCamera.FIELDS,
                   "STEER_FB": SteeringSensor.FIELDS, "VEH_STATUS": STATUS_FIELDS}
         for name, order in fields.items():
@@ -327,7 +327,7 @@ class VehicleSim(LockstepVehicle):
         def checked(c: int, values: tuple[Any, ...]) -> bytes:
             return encode_checked(name, dict(zip(order, values, strict=True)), c)[1]
 
-        def unpacked(c: int, *values: Any) -> None:
+        def unpacked(c: int, values: tuple[Any, ...]) -> None:
             return None  # no layout: every frame through `checked`
 
         pack: Callable[..., bytes | None] = packer if packer is not None else unpacked
@@ -340,7 +340,7 @@ class VehicleSim(LockstepVehicle):
                 nonlocal counter
                 c = counter
                 counter = (c + 1) & 15
-                data = pack(c, *values)
+                data = pack(c, values)
                 offer(t_us, arb_id, data if data is not None else checked(c, values))
 
             return emit
@@ -351,7 +351,7 @@ class VehicleSim(LockstepVehicle):
             nonlocal counter
             c = counter
             counter = (c + 1) & 15
-            data = pack(c, *values)
+            data = pack(c, values)
             if data is None:
                 data = checked(c, values)
             try:

@@ -26,7 +26,14 @@ from bridge import e2e
 from bridge.bus import FastCopyMessage, open_bus
 from bridge.can_link import CanLink
 from bridge.codec import STREAM_OF_MESSAGE, Codec, VehicleTimeUnwrapper
-from bridge.fastpack import Packer, Unpacker, _packable_range, frame_layout
+from bridge.fastpack import (
+    Packer,
+    Unpacker,
+    _offset_adds_nothing,
+    _packable_range,
+    frame_layout,
+    yields_float,
+)
 from bridge.wire import DEFAULT_DBC_PATH, MessageSpec, SignalSpec, Wire
 from tests.bridge.test_codec import VALUES
 
@@ -51,7 +58,9 @@ def _signals(spec: MessageSpec) -> st.SearchStrategy[dict[str, float | int]]:
 def test_every_packaged_message_has_a_layout(name: str) -> None:
     layout = frame_layout(PLAIN.get_message_by_name(name))
     assert layout is not None
-    assert isinstance(WIRE.unpacker(name), Unpacker) and isinstance(WIRE.packer(name), Packer)
+    unpack, pack = WIRE.unpacker(name), WIRE.packer(name)  # the bound methods
+    assert isinstance(getattr(unpack, "__self__", None), Unpacker)
+    assert isinstance(getattr(pack, "__self__", None), Packer)
 
 
 @settings(max_examples=400, deadline=None)
@@ -79,11 +88,11 @@ def test_packer_equals_the_checked_cantools_path_for_any_valid_values(
     order = [s.name for s in spec.user_signals]
     pack = WIRE.packer(name, tuple(order), poly)
     assert pack is not None
-    fast = pack(counter, *[signals[n] for n in order])
+    fast = pack(counter, [signals[n] for n in order])
     assert fast is not None  # every valid plain int/float takes the fast path
     assert (spec.arb_id, fast) == ref == WIRE.encode(name, signals, counter, poly)
     rev = WIRE.packer(name, tuple(reversed(order)), poly)  # any argument order
-    assert rev is not None and rev(counter, *[signals[n] for n in reversed(order)]) == fast
+    assert rev is not None and rev(counter, [signals[n] for n in reversed(order)]) == fast
 
 
 @settings(max_examples=200, deadline=None)
@@ -113,7 +122,7 @@ def test_codec_decode_values_equals_decode_of_the_signal_dict(name: str, data: b
 ])
 def test_invalid_values_decline_the_fast_path_and_raise_the_checked_error(value: object) -> None:
     pack = WIRE.packer("DD_CMD")
-    assert pack is not None and pack(0, 1, value, 0.0) is None
+    assert pack is not None and pack(0, (1, value, 0.0)) is None
     signals = {"Mode": 1, "LeftSpeed": value, "RightSpeed": 0.0}
     with pytest.raises(ValueError) as checked:
         WIRE.encode_checked("DD_CMD", signals, 0)
@@ -134,7 +143,7 @@ def test_integer_signal_refusals_match_the_checked_path(value: object) -> None:
 @pytest.mark.parametrize("counter", [-1, 16, 1.0, None])
 def test_bad_counter_declines_and_raises_the_e2e_error(counter: object) -> None:
     pack = WIRE.packer("DD_CMD")
-    assert pack is not None and pack(counter, 1, 0.0, 0.0) is None
+    assert pack is not None and pack(counter, (1, 0.0, 0.0)) is None
     with pytest.raises(ValueError, match="counter"):
         WIRE.encode("DD_CMD", {"Mode": 1, "LeftSpeed": 0.0, "RightSpeed": 0.0},
                     counter)  # type: ignore[arg-type]
@@ -320,10 +329,65 @@ def test_a_dbc_range_wider_than_its_bit_field_declines_only_values_that_do_not_f
     assert pack is not None
     cmsg = wire.db.get_message_by_name("DD_CMD")
     for v in (-40.0, -32.7685, -32.768, -32.7675, 0.0, 32.767, 32.7674, 32.7675, 32.768, 40.0):
-        fast = pack(2, 1, v, 0.0)
+        fast = pack(2, (1, v, 0.0))
         fits = -32768 <= round(v / 0.001) <= 32767
         assert (fast is not None) == fits, v
         if fast is not None:
             raw = cmsg.encode({"CRC": 0, "Counter": 0, "Mode": 1, "LeftSpeed": v,
                                "RightSpeed": 0.0}, scaling=True, padding=False, strict=False)
             assert fast == e2e.protect(cmsg.frame_id, raw, 2)
+
+
+@pytest.fixture(scope="module")
+def offset_wire(tmp_path_factory: pytest.TempPathFactory) -> Wire:
+    """The packaged DBC with an offset, a negative scale and an integer offset."""
+    text = (DEFAULT_DBC_PATH.read_text()
+            .replace(" SG_ AccelX : 32|16@1- (0.001,0) ", " SG_ AccelX : 32|16@1- (0.001,0.5) ")
+            .replace(" SG_ AccelY : 48|16@1- (0.001,0) ", " SG_ AccelY : 48|16@1- (-0.001,0) ")
+            .replace(" SG_ LeftTicks : 32|16@1+ (1,0) ", " SG_ LeftTicks : 32|16@1+ (1,2) "))
+    dbc = tmp_path_factory.mktemp("offsets") / "offsets.dbc"
+    dbc.write_text(text)
+    return Wire(dbc)
+
+
+@settings(max_examples=200, deadline=None)
+@given(st.binary(min_size=8, max_size=8))
+def test_unpacker_adds_offsets_exactly_as_cantools(offset_wire: Wire, data: bytes) -> None:
+    """Offsets, negative scales (0 * -s + 0 is 0.0, not -0.0) and an integer offset keep
+    cantools' values and types bit for bit."""
+    for name in ("IMU", "ODOM"):
+        ref = offset_wire.db.get_message_by_name(name).decode(data, decode_choices=False,
+                                                              scaling=True)
+        got = offset_wire.unpacker(name)(data)
+        assert [repr(v) for v in got] == [repr(v) for v in ref.values()]  # -0.0 vs 0.0 too
+    zero = bytes(8)  # raw 0 of AccelY: 0 * -0.001 + 0 is 0.0 in cantools
+    assert repr(offset_wire.unpacker("IMU", ("AccelY",))(zero)[0]) == "0.0"
+
+
+def test_a_zero_offset_is_skipped_only_where_adding_it_changes_nothing() -> None:
+    assert _offset_adds_nothing(0.001, 0) and _offset_adds_nothing(1, 0)
+    assert _offset_adds_nothing(0.5, 0.0)
+    assert not _offset_adds_nothing(-0.001, 0)  # 0 * -0.001 is -0.0; + 0 makes it 0.0
+    assert not _offset_adds_nothing(2, 0.0)  # an int product + 0.0 is a float
+    assert not _offset_adds_nothing(0.001, 0.5)
+
+
+def test_yields_float_and_decodes_floats_follow_the_dbc_conversions(tmp_path: Path) -> None:
+    assert yields_float(0.001, 0) and yields_float(1, 0.5) and not yields_float(1, 0)
+    assert WIRE.decodes_floats("IMU", ("YawRate", "AccelX", "AccelY"))
+    assert not WIRE.decodes_floats("ODOM", ("VehicleTime", "LeftTicks"))
+    dbc = tmp_path / "int_steer.dbc"
+    dbc.write_text(DEFAULT_DBC_PATH.read_text().replace(
+        " SG_ SteerAngle : 16|16@1- (0.0001,0) [-1.5708|1.5708]",
+        " SG_ SteerAngle : 16|16@1- (1,0) [-1|1]"))
+    wire = Wire(dbc)
+    assert not wire.decodes_floats("STEER_FB", ("SteerAngle",))
+    # the link then builds SteeringFeedback through the codec's float() conversion
+    bus = _ListBus([can.Message(arbitration_id=wire.message("STEER_FB").arb_id,
+                                data=wire.encode("STEER_FB", {"SteerAngle": 1}, 0)[1],
+                                is_extended_id=False)])
+    link = CanLink(bus, clock_now=lambda: 2.0, wire=wire, mode="poll", own_bus=False)
+    (sample,) = link.read().steering
+    assert sample.steer_rad == 1.0 and type(sample.steer_rad) is float
+    link.close()
+    bus.shutdown()
