@@ -180,8 +180,6 @@ def frame_layout(m: cantools.database.Message) -> FrameLayout | None:
 
 _PLAIN_NUMBERS = (float, int)
 """The value classes a scaled signal packs directly (no subclass: bool, numpy scalars)."""
-_round_float = float.__round__
-"""round() of a float: round(x) calls type(x).__round__(x)."""
 _U64 = struct.Struct("<Q")
 """The 8 frame bytes as one little-endian 64-bit word."""
 
@@ -305,10 +303,8 @@ class Packer:
             elif value.__class__ in _PLAIN_NUMBERS:
                 if not lo <= value <= hi:  # also refuses nan and +-inf (finite bounds)
                     return None
-                # raw = round((value - offset) / scale) as in cantools (value - 0 is value);
-                # the quotient is a float, and float.__round__ is round() for a float
-                # without round's lookup of the method on every call
-                raw = _round_float((value - offset) / scale if offset else value / scale)
+                # raw = round((value - offset) / scale) as in cantools (value - 0 is value)
+                raw = round((value - offset) / scale if offset else value / scale)
             else:
                 return None
             word |= (raw & mask) << start
