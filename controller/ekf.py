@@ -24,8 +24,10 @@ one update's work.
 
 from __future__ import annotations
 
+import functools
 import math
 import struct
+from collections.abc import Callable
 
 import numpy as np
 
@@ -39,6 +41,19 @@ Rows = list[list[float]]
 """A small matrix as a list of rows (H P H' from numpy's tolist)."""
 Flat = list[float]
 """A small m x m matrix as one row-major list of m * m floats (written to numpy in one call)."""
+
+
+def element_writer(a: np.ndarray, first: tuple[int, ...], n: int) -> Callable[..., None]:
+    """A callable writing its n float arguments into n consecutive elements (row-major, from
+    index first) of the C-contiguous float64 array a: one C call (struct into a's memory) where
+    element assignments are n numpy calls."""
+    if a.dtype != np.float64 or not a.flags.c_contiguous:
+        raise ValueError(f"array {a.dtype} {a.shape}: expected a C-contiguous float64 array")
+    start = int(np.ravel_multi_index(first, a.shape))
+    if not 0 < n <= a.size - start:
+        raise ValueError(f"n={n}: expected 1..{a.size - start} elements from index {first}")
+    return functools.partial(struct.Struct(f"{n}d").pack_into, memoryview(a).cast("B"),
+                             start * a.itemsize)
 
 
 def inverse_spd(S: Rows, r: tuple[float, ...]) -> Flat | None:
@@ -145,7 +160,7 @@ def border_inverse(Si: Flat, Si_y: list[float], col: list[float], s_last: float,
 class _UpdateWork:
     """Work arrays of an m-row update, allocated once."""
 
-    __slots__ = ("HP", "HPt", "HP_lead", "S", "G", "G_layout", "G_bytes", "KtKy", "K", "Ky")
+    __slots__ = ("HP", "HPt", "HP_lead", "S", "G", "write_G", "KtKy", "K", "Ky")
 
     def __init__(self, m: int) -> None:
         """Arrays for m measurement rows."""
@@ -154,10 +169,9 @@ class _UpdateWork:
         self.HP_lead = self.HP[:m - 1]  # H P of all rows but the last (a view)
         self.S = np.zeros((m, m))  # H P H' (without R)
         self.G = np.zeros((m + 1, m))  # [S^-1 ; (S^-1 y)']
-        # G's memory as (m + 1) * m row-major doubles: one write per update from Python floats
-        # (struct writes a list of floats about twice as fast as numpy's sequence assignment)
-        self.G_layout = struct.Struct(f"{(m + 1) * m}d")
-        self.G_bytes = memoryview(self.G).cast("B")
+        # G from (m + 1) * m Python floats in one write per update (struct writes a list of
+        # floats about twice as fast as numpy's sequence assignment)
+        self.write_G = element_writer(self.G, (0, 0), (m + 1) * m)
         self.KtKy = np.zeros((m + 1, NX))  # G H P = [K' ; (K y)']
         self.K = self.KtKy[:m].T  # K (NX x m, a view)
         self.Ky = self.KtKy[m]  # K y (a view)
@@ -174,6 +188,8 @@ class GatedEkf:
         # transposed under Q dt ([F' ; Q dt], contiguous: both products take BLAS's fast path)
         self._Ft_Qdt = np.zeros((2 * NX, NX))  # [F' ; Q dt]
         self._Ft = self._Ft_Qdt[:NX]  # F' (a view)
+        # the arc's Jacobian entries: F' rows psi, v, omega from (psi, x) to (omega, psi)
+        self._write_arc_jacobian = element_writer(self._Ft, (IPSI, IX), 3 * NX - 5)
         self.F = self._Ft.T  # the Jacobian F (a view)
         self.F[...] = np.eye(NX)
         self._Qdt_diagonal = self._Ft_Qdt.reshape(2 * NX * NX)[NX * NX::NX + 1]  # a view
@@ -183,6 +199,7 @@ class GatedEkf:
         self._PFt = self._PFt_I[:NX]  # a view
         self._q_density = np.array(q_density, dtype=float)
         self._q_dt = 0.0  # the dt of the Q held (0: none yet)
+        self._write_pose = element_writer(self.x, (IX,), 3)  # x, y, psi
         self._P_elements = self.P.reshape(NX * NX)  # a view: read by finite()
         self.P_diagonal = self._P_elements[::NX + 1]  # the variances (a view)
         self._ones = np.ones(NX * NX)
@@ -197,6 +214,18 @@ class GatedEkf:
         P = self.P
         P.dot(self._Ft, out=self._PFt)
         self._F_Qdt.dot(self._PFt_I, out=P)
+
+    def predict_pose(self, dt: float, x_m: float, y_m: float, psi_rad: float, dx_dpsi: float,
+                     dy_dpsi: float, dx_dv: float, dy_dv: float, dx_domega: float,
+                     dy_domega: float) -> None:
+        """Predict over dt [s] with a motion that moves only the pose: x, y, psi are written
+        into x, their derivatives by psi, v, omega (and dpsi/domega = dt) into F (the rest of
+        F stays the identity), then P = F P F' + Q dt. One write each for x and F."""
+        self._write_pose(x_m, y_m, psi_rad)
+        self._write_arc_jacobian(dx_dpsi, dy_dpsi, 1.0, 0.0, 0.0, 0.0, 0.0, 0.0,
+                                 dx_dv, dy_dv, 0.0, 1.0, 0.0, 0.0, 0.0, 0.0,
+                                 dx_domega, dy_domega, dt)
+        self.predict(dt)
 
     def _hph(self, H: np.ndarray) -> Rows:
         """H P into the work array of that m; returns H P H' (m x m, without R)."""
@@ -214,7 +243,7 @@ class GatedEkf:
         w = self._work[len(Si_y)]
         if HP is None:
             HP = w.HP
-        w.G_layout.pack_into(w.G_bytes, 0, *Si, *Si_y)
+        w.write_G(*Si, *Si_y)
         w.G.dot(HP, out=w.KtKy)
         x = self.x
         x += w.Ky

@@ -302,8 +302,7 @@ class DockEstimator:
         dt = t_s - self._t
         if not dt > 0.0:
             return
-        chord_m, half_turn_rad, turn_rad = predict_arc(self.ekf.x, self.ekf.F, dt)
-        self.ekf.predict(dt)
+        chord_m, half_turn_rad, turn_rad = predict_arc(self.ekf, dt)
         self.track.advance(t_s, chord_m, half_turn_rad, turn_rad)
         self._t = t_s
 

@@ -8,10 +8,8 @@ from __future__ import annotations
 
 import math
 
-import numpy as np
-
 from controller.angles import wrap_angle
-from controller.ekf import IPSI, IV, IW, IX, IY
+from controller.ekf import GatedEkf
 
 TICK_MODULO = 65536
 _HALF_MODULO = TICK_MODULO // 2
@@ -22,14 +20,14 @@ def tick_delta(new_ticks: int, old_ticks: int) -> int:
     return ((int(new_ticks) - int(old_ticks) + _HALF_MODULO) % TICK_MODULO) - _HALF_MODULO
 
 
-def predict_arc(x: np.ndarray, F: np.ndarray, dt: float) -> tuple[float, float, float]:
-    """Move state x along the exact arc over dt [s] in place and write the Jacobian F.
+def predict_arc(ekf: GatedEkf, dt: float) -> tuple[float, float, float]:
+    """Predict the filter over dt [s]: its state moved along the exact arc, P = F P F' + Q dt.
 
     F is the identity but for the pose rows' derivatives by psi, v and omega. Returns the arc
     (chord_m along psi + half_turn_rad, then turn_rad of heading) for the dead-reckoning track
     (a plain tuple: built every tick).
     """
-    px, py, psi, v, w, _, _, _ = x.tolist()
+    px, py, psi, v, w, _, _, _ = ekf.x.tolist()
     h = 0.5 * w * dt
     if abs(h) < 1e-4:
         sinc = 1.0 - h * h / 6.0
@@ -46,14 +44,7 @@ def predict_arc(x: np.ndarray, F: np.ndarray, dt: float) -> tuple[float, float, 
     sn = math.sin(phi)
     sc = s * c
     ss = s * sn
-    F[IX, IPSI] = -ss
-    F[IX, IV] = c * ds_dv
-    F[IX, IW] = c * ds_dw - ss * 0.5 * dt
-    F[IY, IPSI] = sc
-    F[IY, IV] = sn * ds_dv
-    F[IY, IW] = sn * ds_dw + sc * 0.5 * dt
-    F[IPSI, IW] = dt
-    x[IX] = px + sc
-    x[IY] = py + ss
-    x[IPSI] = wrap_angle(psi + w * dt)
-    return s, h, w * dt
+    turn = w * dt
+    ekf.predict_pose(dt, px + sc, py + ss, wrap_angle(psi + turn), -ss, sc, c * ds_dv,
+                     sn * ds_dv, c * ds_dw - ss * 0.5 * dt, sn * ds_dw + sc * 0.5 * dt)
+    return s, h, turn
