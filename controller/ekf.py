@@ -316,6 +316,7 @@ class GatedEkf:
 
     def finite(self, x_sum: float) -> bool:
         """True if every element of x (whose sum is x_sum) and P is finite."""
-        total = float(self._ones.dot(self._P_elements)) + x_sum
-        return math.isfinite(total) or bool(np.isfinite(self.x).all()
-                                             and np.isfinite(self.P).all())  # an overflow
+        # finite sums: every element is finite (the dot's numpy float is a float already)
+        if math.isfinite(x_sum) and math.isfinite(self._ones.dot(self._P_elements)):
+            return True
+        return bool(np.isfinite(self.x).all() and np.isfinite(self.P).all())  # an overflow
