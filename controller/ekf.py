@@ -7,19 +7,24 @@ State indices (controller/estimator.py has the model): x = [x, y, psi, v, omega,
     update    y = z - h(x),  S = H P H' + R  (R diagonal),  NIS = y' S^-1 y
               gate: only if NIS <= chi2:  K = P H' S^-1,  x += K y,  P -= K H P
 
-The arrays are held here (x, P, F, Q and the work arrays of each measurement size m = 1..3,
-allocated once); S^-1 of the m x m S is written out in closed form (`inverse_spd`), which for
-m <= 3 is a few multiplications where a general inverse is a library call; small matrices are
-flat row-major lists, so that [S^-1 ; (S^-1 y)'] reaches numpy in one write. P -= K H P equals
+The arrays are held here (x, P, F, Q and the work arrays of each measurement size m = 1..4,
+allocated once). An update whitens its innovation by the Cholesky factor of the m x m S,
+S = L L', written out in closed form (`whiten`: a few multiplications and square roots where a
+library factorisation is a call): e = L^-1 y, NIS = e' e, and with W = L^-1 H P
+
+    K y = P H' S^-1 y,  K H P = W' W
+
+Small matrices are flat row-major lists, so that G = [L^-1 ; (S^-1 y)'] (S^-1 y = L^-T e)
+reaches numpy in one write and G H P gives W and (K y)' in one product. P -= K H P equals
 filterpy's Joseph form (I - KH) P (I - KH)' + K R K' for the optimal K up to rounding (a test
 checks it against filterpy's ExtendedKalmanFilter.update).
 
 `joint_update` applies a leading block of rows (odometry, a speed) and one trailing row (the
 gyro) as one update when each passes its own gate, the trailing row's gated conditioned on the
-leading block exactly as a sequential update would gate it: bordering the block's inverse by
-the row (`border_inverse`) gives the joint inverse and the row's conditional NIS y_c^2 / s_c
-(the joint NIS minus the block's) at once. The same linear update as two sequential ones, for
-one update's work.
+leading block exactly as a sequential update would gate it: the whitened innovation's k-th
+square is row k's NIS conditioned on the rows before it (the joint NIS splits so), and the
+leading rows' factor is the leading block of L^-1. The same linear update as two sequential
+ones, for one update's work.
 """
 
 from __future__ import annotations
@@ -28,6 +33,7 @@ import functools
 import math
 import struct
 from collections.abc import Callable
+from math import sqrt
 
 import numpy as np
 
@@ -56,111 +62,102 @@ def element_writer(a: np.ndarray, first: tuple[int, ...], n: int) -> Callable[..
                              start * a.itemsize)
 
 
-def inverse_spd(S: Rows, r: tuple[float, ...]) -> Flat | None:
-    """Inverse (row-major) of the symmetric m x m matrix S + diag(r), m = len(r) = 1..3 (S may
-    be larger: its leading m x m block is used); None if not positive definite."""
-    m = len(r)
-    a = S[0][0] + r[0]
-    if m == 1:
-        return [1.0 / a] if a > 0.0 else None
-    b = 0.5 * (S[0][1] + S[1][0])
-    d = S[1][1] + r[1]
-    if m == 2:
-        det = a * d - b * b
-        if not (a > 0.0 and det > 0.0):
-            return None
-        return [d / det, -b / det, -b / det, a / det]
-    c = 0.5 * (S[0][2] + S[2][0])
-    e = 0.5 * (S[1][2] + S[2][1])
-    f = S[2][2] + r[2]
-    c00 = d * f - e * e
-    c01 = c * e - b * f
-    c02 = b * e - c * d
-    c22 = a * d - b * b
-    det = a * c00 + b * c01 + c * c02
-    if not (a > 0.0 and c22 > 0.0 and det > 0.0):  # leading minors: positive definite
-        return None
-    i = 1.0 / det
-    c01 *= i
-    c02 *= i
-    c12 = (b * c - a * e) * i
-    return [c00 * i, c01, c02, c01, (a * f - c * c) * i, c12, c02, c12, c22 * i]
+def whiten(S: Rows, r: tuple[float, ...], y: tuple[float, ...]) -> tuple[Flat, list[float]]:
+    """Whitening of the innovation y by the Cholesky factor L of S + diag(r) (m = len(r) =
+    1..4 rows; S's leading m x m block, its lower triangle): (L^-1 row-major, e = L^-1 y).
 
-
-def solve(Si: Flat, y: tuple[float, ...]) -> tuple[list[float], float]:
-    """(S^-1 y, y' S^-1 y) for S^-1 = Si (row-major) of size len(y) = 1..3: the gain's
-    right-hand side and the NIS."""
-    if len(y) == 1:
-        w0 = Si[0] * y[0]
-        return [w0], y[0] * w0
-    if len(y) == 2:
-        y0, y1 = y
-        a, b, c, d = Si
-        w0, w1 = a * y0 + b * y1, c * y0 + d * y1
-        return [w0, w1], y0 * w0 + y1 * w1
-    y0, y1, y2 = y
-    a, b, c, d, e, f, g, h, i = Si
-    w0, w1, w2 = a * y0 + b * y1 + c * y2, d * y0 + e * y1 + f * y2, g * y0 + h * y1 + i * y2
-    return [w0, w1, w2], y0 * w0 + y1 * w1 + y2 * w2
-
-
-def border_inverse(Si: Flat, Si_y: list[float], col: list[float], s_last: float,
-                   y_last: float) -> tuple[Flat, list[float], float] | None:
-    """Bordering of an n x n inverse by one row (n = len(col) = 1..3): from Si = S^-1
-    (row-major) and Si_y = S^-1 y, the (n+1) x (n+1) inverse and S^-1 y of [[S, col],
-    [col', s_last]] with innovation y_last appended, and that row's NIS conditioned on the n
-    rows (what a sequential update would gate it by); None if s_c <= 0.
-
-        b = S^-1 col,  s_c = s_last - col' b,  y_c = y_last - col' S^-1 y,  NIS_c = y_c^2 / s_c
-        inverse = [[S^-1 + b b' / s_c, -b / s_c], [-b' / s_c, 1 / s_c]]
+    e[k]^2 is row k's NIS conditioned on rows 0..k-1 (what a sequential update would gate it
+    by), so the NIS of rows 0..k is the sum of e[:k + 1]^2. If a pivot is not positive (S +
+    diag(r) not positive definite), the factor of the rows before it is returned (len(e) < m).
     """
-    n = len(col)
+    m = len(r)
+    d0 = S[0][0] + r[0]
+    if not d0 > 0.0:  # also NaN
+        return [], []
+    i00 = 1.0 / sqrt(d0)
+    e0 = y[0] * i00
+    if m == 1:
+        return [i00], [e0]
+    s1 = S[1]
+    l10 = s1[0] * i00
+    d1 = s1[1] + r[1] - l10 * l10
+    if not d1 > 0.0:
+        return [i00], [e0]
+    i11 = 1.0 / sqrt(d1)
+    e1 = (y[1] - l10 * e0) * i11
+    i10 = -l10 * i00 * i11
+    if m == 2:
+        return [i00, 0.0, i10, i11], [e0, e1]
+    s2 = S[2]
+    l20 = s2[0] * i00
+    l21 = (s2[1] - l20 * l10) * i11
+    d2 = s2[2] + r[2] - l20 * l20 - l21 * l21
+    if not d2 > 0.0:
+        return [i00, 0.0, i10, i11], [e0, e1]
+    i22 = 1.0 / sqrt(d2)
+    e2 = (y[2] - l20 * e0 - l21 * e1) * i22
+    i21 = -l21 * i11 * i22
+    i20 = -(l20 * i00 + l21 * i10) * i22
+    if m == 3:
+        return [i00, 0.0, 0.0, i10, i11, 0.0, i20, i21, i22], [e0, e1, e2]
+    s3 = S[3]
+    l30 = s3[0] * i00
+    l31 = (s3[1] - l30 * l10) * i11
+    l32 = (s3[2] - l30 * l20 - l31 * l21) * i22
+    d3 = s3[3] + r[3] - l30 * l30 - l31 * l31 - l32 * l32
+    if not d3 > 0.0:
+        return [i00, 0.0, 0.0, i10, i11, 0.0, i20, i21, i22], [e0, e1, e2]
+    i33 = 1.0 / sqrt(d3)
+    e3 = (y[3] - l30 * e0 - l31 * e1 - l32 * e2) * i33
+    i32 = -l32 * i22 * i33
+    i31 = -(l31 * i11 + l32 * i21) * i33
+    i30 = -(l30 * i00 + l31 * i10 + l32 * i20) * i33
+    return ([i00, 0.0, 0.0, 0.0, i10, i11, 0.0, 0.0, i20, i21, i22, 0.0, i30, i31, i32, i33],
+            [e0, e1, e2, e3])
+
+
+def solve_whitened(Li: Flat, e: list[float]) -> list[float]:
+    """S^-1 y = L^-T e from the row-major lower-triangular L^-1 = Li and e = L^-1 y (m =
+    len(e) = 1..4): the gain's right-hand side, K y = P H' S^-1 y."""
+    m = len(e)
+    if m == 1:
+        return [Li[0] * e[0]]
+    if m == 2:
+        i00, _, i10, i11 = Li
+        e0, e1 = e
+        return [i00 * e0 + i10 * e1, i11 * e1]
+    if m == 3:
+        i00, _, _, i10, i11, _, i20, i21, i22 = Li
+        e0, e1, e2 = e
+        return [i00 * e0 + i10 * e1 + i20 * e2, i11 * e1 + i21 * e2, i22 * e2]
+    i00, _, _, _, i10, i11, _, _, i20, i21, i22, _, i30, i31, i32, i33 = Li
+    e0, e1, e2, e3 = e
+    return [i00 * e0 + i10 * e1 + i20 * e2 + i30 * e3, i11 * e1 + i21 * e2 + i31 * e3,
+            i22 * e2 + i32 * e3, i33 * e3]
+
+
+def leading_block(Li: Flat, m: int, n: int) -> Flat:
+    """The leading n x n block of the row-major m x m matrix Li (for a lower-triangular L^-1:
+    the inverse factor of the first n rows)."""
+    return [v for k in range(n) for v in Li[k * m:k * m + n]]
+
+
+def sum_squares(e: list[float], n: int) -> float:
+    """e[0]^2 + ... + e[n-1]^2 (the NIS of the first n whitened rows)."""
     if n == 1:
-        (a00,), (c0,), (w0,) = Si, col, Si_y
-        b0 = a00 * c0
-        s_c = s_last - c0 * b0
-        if not s_c > 0.0:
-            return None
-        g = 1.0 / s_c
-        y_c = y_last - c0 * w0
-        w = y_c * g
-        g0 = b0 * g
-        return [a00 + b0 * g0, -g0, -g0, g], [w0 - b0 * w, w], y_c * w
+        return e[0] * e[0]
     if n == 2:
-        (a00, a01, a10, a11), (c0, c1), (w0, w1) = Si, col, Si_y
-        b0 = a00 * c0 + a01 * c1
-        b1 = a10 * c0 + a11 * c1
-        s_c = s_last - (c0 * b0 + c1 * b1)
-        if not s_c > 0.0:
-            return None
-        g = 1.0 / s_c
-        y_c = y_last - (c0 * w0 + c1 * w1)
-        w = y_c * g
-        g0, g1 = b0 * g, b1 * g
-        return ([a00 + b0 * g0, a01 + b0 * g1, -g0,
-                 a10 + b1 * g0, a11 + b1 * g1, -g1,
-                 -g0, -g1, g], [w0 - b0 * w, w1 - b1 * w, w], y_c * w)
-    (a00, a01, a02, a10, a11, a12, a20, a21, a22), (c0, c1, c2), (w0, w1, w2) = Si, col, Si_y
-    b0 = a00 * c0 + a01 * c1 + a02 * c2
-    b1 = a10 * c0 + a11 * c1 + a12 * c2
-    b2 = a20 * c0 + a21 * c1 + a22 * c2
-    s_c = s_last - (c0 * b0 + c1 * b1 + c2 * b2)
-    if not s_c > 0.0:
-        return None
-    g = 1.0 / s_c
-    y_c = y_last - (c0 * w0 + c1 * w1 + c2 * w2)
-    w = y_c * g
-    g0, g1, g2 = b0 * g, b1 * g, b2 * g
-    return ([a00 + b0 * g0, a01 + b0 * g1, a02 + b0 * g2, -g0,
-             a10 + b1 * g0, a11 + b1 * g1, a12 + b1 * g2, -g1,
-             a20 + b2 * g0, a21 + b2 * g1, a22 + b2 * g2, -g2,
-             -g0, -g1, -g2, g], [w0 - b0 * w, w1 - b1 * w, w2 - b2 * w, w], y_c * w)
+        return e[0] * e[0] + e[1] * e[1]
+    total = 0.0
+    for v in e[:n]:
+        total += v * v
+    return total
 
 
 class _UpdateWork:
     """Work arrays of an m-row update, allocated once."""
 
-    __slots__ = ("HP", "HPt", "HP_lead", "S", "G", "write_G", "KtKy", "K", "Ky")
+    __slots__ = ("HP", "HPt", "HP_lead", "S", "G", "write_G", "KtKy", "W", "Wt", "Ky")
 
     def __init__(self, m: int) -> None:
         """Arrays for m measurement rows."""
@@ -168,12 +165,13 @@ class _UpdateWork:
         self.HPt = self.HP.T  # (H P)' = P H' (a view)
         self.HP_lead = self.HP[:m - 1]  # H P of all rows but the last (a view)
         self.S = np.zeros((m, m))  # H P H' (without R)
-        self.G = np.zeros((m + 1, m))  # [S^-1 ; (S^-1 y)']
+        self.G = np.zeros((m + 1, m))  # [L^-1 ; (S^-1 y)'] (S = L L')
         # G from (m + 1) * m Python floats in one write per update (struct writes a list of
         # floats about twice as fast as numpy's sequence assignment)
         self.write_G = element_writer(self.G, (0, 0), (m + 1) * m)
-        self.KtKy = np.zeros((m + 1, NX))  # G H P = [K' ; (K y)']
-        self.K = self.KtKy[:m].T  # K (NX x m, a view)
+        self.KtKy = np.zeros((m + 1, NX))  # G H P = [W ; (K y)'], W = L^-1 H P
+        self.W = self.KtKy[:m]  # a view
+        self.Wt = self.W.T  # W' (a view: W' W is one symmetric product)
         self.Ky = self.KtKy[m]  # K y (a view)
 
 
@@ -234,21 +232,22 @@ class GatedEkf:
         H.dot(w.HPt, out=w.S)  # H (H P)' = H P H' (P symmetric)
         return w.S.tolist()  # type: ignore[no-any-return]
 
-    def _correct(self, Si: Flat, Si_y: list[float], HP: np.ndarray | None = None) -> None:
-        """x += K y, P -= K H P with K = P H' S^-1 (H P: given, else from the preceding _hph
-        of that m).
+    def _correct(self, Li: Flat, e: list[float], HP: np.ndarray | None = None) -> None:
+        """x += K y, P -= K H P with K = P H' S^-1 from the whitening S = L L', L^-1 = Li,
+        e = L^-1 y (H P: given, else from the preceding _hph of that m).
 
-        [S^-1 ; (S^-1 y)'] H P gives K' and (K y)' in one product.
+        [L^-1 ; (S^-1 y)'] H P gives W = L^-1 H P and (K y)' = (S^-1 y)' H P in one product;
+        K H P = W' W.
         """
-        w = self._work[len(Si_y)]
+        w = self._work[len(e)]
         if HP is None:
             HP = w.HP
-        w.write_G(*Si, *Si_y)
+        w.write_G(*Li, *solve_whitened(Li, e))
         w.G.dot(HP, out=w.KtKy)
         x = self.x
         x += w.Ky
         x[IPSI] = wrap_angle(x.item(IPSI))
-        w.K.dot(HP, out=self._KHP)
+        w.Wt.dot(w.W, out=self._KHP)
         self.P -= self._KHP
 
     def gated_update(self, H: np.ndarray, y: tuple[float, ...], r: tuple[float, ...],
@@ -257,13 +256,14 @@ class GatedEkf:
 
         Returns (accepted, nis); a rejected sample, or a non-positive S, changes nothing.
         """
-        Si = inverse_spd(self._hph(H), r)
-        if Si is None:
+        m = len(r)
+        Li, e = whiten(self._hph(H), r, y)
+        if len(e) < m:
             return False, math.nan
-        Si_y, nis = solve(Si, y)
+        nis = sum_squares(e, m)
         if not nis <= chi2:  # also rejects NaN
             return False, nis
-        self._correct(Si, Si_y)
+        self._correct(Li, e)
         return True, nis
 
     def joint_update(self, H: np.ndarray, y: tuple[float, ...], r: tuple[float, ...],
@@ -271,39 +271,31 @@ class GatedEkf:
         """Rows 0..m-2 (lead) and row m-1 (last) of H as one update if both pass their gates.
 
         The lead block is gated on its own, the last row conditioned on it, as the sequential
-        update gates it: the conditional NIS of the last row is the joint NIS minus the lead's
-        (the Mahalanobis distance splits so). Returns 2 if applied, 1 if the lead passes but the
-        last row does not, 0 if the lead does not pass (nothing is changed unless >= 2).
+        update gates it: the whitened innovation's squares split the joint NIS into the lead's
+        and each later row's conditional NIS. Returns 2 if applied, 1 if the lead passes but
+        the last row does not, 0 if the lead does not pass (nothing is changed unless >= 2).
 
         With chi2_extra, H, y and r carry one extra row after those (m + 1 rows): gated
         conditioned on all the rows before it, it joins the update if it passes (returns 3);
         if it fails its gate it is dropped and the others are applied without it (returns 2).
         """
-        S = self._hph(H)
-        n = len(y) - 1 if chi2_extra is None else len(y) - 2
-        Si_lead = inverse_spd(S, r[:n])  # uses the leading n x n block of S
-        if Si_lead is None:
+        m = len(r)
+        n = m - 1 if chi2_extra is None else m - 2
+        Li, e = whiten(self._hph(H), r, y)
+        if len(e) < n or not sum_squares(e, n) <= chi2_lead:  # also rejects NaN
             return 0
-        Si_y_lead, nis_lead = solve(Si_lead, y[:n])
-        if not nis_lead <= chi2_lead:
-            return 0
-        row = S[n]
-        bordered = border_inverse(Si_lead, Si_y_lead, row[:n], row[n] + r[n], y[n])
-        if bordered is None:
-            return 1
-        Si, Si_y, nis_last = bordered  # nis_last: conditioned on the lead rows
-        if not nis_last <= chi2_last:  # also rejects NaN
+        if len(e) == n or not e[n] * e[n] <= chi2_last:  # conditioned on the lead rows
             return 1
         if chi2_extra is None:
-            self._correct(Si, Si_y)
+            self._correct(Li, e)
             return 2
-        m = n + 1
-        row = S[m]
-        bordered = border_inverse(Si, Si_y, row[:m], row[m] + r[m], y[m])
-        if bordered is None or not bordered[2] <= chi2_extra:  # also rejects NaN
-            self._correct(Si, Si_y, self._work[m + 1].HP_lead)
+        if len(e) < m:  # the extra row's pivot is not positive: Li, e are the others' factor
+            self._correct(Li, e, self._work[m].HP_lead)
             return 2
-        self._correct(bordered[0], bordered[1])
+        if not e[m - 1] * e[m - 1] <= chi2_extra:  # conditioned on all the rows before it
+            self._correct(leading_block(Li, m, m - 1), e[:m - 1], self._work[m].HP_lead)
+            return 2
+        self._correct(Li, e)
         return 3
 
     def reset_block(self, first: int, last: int, variances: tuple[float, ...]) -> None:
@@ -316,7 +308,6 @@ class GatedEkf:
 
     def finite(self, x_sum: float) -> bool:
         """True if every element of x (whose sum is x_sum) and P is finite."""
-        # finite sums: every element is finite (the dot's numpy float is a float already)
-        if math.isfinite(x_sum) and math.isfinite(self._ones.dot(self._P_elements)):
-            return True
-        return bool(np.isfinite(self.x).all() and np.isfinite(self.P).all())  # an overflow
+        total = float(self._ones.dot(self._P_elements)) + x_sum
+        return math.isfinite(total) or bool(np.isfinite(self.x).all()
+                                             and np.isfinite(self.P).all())  # an overflow

@@ -404,11 +404,14 @@ class DockEstimator:
     def faults(self, t_s: float) -> tuple[str, ...]:
         """Human-readable estimator faults at t_s [s] (empty when healthy)."""
         P = self.ekf.P
-        return self._faults(sum(self.ekf.x.tolist()), P.item(IX, IX), P.item(IY, IY))
+        return self._faults(sum(self.ekf.x.tolist()),
+                            max(P.item(IX, IX), 0.0) + max(P.item(IY, IY), 0.0))
 
-    def _faults(self, x_sum: float, var_x: float, var_y: float) -> tuple[str, ...]:
-        """faults() from the state's sum and the position variances (clipped at 0)."""
-        pos_var = max(var_x, 0.0) + max(var_y, 0.0) if self.fixes.initialised else 0.0
+    def _faults(self, x_sum: float, pos_var: float) -> tuple[str, ...]:
+        """faults() from the state's sum and the position variance (x + y, each clipped at 0;
+        0 before the pose is known)."""
+        if not self.fixes.initialised:
+            pos_var = 0.0
         if self.health.healthy(self.ekf.finite(x_sum), pos_var):
             return ()
         return self.health.faults(pos_var, self.params.max_position_std_m)
@@ -429,7 +432,7 @@ class DockEstimator:
             fixes.nis_last, fixes.nis_mean, n.dock_updates, fixes.dock_streak,
             t - fixes.last_dock_accept_t, n.odometry_rejected, n.imu_rejected,
             n.steering_rejected, n.reinitialisations, n.rate_resyncs,
-            self._faults(sum(state), var_x, var_y),
+            self._faults(sum(state), var_x + var_y),
             1.0 / g_l if g_l > 0.0 else math.nan, 1.0 / g_r if g_r > 0.0 else math.nan,
             n.zero_velocity_updates, fixes.last_reinit_t, n.body_velocity_rejected,
             n.local_pose_updates, n.local_pose_rejected))

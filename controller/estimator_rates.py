@@ -11,7 +11,6 @@ fails). The measurement models and their noise are in controller/estimator.py.
 from __future__ import annotations
 
 import math
-from collections.abc import Callable
 
 import numpy as np
 
@@ -67,9 +66,6 @@ class RateFusion:
         self.H_zupt = _rows(2, (0, IV), (1, IW))
         self.H_zupt_gyro_steer = _rows(4, (0, IV), (1, IW), (2, IW), (2, IB), (3, IW))
         self.H_zupt_gyro = self.H_zupt_gyro_steer[:3]  # without the steering row (a view)
-        # the steering row's entry -k of each fused Jacobian (one C call, not numpy indexing)
-        self._write_enc_steer_k = element_writer(self.H_enc_gyro_steer, (3, IV), 1)
-        self._write_zupt_steer_k = element_writer(self.H_zupt_gyro_steer, (3, IV), 1)
         self.H_gyro = _rows(1, (0, IW), (0, IB))
         self.H_speed = _rows(1, (0, IV))
         self.H_speed_gyro = _rows(2, (0, IV), (1, IW), (1, IB))
@@ -199,13 +195,12 @@ class RateFusion:
         y_g = imu.yaw_rate_radps - (state[IW] + state[IB])
         res = 0
         if still:
-            res = self._joint(self.H_zupt_gyro, self.H_zupt_gyro_steer, self._write_zupt_steer_k,
-                              y_zupt, self.r_zupt, y_g, row)
+            res = self._joint(self.H_zupt_gyro, self.H_zupt_gyro_steer, y_zupt, self.r_zupt, y_g,
+                              row)
             if res >= 2:
                 self.counts.zero_velocity_updates += 1
         if res == 0:
-            res = self._joint(self.H_enc_gyro, self.H_enc_gyro_steer, self._write_enc_steer_k,
-                              y, r, y_g, row)
+            res = self._joint(self.H_enc_gyro, self.H_enc_gyro_steer, y, r, y_g, row)
         if res < 2:
             ok = self._encoder_update(inn, t_s)
             self.imu(imu)
@@ -218,17 +213,15 @@ class RateFusion:
             self.counts.steering_rejected += 1
         return True
 
-    def _joint(self, H: np.ndarray, H_steer: np.ndarray, write_steer_k: Callable[[float], None],
-               y: tuple[float, float], r: tuple[float, float], y_g: float,
-               row: SteeringRow | None) -> int:
+    def _joint(self, H: np.ndarray, H_steer: np.ndarray, y: tuple[float, float],
+               r: tuple[float, float], y_g: float, row: SteeringRow | None) -> int:
         """Speed rows (y, r) + gyro row (y_g), and the steering row if given, as one update:
-        GatedEkf.joint_update's result (3: the steering row applied too); write_steer_k writes
-        H_steer's steering entry."""
+        GatedEkf.joint_update's result (3: the steering row applied too)."""
         if row is None:
             return self.ekf.joint_update(H, (*y, y_g), (*r, self.r_gyro), self._chi2_2,
                                          self._chi2_1)
         k, y_s, r_s = row
-        write_steer_k(-k)
+        H_steer[3, IV] = -k
         return self.ekf.joint_update(H_steer, (*y, y_g, y_s), (*r, self.r_gyro, r_s),
                                      self._chi2_2, self._chi2_1, self._chi2_1)
 

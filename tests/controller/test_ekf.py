@@ -1,7 +1,9 @@
-"""The gated EKF's joint update with an extra (bordered) row against filterpy and sequential
-updates."""
+"""The gated EKF's whitening, and its joint update with an extra row against filterpy and
+sequential updates."""
 
 from __future__ import annotations
+
+import math
 
 import numpy as np
 import pytest
@@ -10,7 +12,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from controller.angles import wrap_angle
-from controller.ekf import NX, GatedEkf, border_inverse
+from controller.ekf import NX, GatedEkf, leading_block, solve_whitened, sum_squares, whiten
 
 
 def _random_filter(seed: int) -> tuple[GatedEkf, np.ndarray, np.ndarray, tuple[float, ...]]:
@@ -26,22 +28,33 @@ def _random_filter(seed: int) -> tuple[GatedEkf, np.ndarray, np.ndarray, tuple[f
     return ekf, H, y, r
 
 
-@pytest.mark.parametrize("n", [1, 2, 3])
-def test_border_inverse_is_the_inverse_of_the_bordered_matrix(n: int) -> None:
+@pytest.mark.parametrize("m", [1, 2, 3, 4])
+def test_whiten_is_the_inverse_cholesky_factor_solves_and_splits_the_nis(m: int) -> None:
     rng = np.random.default_rng(3)
-    a = rng.normal(size=(n + 1, n + 1))
-    S = a @ a.T + np.eye(n + 1)
-    y = rng.normal(size=n + 1)
-    Si_n = np.linalg.inv(S[:n, :n])
-    out = border_inverse(Si_n.ravel().tolist(), (Si_n @ y[:n]).tolist(), S[n, :n].tolist(),
-                         S[n, n], y[n])
-    assert out is not None
-    Si, Si_y, nis_c = out
-    np.testing.assert_allclose(np.reshape(Si, (n + 1, n + 1)), np.linalg.inv(S), rtol=1e-9,
+    a = rng.normal(size=(m, m))
+    S = a @ a.T + np.eye(m)
+    r = tuple(float(v) for v in rng.uniform(0.01, 1.0, m))
+    y = rng.normal(size=m)
+    Li, e = whiten(S.tolist(), r, tuple(y.tolist()))
+    Sr = S + np.diag(r)
+    L_inv = np.reshape(Li, (m, m))
+    np.testing.assert_allclose(L_inv, np.linalg.inv(np.linalg.cholesky(Sr)), rtol=1e-9,
                                atol=1e-12)
-    np.testing.assert_allclose(Si_y, np.linalg.solve(S, y), rtol=1e-9, atol=1e-12)
-    nis = float(y @ np.linalg.solve(S, y))
-    assert nis_c == pytest.approx(nis - float(y[:n] @ Si_n @ y[:n]), rel=1e-9)
+    np.testing.assert_allclose(e, L_inv @ y, rtol=1e-9, atol=1e-12)
+    np.testing.assert_allclose(solve_whitened(Li, e), np.linalg.solve(Sr, y), rtol=1e-9,
+                               atol=1e-12)
+    for k in range(m):  # the first k + 1 rows' NIS is the sum of the first k + 1 squares
+        nis = float(y[:k + 1] @ np.linalg.solve(Sr[:k + 1, :k + 1], y[:k + 1]))
+        assert sum_squares(e, k + 1) == pytest.approx(nis, rel=1e-9)
+    np.testing.assert_array_equal(np.reshape(leading_block(Li, m, m - 1), (m - 1, m - 1)),
+                                  L_inv[:m - 1, :m - 1])
+
+
+def test_whiten_stops_at_the_first_non_positive_pivot() -> None:
+    S = [[1.0, 0.0, 0.0], [0.0, 1.0, 2.0], [0.0, 2.0, 1.0]]  # rows 1, 2 not positive definite
+    Li, e = whiten(S, (0.0, 0.0, 0.0), (1.0, 1.0, 1.0))
+    assert (Li, e) == ([1.0, 0.0, 0.0, 1.0], [1.0, 1.0])
+    assert whiten(S, (math.nan, 0.0, 0.0), (1.0, 1.0, 1.0)) == ([], [])
 
 
 @settings(max_examples=40, deadline=None)
@@ -81,6 +94,15 @@ def test_extra_row_is_gated_as_the_sequential_update_gates_it(seed: int) -> None
     np.testing.assert_allclose(passed.x, seq.x, rtol=1e-8, atol=1e-11)
     np.testing.assert_allclose(passed.P, seq.P, rtol=1e-7, atol=1e-11)
     assert joint.joint_update(H, tuple(y.tolist()), r, 1e300, 1e300, nis * (1 - 1e-6)) == 2
+    assert without.joint_update(H[:3], tuple(y[:3].tolist()), r[:3], 1e300, 1e300) == 2
+    np.testing.assert_allclose(joint.x, without.x, rtol=1e-12, atol=1e-15)
+    np.testing.assert_allclose(joint.P, without.P, rtol=1e-12, atol=1e-15)
+
+
+def test_an_extra_row_with_a_non_positive_pivot_is_dropped() -> None:
+    joint, H, y, r = _random_filter(5)
+    without, _, _, _ = _random_filter(5)
+    assert joint.joint_update(H, tuple(y.tolist()), (*r[:3], -1e6), 1e300, 1e300, 1e300) == 2
     assert without.joint_update(H[:3], tuple(y[:3].tolist()), r[:3], 1e300, 1e300) == 2
     np.testing.assert_allclose(joint.x, without.x, rtol=1e-12, atol=1e-15)
     np.testing.assert_allclose(joint.P, without.P, rtol=1e-12, atol=1e-15)
