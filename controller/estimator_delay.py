@@ -83,23 +83,28 @@ class DelayCompensation:
             self._history.append((v_mps, omega_radps, dt_s))
 
     def predict(self, pose: Pose2D) -> Pose2D:
-        """pose moved along the commands of the last horizon_s seconds (newest first)."""
+        """pose moved along the commands of the last horizon_s seconds (oldest first; the
+        oldest of them cut to what is left of the horizon)."""
         remaining = self.horizon_s
-        if remaining <= 0.0 or not self._history:
+        history = self._history
+        if remaining <= 0.0 or not history:
             return pose
-        moves = []
-        for v, w, dt in reversed(self._history):
-            if remaining <= 0.0:
+        n = 0  # the newest n commands are within the horizon
+        for _, _, dt in reversed(history):
+            n += 1
+            if dt >= remaining:
                 break
-            step = min(dt, remaining)
-            moves.append((v * step, w * step))
-            remaining -= step
-        x, y, yaw = pose.x_m, pose.y_m, pose.yaw_rad
-        for dist, turn in reversed(moves):  # oldest first
+            remaining -= dt  # stays > 0
+        else:
+            remaining = history[0][2]  # the horizon holds the whole history
+        x, y, yaw = pose
+        for i in range(-n, 0):
+            v, w, dt = history[i]
+            step = remaining if i == -n else dt
+            dist, turn = v * step, w * step
             mid = yaw + 0.5 * turn
             chord = dist * sin_over(0.5 * turn)
             x += chord * math.cos(mid)
             y += chord * math.sin(mid)
             yaw += turn
         return Pose2D(x, y, wrap_angle(yaw))
-
