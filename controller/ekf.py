@@ -34,6 +34,7 @@ import math
 import struct
 from collections.abc import Callable
 from math import sqrt
+from operator import itemgetter
 
 import numpy as np
 
@@ -53,13 +54,50 @@ def element_writer(a: np.ndarray, first: tuple[int, ...], n: int) -> Callable[..
     """A callable writing its n float arguments into n consecutive elements (row-major, from
     index first) of the C-contiguous float64 array a: one C call (struct into a's memory) where
     element assignments are n numpy calls."""
-    if a.dtype != np.float64 or not a.flags.c_contiguous:
-        raise ValueError(f"array {a.dtype} {a.shape}: expected a C-contiguous float64 array")
-    start = int(np.ravel_multi_index(first, a.shape))
+    start = _flat_index(a, first)
     if not 0 < n <= a.size - start:
         raise ValueError(f"n={n}: expected 1..{a.size - start} elements from index {first}")
     return functools.partial(struct.Struct(f"{n}d").pack_into, memoryview(a).cast("B"),
                              start * a.itemsize)
+
+
+def _flat_index(a: np.ndarray, index: tuple[int, ...]) -> int:
+    """Row-major position of element `index` of a C-contiguous float64 array a."""
+    if a.dtype != np.float64 or not a.flags.c_contiguous:
+        raise ValueError(f"array {a.dtype} {a.shape}: expected a C-contiguous float64 array")
+    return int(np.ravel_multi_index(index, a.shape))
+
+
+class EntryWriter:
+    """write(*values) puts values into the named entries of an array, in one C call.
+
+    The entries (index tuples such as (IPSI, IX)) are named once, here. They span a run of
+    the array's row-major memory; the run's other elements must not change after this
+    writer is made (the constant part of a Jacobian: its identity and zeros), and are kept
+    as constants. write() picks the run from the values followed by those constants and
+    writes it with struct, where element assignments are one numpy call each.
+    """
+
+    __slots__ = ("_constants", "_pick", "_write_run")
+
+    def __init__(self, a: np.ndarray, entries: tuple[tuple[int, ...], ...]) -> None:
+        """Entries `entries` of the C-contiguous float64 array a (its other values read now)."""
+        flat = [_flat_index(a, e) for e in entries]
+        if len(set(flat)) != len(flat) or len(flat) < 2:
+            raise ValueError(f"entries = {entries!r}: expected at least 2 distinct entries")
+        first, last = min(flat), max(flat)
+        run = a.reshape(a.size)[first:last + 1].tolist()
+        value_at = {k - first: i for i, k in enumerate(flat)}
+        constant_at = [k for k in range(len(run)) if k not in value_at]
+        self._constants = tuple(run[k] for k in constant_at)
+        # run position k -> its value's index, or len(entries) + its constant's index
+        source = {**{k: len(flat) + c for c, k in enumerate(constant_at)}, **value_at}
+        self._pick = itemgetter(*(source[k] for k in range(len(run))))
+        self._write_run = element_writer(a, np.unravel_index(first, a.shape), len(run))
+
+    def write(self, *values: float) -> None:
+        """The values of the entries, in the order they were named."""
+        self._write_run(*self._pick(values + self._constants))
 
 
 def whiten(S: Rows, r: tuple[float, ...], y: tuple[float, ...]) -> tuple[Flat, list[float]]:
@@ -186,10 +224,12 @@ class GatedEkf:
         # transposed under Q dt ([F' ; Q dt], contiguous: both products take BLAS's fast path)
         self._Ft_Qdt = np.zeros((2 * NX, NX))  # [F' ; Q dt]
         self._Ft = self._Ft_Qdt[:NX]  # F' (a view)
-        # the arc's Jacobian entries: F' rows psi, v, omega from (psi, x) to (omega, psi)
-        self._write_arc_jacobian = element_writer(self._Ft, (IPSI, IX), 3 * NX - 5)
         self.F = self._Ft.T  # the Jacobian F (a view)
         self.F[...] = np.eye(NX)
+        # the arc's Jacobian entries, held in F' (F[i, j] is F'[j, i]): predict_pose's order
+        self._write_arc_jacobian = EntryWriter(self._Ft, tuple(
+            (j, i) for i, j in ((IX, IPSI), (IY, IPSI), (IX, IV), (IY, IV), (IX, IW), (IY, IW),
+                                (IPSI, IW)))).write
         self._Qdt_diagonal = self._Ft_Qdt.reshape(2 * NX * NX)[NX * NX::NX + 1]  # a view
         self._F_Qdt = self._Ft_Qdt.T  # [F, Q dt] (a view)
         self._PFt_I = np.zeros((2 * NX, NX))  # [P F' ; I]
@@ -220,9 +260,7 @@ class GatedEkf:
         into x, their derivatives by psi, v, omega (and dpsi/domega = dt) into F (the rest of
         F stays the identity), then P = F P F' + Q dt. One write each for x and F."""
         self._write_pose(x_m, y_m, psi_rad)
-        self._write_arc_jacobian(dx_dpsi, dy_dpsi, 1.0, 0.0, 0.0, 0.0, 0.0, 0.0,
-                                 dx_dv, dy_dv, 0.0, 1.0, 0.0, 0.0, 0.0, 0.0,
-                                 dx_domega, dy_domega, dt)
+        self._write_arc_jacobian(dx_dpsi, dy_dpsi, dx_dv, dy_dv, dx_domega, dy_domega, dt)
         self.predict(dt)
 
     def _hph(self, H: np.ndarray) -> Rows:

@@ -14,7 +14,7 @@ import math
 
 import numpy as np
 
-from controller.ekf import IB, ID, IV, IW, NX, GatedEkf, element_writer
+from controller.ekf import IB, IC, ID, IV, IW, NX, EntryWriter, GatedEkf
 from controller.estimator_health import Counters, FaultMonitor, StreamClock
 from controller.estimator_motion import tick_delta
 from controller.estimator_params import EstimatorParams
@@ -61,8 +61,9 @@ class RateFusion:
         self.H_enc_gyro_steer = _rows(4, (2, IW), (2, IB), (3, IW))
         self.H_enc_gyro = self.H_enc_gyro_steer[:3]  # without the steering row (a view)
         self.H_enc = self.H_enc_gyro[:2]  # the encoder rows alone (a view)
-        # the encoder rows' state-dependent entries: H_enc[0, IV] to H_enc[1, ID], one write
-        self._write_enc_rows = element_writer(self.H_enc, (0, IV), 2 * NX - IV)
+        # the encoder rows' state-dependent entries, written in one call per sample
+        self._write_enc_rows = EntryWriter(self.H_enc, (
+            (0, IV), (0, IW), (0, IC), (0, ID), (1, IV), (1, IW), (1, IC), (1, ID))).write
         self.H_zupt = _rows(2, (0, IV), (1, IW))
         self.H_zupt_gyro_steer = _rows(4, (0, IV), (1, IW), (2, IW), (2, IB), (3, IW))
         self.H_zupt_gyro = self.H_zupt_gyro_steer[:3]  # without the steering row (a view)
@@ -150,9 +151,8 @@ class RateFusion:
         _, _, _, v, w, _, c, d = state
         c1, q4 = 1.0 + c, self._q4
         q4d = q4 * d
-        # rows (v_enc, omega_enc) from IV: [v, omega, bias, c, d] and [x, y, psi, v, ..., d]
-        self._write_enc_rows(c1, q4d, 0.0, v, q4 * w,
-                             0.0, 0.0, 0.0, d, c1, 0.0, w, v)
+        # H_enc[0, IV], [0, IW], [0, IC], [0, ID], then row 1's, as named in __init__
+        self._write_enc_rows(c1, q4d, v, q4 * w, d, c1, w, v)
         r_w = 2.0 * var_wheel / (b * b)
         self._enc_omega, self._enc_omega_var, self._enc_omega_t = w_z, r_w, t_s
         return (self._still_run >= self._zupt_after,

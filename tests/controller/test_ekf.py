@@ -12,7 +12,21 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from controller.angles import wrap_angle
-from controller.ekf import NX, GatedEkf, leading_block, solve_whitened, sum_squares, whiten
+from controller.ekf import (
+    IPSI,
+    IV,
+    IW,
+    IX,
+    IY,
+    NX,
+    EntryWriter,
+    GatedEkf,
+    element_writer,
+    leading_block,
+    solve_whitened,
+    sum_squares,
+    whiten,
+)
 
 
 def _random_filter(seed: int) -> tuple[GatedEkf, np.ndarray, np.ndarray, tuple[float, ...]]:
@@ -115,3 +129,46 @@ def test_failing_lead_or_last_row_changes_nothing_with_an_extra_row() -> None:
     assert ekf.joint_update(H, tuple(y.tolist()), r, 1e300, 0.0, 1e300) == 1
     np.testing.assert_array_equal(ekf.x, x0)
     np.testing.assert_array_equal(ekf.P, P0)
+
+
+def test_element_writer_writes_consecutive_elements_and_nothing_else() -> None:
+    a = np.arange(12.0).reshape(3, 4)
+    element_writer(a, (1, 2), 3)(-1.0, -2.0, -3.0)
+    expected = np.arange(12.0).reshape(3, 4)
+    expected[1, 2], expected[1, 3], expected[2, 0] = -1.0, -2.0, -3.0
+    assert np.array_equal(a, expected)
+    with pytest.raises(ValueError, match="n=5"):
+        element_writer(a, (2, 0), 5)
+    with pytest.raises(ValueError, match="C-contiguous"):
+        element_writer(a.T, (0, 0), 1)
+
+
+def test_entry_writer_puts_each_value_in_its_named_entry_and_keeps_the_others() -> None:
+    F = np.eye(NX)
+    entries = ((IX, IPSI), (IY, IPSI), (IX, IW), (IPSI, IW))
+    write = EntryWriter(F, entries).write
+    for values in ((0.5, -0.25, 2.0, 0.01), (1.5, 3.0, -4.0, 0.02)):
+        write(*values)
+        expected = np.eye(NX)
+        for (i, j), v in zip(entries, values, strict=True):
+            expected[i, j] = v
+        assert np.array_equal(F, expected)
+
+
+def test_predict_pose_writes_the_arc_jacobian_at_its_named_entries() -> None:
+    ekf = GatedEkf(np.zeros(NX))
+    ekf.P[...] = np.eye(NX)
+    ekf.predict_pose(0.01, 1.0, 2.0, 0.3, -0.1, 0.2, 0.9, 0.8, 0.05, 0.06)
+    F = np.eye(NX)
+    F[IX, IPSI], F[IY, IPSI], F[IX, IV], F[IY, IV] = -0.1, 0.2, 0.9, 0.8
+    F[IX, IW], F[IY, IW], F[IPSI, IW] = 0.05, 0.06, 0.01
+    assert np.array_equal(ekf.F, F)
+    assert ekf.x[:3].tolist() == [1.0, 2.0, 0.3]
+    assert np.allclose(ekf.P, F @ F.T)
+
+
+def test_entry_writer_refuses_fewer_than_two_or_repeated_entries() -> None:
+    with pytest.raises(ValueError, match="at least 2 distinct entries"):
+        EntryWriter(np.eye(3), ((0, 1),))
+    with pytest.raises(ValueError, match="at least 2 distinct entries"):
+        EntryWriter(np.eye(3), ((0, 1), (0, 1)))
