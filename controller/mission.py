@@ -245,7 +245,6 @@ class DockingMission:
         self,
         t_s: float,
         pose_dock: Pose2D | None,
-        *,
         dock_seen: bool,
         dock_stable: bool,
         vehicle_state: VehicleState = VehicleState.OK,
@@ -262,6 +261,8 @@ class DockingMission:
         contact_docked: the vehicle's dock contact reports docked; fault_reason: non-empty when
         measurements are stale or the estimator / link is faulted (the text is reported);
         speed_mps: measured speed [m/s] for the pure-pursuit lookahead (None: last command).
+        Every argument may be passed by position (the controller's tick does: a keyword call
+        costs more).
         """
         check_tick_inputs(t_s, self._last_t, pose_dock)
         self._last_t = t_s

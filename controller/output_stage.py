@@ -79,16 +79,18 @@ class EncoderWatch:
 
     def update(self, meas: Measurements, commanded_mps: tuple[float, float], t_s: float) -> str:
         """Feed this tick's odometry and the wheel speeds commanded so far; "" or a fault text."""
-        ticks = self._ticks
         changed = self._changed_t
-        for o in meas.odometry:
-            self._last_t = o.t_s
-            if o.left_ticks != ticks[0]:
-                ticks[0] = o.left_ticks
-                changed[0] = o.t_s
-            if o.right_ticks != ticks[1]:
-                ticks[1] = o.right_ticks
-                changed[1] = o.t_s
+        odometry = meas.odometry
+        if odometry:
+            ticks = self._ticks
+            for o in odometry:
+                if o.left_ticks != ticks[0]:
+                    ticks[0] = o.left_ticks
+                    changed[0] = o.t_s
+                if o.right_ticks != ticks[1]:
+                    ticks[1] = o.right_ticks
+                    changed[1] = o.t_s
+            self._last_t = odometry[-1].t_s
         frozen = ""
         cmd_since = self._cmd_since
         for i in (0, 1):
@@ -100,8 +102,9 @@ class EncoderWatch:
                 cmd_since[i] = since = t_s
             if changed[i] > since:
                 since = changed[i]
-            # judged on samples that keep arriving (no odometry at all is staleness instead)
-            if ticks[i] is not None and self._last_t - since >= self.after_s:
+            # judged on samples that keep arriving (no odometry at all is staleness instead:
+            # until the first sample _last_t is -inf, so nothing is frozen)
+            if self._last_t - since >= self.after_s:
                 frozen += (f"{'; ' if frozen else ''}{('left', 'right')[i]} wheel encoder frozen:"
                            f" counter unchanged for more than {self.after_s:g} s while commanded"
                            " to move")

@@ -62,6 +62,10 @@ class Projection(NamedTuple):
     along_m: float = 0.0
 
 
+ProjectionValues = tuple[int, float, float, float, float, float, float, float]
+"""A Projection's fields as a plain tuple, in its order (Path.project_values)."""
+
+
 class Path:
     """Ordered 2-D polyline [m] with cumulative arc length, projection and curvature."""
 
@@ -202,8 +206,16 @@ class Path:
     def project_range(self, x_m: float, y_m: float, i0: int, i1: int) -> Projection:
         """project() on segments i0..i1 for a caller that has checked its inputs: finite
         (x_m, y_m) [m] and 0 <= i0 <= i1 < n_segments (e.g. a pure pursuit's search window)."""
+        return Projection._make(self.project_values(x_m, y_m, i0, i1))
+
+    def project_values(self, x_m: float, y_m: float, i0: int, i1: int) -> ProjectionValues:
+        """project_range()'s fields as a plain tuple, in Projection's order, without building
+        the record (a per-tick caller that reads a few fields: the pure pursuit)."""
         last = self._n_segments - 1
-        i, tk = self._nearest(x_m, y_m, i0, i1)
+        if i1 - i0 < _SCALAR_SEGMENTS:
+            i, tk = self._nearest_scalar(x_m, y_m, i0, i1)
+        else:
+            i, tk = self._nearest(x_m, y_m, i0, i1)
         x0, y0, dx, dy, _ = self._segments[i]
         cx = x0 + tk * dx
         cy = y0 + tk * dy
@@ -224,7 +236,7 @@ class Path:
             if cross == 0.0 and dist > 0.0:  # at a vertex, in line with this segment: the side
                 cross = self._neighbour_cross(i, tk, rx, ry)  # is the neighbour segment's
             signed = math.copysign(dist, cross) if cross != 0.0 else 0.0
-        return Projection(i, tk, self._s_list[i] + tk * seg_len, cx, cy, dist, signed, along)
+        return (i, tk, self._s_list[i] + tk * seg_len, cx, cy, dist, signed, along)
 
     def _neighbour_cross(self, i: int, tk: float, rx: float, ry: float) -> float:
         """Cross product of the unit direction of the segment next to vertex (i, tk) with the
@@ -236,14 +248,12 @@ class Path:
         return (self._dx_list[j] * ry - self._dy_list[j] * rx) / seg_len
 
     def _nearest(self, x_m: float, y_m: float, i0: int, i1: int) -> tuple[int, float]:
-        """(segment, t) of the closest point on segments i0..i1, vectorised (plain floats for
-        a few segments: the same arithmetic, so the same result).
+        """(segment, t) of the closest point on segments i0..i1, vectorised (project_values
+        takes _nearest_scalar for a few segments: the same arithmetic, so the same result).
 
         Lowest index among the (near-)minima: rounding on overlapping laps must not make a
         later lap win over an earlier one.
         """
-        if i1 - i0 < _SCALAR_SEGMENTS:
-            return self._nearest_scalar(x_m, y_m, i0, i1)
         sl = slice(i0, i1 + 1)
         px = x_m - self.x_m[sl]
         py = y_m - self.y_m[sl]

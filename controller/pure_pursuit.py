@@ -44,7 +44,7 @@ import numpy as np
 
 from controller.angles import wrap_angle
 from controller.params import number, validate
-from controller.path import Path, Projection
+from controller.path import Path, ProjectionValues
 from controller.types import AckermannSetpoint, Pose2D
 
 _FAR_FACTOR = 1.25
@@ -200,16 +200,15 @@ class PurePursuit:
         p = self.params
         x, y = pose_rear.x_m, pose_rear.y_m
         reverse = speed_ref_mps < 0.0
-        proj = self._project(x, y)
-        ct = proj.cross_track_m
-        remaining = self._length_m - proj.s_m - proj.along_m
+        j, t_proj, s_proj, _, _, _, ct, along = self._project(x, y)
+        remaining = self._length_m - s_proj - along
         if remaining <= p.goal_tolerance_m:
             self._at_end = True
 
         look = p.lookahead(speed_mps)
         if abs(ct) > 0.8 * look:
             look = _FAR_FACTOR * abs(ct)
-        t_index, tx, ty = self._find_target(x, y, look, proj)
+        t_index, tx, ty = self._find_target(x, y, look, j, t_proj, s_proj)
 
         travel_yaw = pose_rear.yaw_rad + (math.pi if reverse else 0.0)
         dx, dy = tx - x, ty - y
@@ -229,10 +228,10 @@ class PurePursuit:
             v_cmd = 0.0
             steer = self._steer_rad
         else:
-            v_cmd = self._regulated_speed(v_ref, proj.s_m, look, remaining)
+            v_cmd = self._regulated_speed(v_ref, s_proj, look, remaining)
         self._steer_rad = steer
         status = PursuitStatus(ct, t_index, look, saturated, self._at_end, tx, ty, alpha, kappa,
-                               proj.s_m, remaining, v_cmd < v_ref, reverse)
+                               s_proj, remaining, v_cmd < v_ref, reverse)
         return (-v_cmd if reverse else v_cmd), steer, status
 
     def _limit_steer(self, steer: float, dist_m: float) -> tuple[float, bool]:
@@ -268,33 +267,32 @@ class PurePursuit:
         return min(v_ref, max(min(v_curv, v_end), p.speed_min_mps))
 
     # ----------------------------------------------------------------------- internals
-    def _project(self, x: float, y: float) -> Projection:
+    def _project(self, x: float, y: float) -> ProjectionValues:
         """Closest point, searched forward from the previous projection segment only: over
         _LOCAL_SEGMENTS segments, then over the search window if the best of those is at the
-        local window's end or the pose jumped farther off than the local window is long."""
+        local window's end or the pose jumped farther off than the local window is long.
+        Returns the Projection's fields (Path.project_values)."""
         path = self.path
         i0 = self._proj_index
         if i0 is None:
-            proj = path.project(x, y)
+            proj: ProjectionValues = path.project(x, y)
         else:
             end = self._window_end[i0]
             local_end = self._local_end[i0]
-            proj = path.project_range(x, y, i0, local_end)  # step() checked x, y: finite
-            if local_end < end and (proj.index == local_end
-                                    or proj.distance_m > self._local_span_m[i0]):
-                proj = path.project_range(x, y, i0, end)
-        self._proj_index = proj.index
+            proj = path.project_values(x, y, i0, local_end)  # step() checked x, y: finite
+            if local_end < end and (proj[0] == local_end or proj[5] > self._local_span_m[i0]):
+                proj = path.project_values(x, y, i0, end)  # [0]: index, [5]: distance_m
+        self._proj_index = proj[0]
         return proj
 
-    def _find_target(self, x: float, y: float, look: float,
-                     proj: Projection) -> tuple[int, float, float]:
+    def _find_target(self, x: float, y: float, look: float, j: int, t_min: float,
+                     s_proj_m: float) -> tuple[int, float, float]:
         """Target (segment index, x_m, y_m): first exit of the path from the lookahead circle
-        at or after the previous target (and the projection); the previous target is held while
-        it is >= look away and not behind the projection."""
+        at or after the previous target (and the projection: segment j, t_min on it, arc length
+        s_proj_m [m]); the previous target is held while it is >= look away and not behind the
+        projection."""
         path = self.path
         prev = self._target
-        j = proj.index
-        t_min = proj.t
         if prev is not None:
             if prev[0] < j or (prev[0] == j and prev[1] < t_min):
                 prev = None  # the projection has passed it: it is behind, search from there
@@ -303,7 +301,7 @@ class PurePursuit:
             elif prev[0] > j or prev[1] > t_min:
                 j, t_min = prev[0], prev[1]
         last = self._last_segment
-        s_limit = proj.s_m + self._window_m
+        s_limit = s_proj_m + self._window_m
         look2 = look * look
         while True:
             x0, y0, ddx, ddy = path.segment(j)
@@ -326,7 +324,7 @@ class PurePursuit:
             j += 1
             t_min = 0.0
         # No exit within the window: aim at the point l_d ahead in arc length (never backwards).
-        s_goal = min(proj.s_m + look, path.length_m)
+        s_goal = min(s_proj_m + look, path.length_m)
         i, t = path.segment_at(s_goal)
         if prev is not None and (i, t) < (prev[0], prev[1]):
             return prev[0], prev[2], prev[3]

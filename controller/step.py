@@ -121,6 +121,9 @@ class DockingController:
         self._stale_watched = frozenset(self._required) - {"status"}
         self._status_required = "status" in self._required
         self._status_max_age_s = cfg.status_max_age_s
+        self._max_pose_range_m = cfg.max_pose_range_m
+        self._dock_seen_max_age_s = cfg.dock_seen_max_age_s
+        self._dock_stable_count = cfg.dock_stable_count
         self._stop_on_battery_low = cfg.stop_on_battery_low
         self._status: VehicleStatus | None = None
         self._next_heartbeat = -math.inf
@@ -133,6 +136,9 @@ class DockingController:
         self._last_phase = Phase.IDLE
         self._last_out: MissionOutput | None = None
         self._last_estimate: PoseEstimate | None = None
+        self._last_in_range = False
+        """The latest estimate is initialised and within max_pose_range_m of the dock (a path
+        is only ever planned from such a pose: a wild estimate must not size a path plan)."""
         self._dock_pending = False
         self._waiting_for = ""
         self._ages: Mapping[str, float] = {}
@@ -171,7 +177,7 @@ class DockingController:
         est, status, cfg = self._last_estimate, self._status, self.config
         missing = [n for n in self._required if not math.isfinite(self._ages.get(n, math.inf))]
         pose = None
-        if est is not None and est.initialised and self._in_range(est) and (
+        if est is not None and self._last_in_range and (
                 est.local_pose_updates > 0 or (est.dock_streak >= cfg.dock_stable_count
                                                and est.dock_age_s <= cfg.dock_seen_max_age_s)):
             pose = est.pose_dock
@@ -182,7 +188,7 @@ class DockingController:
     def _fault_reason(self, meas: Measurements, est: PoseEstimate,
                       in_range: bool) -> tuple[str, FaultKind]:
         """(fault text, fault kind) from staleness, link health, estimator faults, battery;
-        in_range: the estimate is initialised and within max_pose_range_m (see _in_range)."""
+        in_range: the estimate is initialised and within max_pose_range_m (_last_in_range)."""
         status_stale = self._status_required and meas.ages_s.get("status", math.inf) > (
             self._status_max_age_s
         )
@@ -206,12 +212,6 @@ class DockingController:
             return f"vehicle battery low ({status.battery_v:.2f} V)", FaultKind.VEHICLE
         return _NO_FAULT
 
-    def _in_range(self, est: PoseEstimate) -> bool:
-        """Whether the pose estimate lies within max_pose_range_m of the dock (a path is only
-        ever planned from such a pose: a wild estimate must not size a path plan)."""
-        p = est.pose_dock
-        return math.hypot(p.x_m, p.y_m) <= self.config.max_pose_range_m
-
     def _start_when_streams_arrived(self, meas: Measurements) -> None:
         """A pending dock() starts once every required stream has been received."""
         missing = [n for n in self._required if not math.isfinite(meas.ages_s.get(n, math.inf))]
@@ -224,7 +224,6 @@ class DockingController:
 
     def step(self, meas: Measurements, t_s: float, dt_s: float) -> StepOutput:
         """Run one control tick at t_s [s] (dt_s [s] since the previous one)."""
-        cfg = self.config
         estimator = self.estimator
         estimator.process(meas)
         estimator.predict_to(t_s)
@@ -233,7 +232,9 @@ class DockingController:
         if meas.status:
             self._status = meas.status[-1]
         status = self._status
-        in_range = est.initialised and self._in_range(est)
+        p = est.pose_dock
+        self._last_in_range = in_range = est.initialised and (
+            math.hypot(p.x_m, p.y_m) <= self._max_pose_range_m)
         fault, kind = self._fault_reason(meas, est, in_range)
         stage_fault = self.output.check(meas, t_s)
         if stage_fault:
@@ -243,15 +244,15 @@ class DockingController:
             self._start_when_streams_arrived(meas)
         vstate = status.state if status is not None else _VEHICLE_OK
         delay = estimator.delay
-        out = self.mission.update(
-            t_s,  # the pose predicted over the loop delay (controller.estimator_delay)
-            delay.predict(est.pose_dock) if in_range else None,
-            dock_seen=est.dock_age_s <= cfg.dock_seen_max_age_s,
-            dock_stable=est.dock_streak >= cfg.dock_stable_count,
-            vehicle_state=vstate,
-            contact_docked=bool(status and status.dock_contact),
-            fault_reason=fault,
-            speed_mps=est.v_mps,
+        out = self.mission.update(  # positional (a keyword call costs more): see update()
+            t_s,
+            delay.predict(p) if in_range else None,  # the pose predicted over the loop delay
+            est.dock_age_s <= self._dock_seen_max_age_s,  # dock_seen
+            est.dock_streak >= self._dock_stable_count,  # dock_stable
+            vstate,  # vehicle_state
+            status is not None and status.dock_contact,  # contact_docked
+            fault,  # fault_reason
+            est.v_mps,  # speed_mps
         )
         if vstate != _VEHICLE_OK and not kind:
             kind = FaultKind.VEHICLE
@@ -259,7 +260,7 @@ class DockingController:
         delay.record_command(twist.v_mps, twist.omega_radps, dt_s)
         cmd = self.output.command(out, est, dt_s)
         if t_s >= self._next_heartbeat:
-            self._next_heartbeat = t_s + cfg.heartbeat_period_s - 1e-9
+            self._next_heartbeat = t_s + self.config.heartbeat_period_s - 1e-9
             commands: tuple[Any, ...] = (
                 cmd, ControllerHeartbeat(out.phase, int(kind), out.clear_watchdog))
         else:
