@@ -19,7 +19,7 @@ from enum import IntEnum
 from controller.angles import wrap_angle
 from controller.dubins import DubinsPath, dubins_shortest
 from controller.mission_params import FinalLaw, MissionParams
-from controller.mission_types import ZERO_TWIST, Move
+from controller.mission_types import STILL, ZERO_TWIST, Move
 from controller.path import Path
 from controller.pose_regulator import to_goal_frame
 from controller.pure_pursuit import PurePursuit, PursuitStatus
@@ -107,8 +107,9 @@ def straight_path(a: tuple[float, float], b: tuple[float, float], step_m: float 
 class CarBehaviour:
     """VehicleBehaviour of a car-like vehicle (see the module docstring)."""
 
-    __slots__ = ("params", "steer_rad", "_axis_law", "_pursuit", "_leg", "_replans",
-                 "_last_plan_t", "_last_pose")
+    __slots__ = ("params", "steer_rad", "_axis_law", "_axis_near_x_m", "_near_gains",
+                 "_far_gains", "_wheelbase_m", "_steer_limit_rad", "_two_decel_mps2", "_pursuit",
+                 "_leg", "_replans", "_last_plan_t", "_last_pose")
 
     def __init__(self, params: MissionParams) -> None:
         """A car with no path yet, wheels straight."""
@@ -117,6 +118,17 @@ class CarBehaviour:
         """Steering angle last commanded [rad] (held while stopped)."""
         self._axis_law = params.car_final_law == FinalLaw.AXIS
         """The final approach steers the dock-axis law (else pure pursuit on the axis line)."""
+        near_x = params.axis_mode_x_m
+        self._axis_near_x_m = near_x if near_x is not None else math.inf
+        self._near_gains = (params.axis_k_y_1pm2, params.axis_k_yaw_1pm)
+        self._far_gains = (params.car_k_y_1pm2, params.car_k_yaw_1pm)
+        pp = params.pursuit
+        self._wheelbase_m = pp.wheelbase_m
+        self._steer_limit_rad = pp.steer_limit_rad
+        self._two_decel_mps2 = 2.0 * pp.decel_mps2
+        """The axis law's stiffer gains from local x >= _axis_near_x_m [m] (inf: never), its
+        gains (k_y [1/m^2], k_yaw [1/m]) there and farther out, and the pursuit parameters
+        the approach reads: constants of the parameter set, read once here."""
         self._pursuit: PurePursuit | None = None
         self._leg = CarLeg.NONE
         self._replans = 0
@@ -155,24 +167,21 @@ class CarBehaviour:
         to_go = -local.x_m - p.car_dock_tolerance_m
         if self._axis_law:
             if to_go <= 0.0:  # at the dock line: hold still, wait for contact / docked check
-                return Move(ZERO_TWIST)
-            near = p.axis_mode_x_m is not None and local.x_m >= p.axis_mode_x_m
-            k_y, k_yaw = (
-                (p.axis_k_y_1pm2, p.axis_k_yaw_1pm) if near else (p.car_k_y_1pm2, p.car_k_yaw_1pm)
-            )
+                return STILL
+            k_y, k_yaw = self._near_gains if local.x_m >= self._axis_near_x_m else self._far_gains
             kappa = -(k_y * local.y_m + k_yaw * math.sin(local.yaw_rad))
-            pp = p.pursuit
-            lim = pp.steer_limit_rad
-            self.steer_rad = steer = max(-lim, min(lim, math.atan(pp.wheelbase_m * kappa)))
-            v_stop = math.sqrt(2.0 * pp.decel_mps2 * to_go)
-            v = min(p.approach_speed_mps, max(pp.speed_min_mps, v_stop))
-            return Move(Twist(v, v * math.tan(steer) / pp.wheelbase_m))
+            lim = self._steer_limit_rad
+            wheelbase = self._wheelbase_m
+            self.steer_rad = steer = max(-lim, min(lim, math.atan(wheelbase * kappa)))
+            v_stop = math.sqrt(self._two_decel_mps2 * to_go)
+            v = min(p.approach_speed_mps, max(p.pursuit.speed_min_mps, v_stop))
+            return Move(Twist(v, v * math.tan(steer) / wheelbase))
         if self._pursuit is None:
             self._start_pursuit(self._axis_line(local), p.car_dock_tolerance_m)
         if to_go <= 0.0:  # at the dock line: hold still, wait for contact / the docked check
-            return Move(ZERO_TWIST)
+            return STILL
         floor = p.pursuit.speed_min_mps
-        ref = min(p.approach_speed_mps, max(floor, math.sqrt(2.0 * p.pursuit.decel_mps2 * to_go)))
+        ref = min(p.approach_speed_mps, max(floor, math.sqrt(self._two_decel_mps2 * to_go)))
         twist, st = self._pursue(pose, speed_mps, ref)
         return Move(twist, None, st)
 
@@ -233,7 +242,7 @@ class CarBehaviour:
         if last is None:
             return False
         t0, p0 = last
-        dt = max(t_s - t0, 0.0)
+        dt = t_s - t0  # >= 0: the mission refuses a time that goes backwards
         reach = max(speed_mps, abs(last_v_mps)) * dt + self.params.car_replan_jump_m
         moved = math.hypot(pose.x_m - p0.x_m, pose.y_m - p0.y_m)
         turned = abs(wrap_angle(pose.yaw_rad - p0.yaw_rad))
@@ -305,4 +314,4 @@ class CarBehaviour:
         assert self._pursuit is not None
         v, steer, st = self._pursuit.step_values(pose, speed_mps, speed_ref)
         self.steer_rad = steer
-        return Twist(v, v * math.tan(steer) / self.params.pursuit.wheelbase_m), st
+        return Twist(v, v * math.tan(steer) / self._wheelbase_m), st

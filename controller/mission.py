@@ -493,7 +493,11 @@ class DockingMission:
             self._reason = _WAITING
             return STILL
         local = to_goal_frame(pose, p.dock_pose_dock)
-        if self._docked_by_pose(local) or self._approach_failed(local):
+        if self._docked_by_pose(local):
+            return STILL
+        why = approach_failure(local, p)  # past the dock entry off in lateral/heading, overshoot
+        if why:
+            self._fail(why)
             return STILL
         return self.behaviour.approach(pose, local, tick.speed_mps)
 
@@ -508,13 +512,6 @@ class DockingMission:
             self._enter(Phase.DOCKED, f"pose within tolerance for {n} ticks")
             return True
         return False
-
-    def _approach_failed(self, local: Pose2D) -> bool:
-        """Fail the attempt past the dock entry when off in lateral/heading, or on overshoot."""
-        why = approach_failure(local, self.params)
-        if why:
-            self._fail(why)
-        return bool(why)
 
     def _back_out(self, tick: TickInput) -> Move:
         """RETRY / UNDOCK: back out to the staging pose."""
