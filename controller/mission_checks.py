@@ -12,13 +12,13 @@ from controller.types import Pose2D
 
 def check_tick_inputs(t_s: float, last_t_s: float | None, pose_dock: Pose2D | None) -> None:
     """Refuse a non-finite or backwards time and a non-finite pose (ValueError naming it)."""
-    if not math.isfinite(t_s):
+    total = t_s if pose_dock is None else t_s + pose_dock.x_m + pose_dock.y_m + pose_dock.yaw_rad
+    finite = math.isfinite(total)  # no NaN or inf among them (one check for the common case)
+    if not finite and not math.isfinite(t_s):
         raise ValueError(f"t_s={t_s!r}: expected a finite time [s]")
     if last_t_s is not None and t_s < last_t_s:
         raise ValueError(f"t_s={t_s!r}: expected >= previous t_s={last_t_s!r}")
-    if pose_dock is not None and not math.isfinite(
-        pose_dock.x_m + pose_dock.y_m + pose_dock.yaw_rad  # a NaN or inf among them, or overflow
-    ) and not (
+    if not finite and pose_dock is not None and not (  # a NaN or inf, or the sum overflowed
         math.isfinite(pose_dock.x_m)
         and math.isfinite(pose_dock.y_m)
         and math.isfinite(pose_dock.yaw_rad)

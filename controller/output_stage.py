@@ -93,8 +93,9 @@ class EncoderWatch:
             self._last_t = odometry[-1].t_s
         frozen = ""
         cmd_since = self._cmd_since
+        min_speed, last_t = self.min_speed_mps, self._last_t
         for i in (0, 1):
-            if abs(commanded_mps[i]) < self.min_speed_mps:
+            if abs(commanded_mps[i]) < min_speed:
                 cmd_since[i] = None
                 continue
             since = cmd_since[i]
@@ -103,8 +104,8 @@ class EncoderWatch:
             if changed[i] > since:
                 since = changed[i]
             # judged on samples that keep arriving (no odometry at all is staleness instead:
-            # until the first sample _last_t is -inf, so nothing is frozen)
-            if self._last_t - since >= self.after_s:
+            # until the first sample last_t is -inf, so nothing is frozen)
+            if last_t - since >= self.after_s:
                 frozen += (f"{'; ' if frozen else ''}{('left', 'right')[i]} wheel encoder frozen:"
                            f" counter unchanged for more than {self.after_s:g} s while commanded"
                            " to move")
