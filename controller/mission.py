@@ -288,7 +288,7 @@ class DockingMission:
         else:
             events = ()
         phase = self._phase
-        return MissionOutput(
+        return MissionOutput._make((  # from one tuple: cheaper than binding 12 arguments
             phase,
             twist,
             self.behaviour.steer_rad,
@@ -302,7 +302,7 @@ class DockingMission:
             t_s - self._phase_t0,
             move.regulator,
             move.pursuit,
-        )
+        ))
 
     # ----------------------------------------------------------------------- transitions
     def _enter(self, phase: Phase, why: str, reason: str = "") -> None:
