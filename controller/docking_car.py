@@ -109,7 +109,7 @@ class CarBehaviour:
 
     __slots__ = ("params", "steer_rad", "_axis_law", "_axis_near_x_m", "_near_gains",
                  "_far_gains", "_wheelbase_m", "_steer_limit_rad", "_two_decel_mps2", "_pursuit",
-                 "_leg", "_replans", "_last_plan_t", "_last_pose")
+                 "_leg", "_replans", "_last_plan_t", "_last_pose", "_last_pose_t")
 
     def __init__(self, params: MissionParams) -> None:
         """A car with no path yet, wheels straight."""
@@ -133,7 +133,9 @@ class CarBehaviour:
         self._leg = CarLeg.NONE
         self._replans = 0
         self._last_plan_t = -math.inf
-        self._last_pose: tuple[float, Pose2D] | None = None
+        self._last_pose: Pose2D | None = None
+        self._last_pose_t = -math.inf
+        """The pose the re-plan check saw last (None: none this phase) and its time [s]."""
 
     @property
     def path(self) -> Path | None:
@@ -147,6 +149,7 @@ class CarBehaviour:
         self._replans = 0
         self._last_plan_t = -math.inf
         self._last_pose = None
+        self._last_pose_t = -math.inf
 
     def to_staging(self, t_s: float, pose: Pose2D, speed_mps: float, last_v_mps: float) -> Move:
         """Pure pursuit along the Dubins approach path at navigate_speed_mps."""
@@ -237,11 +240,10 @@ class CarBehaviour:
     def _pose_jumped(self, t_s: float, pose: Pose2D, speed_mps: float, last_v_mps: float) -> bool:
         """True if the estimate moved more than driving can explain since the last call
         (e.g. corrected by the first dock sighting): car_replan_jump_m / 3 deg of slack."""
-        last = self._last_pose
-        self._last_pose = (t_s, pose)
-        if last is None:
+        p0, t0 = self._last_pose, self._last_pose_t
+        self._last_pose, self._last_pose_t = pose, t_s
+        if p0 is None:
             return False
-        t0, p0 = last
         dt = t_s - t0  # >= 0: the mission refuses a time that goes backwards
         reach = max(speed_mps, abs(last_v_mps)) * dt + self.params.car_replan_jump_m
         moved = math.hypot(pose.x_m - p0.x_m, pose.y_m - p0.y_m)

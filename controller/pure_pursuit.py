@@ -230,8 +230,9 @@ class PurePursuit:
         else:
             v_cmd = self._regulated_speed(v_ref, s_proj, look, remaining)
         self._steer_rad = steer
-        status = PursuitStatus(ct, t_index, look, saturated, self._at_end, tx, ty, alpha, kappa,
-                               s_proj, remaining, v_cmd < v_ref, reverse)
+        status = PursuitStatus._make((  # from one tuple: cheaper than binding 13 arguments
+            ct, t_index, look, saturated, self._at_end, tx, ty, alpha, kappa, s_proj, remaining,
+            v_cmd < v_ref, reverse))
         return (-v_cmd if reverse else v_cmd), steer, status
 
     def _limit_steer(self, steer: float, dist_m: float) -> tuple[float, bool]:
