@@ -20,7 +20,6 @@ from __future__ import annotations
 import math
 import re
 from collections.abc import Mapping
-from operator import attrgetter
 from typing import Any, NamedTuple
 
 from controller.estimator import DockEstimator, PoseEstimate
@@ -64,9 +63,10 @@ class Telemetry(NamedTuple):
     command: Command
     fault_reason: str
 
-    phase = property(attrgetter("mission.phase"), doc="Mission phase after this tick.")
-    """Mission phase after this tick (a C getter: read every tick by the loops around the step,
-    it costs no Python call)."""
+    @property
+    def phase(self) -> Phase:
+        """Mission phase after this tick."""
+        return self.mission.phase
 
     def to_record(self) -> dict[str, Any]:
         """Flat JSON-ready dict for the log (the /tick topic) and the plot."""
