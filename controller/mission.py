@@ -245,7 +245,6 @@ class DockingMission:
         self,
         t_s: float,
         pose_dock: Pose2D | None,
-        *,
         dock_seen: bool,
         dock_stable: bool,
         vehicle_state: VehicleState = VehicleState.OK,
@@ -262,6 +261,8 @@ class DockingMission:
         contact_docked: the vehicle's dock contact reports docked; fault_reason: non-empty when
         measurements are stale or the estimator / link is faulted (the text is reported);
         speed_mps: measured speed [m/s] for the pure-pursuit lookahead (None: last command).
+        Every argument may be passed by position (the controller's tick does: a keyword call
+        costs more).
         """
         check_tick_inputs(t_s, self._last_t, pose_dock)
         self._last_t = t_s
@@ -287,7 +288,7 @@ class DockingMission:
         else:
             events = ()
         phase = self._phase
-        return MissionOutput(
+        return MissionOutput._make((  # from one tuple: cheaper than binding 12 arguments
             phase,
             twist,
             self.behaviour.steer_rad,
@@ -301,7 +302,7 @@ class DockingMission:
             t_s - self._phase_t0,
             move.regulator,
             move.pursuit,
-        )
+        ))
 
     # ----------------------------------------------------------------------- transitions
     def _enter(self, phase: Phase, why: str, reason: str = "") -> None:
@@ -492,7 +493,11 @@ class DockingMission:
             self._reason = _WAITING
             return STILL
         local = to_goal_frame(pose, p.dock_pose_dock)
-        if self._docked_by_pose(local) or self._approach_failed(local):
+        if self._docked_by_pose(local):
+            return STILL
+        why = approach_failure(local, p)  # past the dock entry off in lateral/heading, overshoot
+        if why:
+            self._fail(why)
             return STILL
         return self.behaviour.approach(pose, local, tick.speed_mps)
 
@@ -507,13 +512,6 @@ class DockingMission:
             self._enter(Phase.DOCKED, f"pose within tolerance for {n} ticks")
             return True
         return False
-
-    def _approach_failed(self, local: Pose2D) -> bool:
-        """Fail the attempt past the dock entry when off in lateral/heading, or on overshoot."""
-        why = approach_failure(local, self.params)
-        if why:
-            self._fail(why)
-        return bool(why)
 
     def _back_out(self, tick: TickInput) -> Move:
         """RETRY / UNDOCK: back out to the staging pose."""

@@ -79,20 +79,23 @@ class EncoderWatch:
 
     def update(self, meas: Measurements, commanded_mps: tuple[float, float], t_s: float) -> str:
         """Feed this tick's odometry and the wheel speeds commanded so far; "" or a fault text."""
-        ticks = self._ticks
         changed = self._changed_t
-        for o in meas.odometry:
-            self._last_t = o.t_s
-            if o.left_ticks != ticks[0]:
-                ticks[0] = o.left_ticks
-                changed[0] = o.t_s
-            if o.right_ticks != ticks[1]:
-                ticks[1] = o.right_ticks
-                changed[1] = o.t_s
+        odometry = meas.odometry
+        if odometry:
+            ticks = self._ticks
+            for o in odometry:
+                if o.left_ticks != ticks[0]:
+                    ticks[0] = o.left_ticks
+                    changed[0] = o.t_s
+                if o.right_ticks != ticks[1]:
+                    ticks[1] = o.right_ticks
+                    changed[1] = o.t_s
+            self._last_t = odometry[-1].t_s
         frozen = ""
         cmd_since = self._cmd_since
+        min_speed, last_t = self.min_speed_mps, self._last_t
         for i in (0, 1):
-            if abs(commanded_mps[i]) < self.min_speed_mps:
+            if abs(commanded_mps[i]) < min_speed:
                 cmd_since[i] = None
                 continue
             since = cmd_since[i]
@@ -100,8 +103,9 @@ class EncoderWatch:
                 cmd_since[i] = since = t_s
             if changed[i] > since:
                 since = changed[i]
-            # judged on samples that keep arriving (no odometry at all is staleness instead)
-            if ticks[i] is not None and self._last_t - since >= self.after_s:
+            # judged on samples that keep arriving (no odometry at all is staleness instead:
+            # until the first sample last_t is -inf, so nothing is frozen)
+            if last_t - since >= self.after_s:
                 frozen += (f"{'; ' if frozen else ''}{('left', 'right')[i]} wheel encoder frozen:"
                            f" counter unchanged for more than {self.after_s:g} s while commanded"
                            " to move")
