@@ -129,9 +129,11 @@ class CanLink:
         self.bus = bus
         self.mode = mode
         # bridge.bus.LockstepBus frame API (poll mode only; None on any other bus)
-        # LockstepBus.send_frame sends without building a can.Message; any other bus: send()
-        self._send_frame: Callable[[int, bytes], None] = getattr(bus, "send_frame",
-                                                                 self._send_message)
+        # LockstepBus.send_frame sends without building a can.Message; any other bus (or a
+        # wrapper that sets send_frame to None, e.g. tools.fault_bus over a virtual bus): send()
+        send_frame = getattr(bus, "send_frame", None)
+        self._send_frame: Callable[[int, bytes], None] = (
+            send_frame if send_frame is not None else self._send_message)
         self._drain: Callable[[], Any] | None = (getattr(bus, "drain_frames", None)
                                                  if mode == "poll" else None)
         self.poly = poly

@@ -57,3 +57,26 @@ def test_busoff_window_downs_the_link_and_recovery_needs_good_frames() -> None:
     finally:
         link.close()
         vehicle.shutdown()
+
+
+def test_busoff_over_a_bus_without_send_frame_sends_with_send() -> None:
+    # a virtual bus has no send_frame: the wrapper sets it to None and the link must use send()
+    import can
+
+    channel = f"busoff-virtual-{uuid.uuid4().hex[:8]}"
+    clock = SimTime()
+    peer = can.Bus(interface="virtual", channel=channel, receive_own_messages=False)
+    wrapped = BusOffBus(can.Bus(interface="virtual", channel=channel), (Window(1.0, 0.5),),
+                        clock.now)
+    assert wrapped.send_frame is None
+    link = CanLink(wrapped, clock_now=clock.now, mode="poll")
+    cmd = DiffDriveCommand(DriveMode.DRIVE, 0.1, 0.1)
+    try:
+        assert link.write(cmd) is True
+        msg = peer.recv(timeout=1.0)
+        assert msg is not None and msg.arbitration_id == CODEC.encode(cmd, 0)[0]
+        clock.t_s = 1.2  # inside the bus-off: the wrapper's send raises, the link counts it
+        assert link.write(cmd) is False and wrapped.send_errors == 1
+    finally:
+        link.close()
+        peer.shutdown()
