@@ -175,9 +175,15 @@ class CarBehaviour:
             kappa = -(k_y * local.y_m + k_yaw * math.sin(local.yaw_rad))
             lim = self._steer_limit_rad
             wheelbase = self._wheelbase_m
-            self.steer_rad = steer = max(-lim, min(lim, math.atan(wheelbase * kappa)))
+            # max(-lim, min(lim, a)) and min(v_max, max(v_min, v_stop)) as conditionals, the
+            # same operands in the same order (per tick: docs/performance.md, session 4)
+            steer = math.atan(wheelbase * kappa)
+            steer = steer if steer < lim else lim
+            self.steer_rad = steer = steer if steer > -lim else -lim
             v_stop = math.sqrt(self._two_decel_mps2 * to_go)
-            v = min(p.approach_speed_mps, max(p.pursuit.speed_min_mps, v_stop))
+            v_min = p.pursuit.speed_min_mps
+            v = v_stop if v_stop > v_min else v_min
+            v = v if v < p.approach_speed_mps else p.approach_speed_mps
             return Move(Twist(v, v * math.tan(steer) / wheelbase))
         if self._pursuit is None:
             self._start_pursuit(self._axis_line(local), p.car_dock_tolerance_m)
@@ -245,7 +251,9 @@ class CarBehaviour:
         if p0 is None:
             return False
         dt = t_s - t0  # >= 0: the mission refuses a time that goes backwards
-        reach = max(speed_mps, abs(last_v_mps)) * dt + self.params.car_replan_jump_m
+        speed = abs(last_v_mps)
+        speed = speed if speed > speed_mps else speed_mps  # max(speed_mps, |last_v|)
+        reach = speed * dt + self.params.car_replan_jump_m
         moved = math.hypot(pose.x_m - p0.x_m, pose.y_m - p0.y_m)
         turned = abs(wrap_angle(pose.yaw_rad - p0.yaw_rad))
         max_turn = _JUMP_TURN_RAD + 2.0 * dt  # 2 rad/s is beyond any car here

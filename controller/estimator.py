@@ -422,7 +422,11 @@ class DockEstimator:
         state = self.ekf.x.tolist()
         x, y, psi, v, w, b, c, d = state
         var = self.ekf.P_diagonal.tolist()
-        var_x, var_y, var_yaw = max(var[IX], 0.0), max(var[IY], 0.0), max(var[IPSI], 0.0)
+        # each clipped at 0 as max(v, 0.0) would (NaN kept); a conditional: docs/performance.md
+        var_x, var_y, var_yaw = var[IX], var[IY], var[IPSI]
+        var_x = 0.0 if 0.0 > var_x else var_x
+        var_y = 0.0 if 0.0 > var_y else var_y
+        var_yaw = 0.0 if 0.0 > var_yaw else var_yaw
         g_l = 1.0 + c - self._half_track_m * d  # r_nominal / r_true
         g_r = 1.0 + c + self._half_track_m * d
         fixes, n = self.fixes, self.counts

@@ -68,7 +68,9 @@ class DelayCompensation:
             return
         if off < self.offset_s and not self.synchronised:
             self.offset_s = off
-        d = min(max(off - self.offset_s, 0.0), self.max_delay_s)
+        d = off - self.offset_s  # clamped to [0, max_delay_s] as min(max(d, 0), max) would
+        d = 0.0 if 0.0 > d else d
+        d = self.max_delay_s if self.max_delay_s < d else d
         self.delay_s = d
         self.mean_delay_s += DELAY_SMOOTHING * (d - self.mean_delay_s)
 

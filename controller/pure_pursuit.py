@@ -102,7 +102,10 @@ class PurePursuitParams:
 
     def lookahead(self, speed_mps: float) -> float:
         """l_d = K_dd |v| clamped to [lookahead_min_m, lookahead_max_m] [m] (5.21)."""
-        return min(max(self.k_dd_s * abs(speed_mps), self.lookahead_min_m), self.lookahead_max_m)
+        # min(max(l, lo), hi) as conditionals (per tick: docs/performance.md, session 4)
+        look = self.k_dd_s * abs(speed_mps)
+        look = self.lookahead_min_m if self.lookahead_min_m > look else look
+        return self.lookahead_max_m if self.lookahead_max_m < look else look
 
 
 class PursuitStatus(NamedTuple):
@@ -263,9 +266,13 @@ class PurePursuit:
             k_path = self.path.max_abs_curvature(s_m, s_m + look_m)
             if k_path > 0.0:
                 v_curv = math.sqrt(p.lat_accel_max_mps2 / k_path)
-        to_stop_m = max(remaining_m - self._half_goal_tolerance_m, 0.0)
+        # min/max as conditionals, same operands in the same order (docs/performance.md)
+        to_stop_m = remaining_m - self._half_goal_tolerance_m
+        to_stop_m = 0.0 if 0.0 > to_stop_m else to_stop_m
         v_end = math.sqrt(self._two_decel_mps2 * to_stop_m)
-        return min(v_ref, max(min(v_curv, v_end), p.speed_min_mps))
+        v = v_end if v_end < v_curv else v_curv
+        v = p.speed_min_mps if p.speed_min_mps > v else v
+        return v if v < v_ref else v_ref
 
     # ----------------------------------------------------------------------- internals
     def _project(self, x: float, y: float) -> ProjectionValues:
