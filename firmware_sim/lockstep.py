@@ -61,14 +61,14 @@ def due_times_us(rate_hz: float) -> Iterator[int]:
     """Due times k * period [us] (k = 1, 2, ...) of a stream at rate_hz, rounded, without drift.
 
     Each is computed from k (15 Hz: 66667, 133333, 200000, ...), or counted on in steps of a
-    whole-microsecond period (100 Hz: 10000, 20000, ...); an iterator, so the next due time
-    is one next() (no Python call per frame).
+    whole-microsecond period (100 Hz: 10000, 20000, ...; itertools.count, so the next due time
+    of the every-tick streams is one next() in C).
     """
     period_us = 1e6 / rate_hz
     step_us = round(period_us)
     if period_us == step_us:  # k * period is exact: counting gives the same integers
         return itertools.count(step_us, step_us)
-    return map(round, map(period_us.__mul__, itertools.count(1)))
+    return (round(k * period_us) for k in itertools.count(1))
 
 
 class LockstepVehicle:
