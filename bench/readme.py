@@ -30,8 +30,9 @@ machine's load hits both (the SIL tick's baseline runs inside the run, a block e
 ticks); compute figures are CPU time of the thread (time other processes hold the core does
 not count), the real-time loop rows are wall time. To compare two versions of the hot path on
 a busy machine, `python -m bench.opcodes --vehicle diffdrive|ackermann` counts the Python
-opcodes per lockstep tick by module, the same on every machine and under any load. How and
-why: [docs/performance.md](docs/performance.md).
+opcodes per lockstep tick by module, and `bench/callgrind_tick.sh diffdrive|ackermann` the
+machine instructions per tick (valgrind), both the same under any load. How and why:
+[docs/performance.md](docs/performance.md).
 """
 
 _MISSING = (
