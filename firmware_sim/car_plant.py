@@ -11,7 +11,6 @@ firmware_sim.plant (its module docstring).
 from __future__ import annotations
 
 import math
-from collections.abc import Iterator
 
 import numpy as np
 
@@ -23,6 +22,7 @@ from firmware_sim.plant import (
     Slip,
     apply_stop,
     sinc,
+    slip_factors,
     wrap_angle,
 )
 from firmware_sim.rng import RandomSource
@@ -68,7 +68,7 @@ class AckermannPlant:
         self.slip_right = Slip(vp.slip_noise_std, vp.slip_corr_time_s, h_s, slip_right)
         self._kl = self.inv_r_left / (1.0 + self.slip_left.value)
         self._kr = self.inv_r_right / (1.0 + self.slip_right.value)
-        self._slip_factors: Iterator[tuple[float, float]] = iter(())
+        self._slip_factors = slip_factors(self._slip_factor_block)
         """(left, right) wheel angle / ground distance factors of the coming substeps."""
         yaw = wrap_angle(yaw_rad)
         self.speed_cg_mps = 0.0
@@ -88,11 +88,7 @@ class AckermannPlant:
 
     def begin_substep(self) -> None:
         """Start a substep (once per firmware tick): its wheel slip factors (held over it)."""
-        k = next(self._slip_factors, None)
-        if k is None:
-            self._slip_factors = iter(self._slip_factor_block())
-            k = next(self._slip_factors)
-        self._kl, self._kr = k
+        self._kl, self._kr = next(self._slip_factors)
 
     def _slip_factor_block(self) -> list[tuple[float, float]]:
         """(left, right) factors 1 / (r (1 + slip)) of the next slip block (numpy: the same

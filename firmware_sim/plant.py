@@ -69,8 +69,9 @@ Loads (slope, dock spring) are evaluated at the start of a piece. So a 10 ms sub
 
 from __future__ import annotations
 
+import itertools
 import math
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass
 
 import numpy as np
@@ -96,6 +97,12 @@ def brake_hold_mps2(grade: float) -> float:
 def wrap_angle(a_rad: float) -> float:
     """Wrap an angle [rad] to [-pi, pi)."""
     return (a_rad + math.pi) % (2.0 * math.pi) - math.pi
+
+
+def slip_factors(block: Callable[[], list[tuple[float, float]]]) -> Iterator[tuple[float, float]]:
+    """Endless (left, right) slip factors, one per substep: block() computes the next slip
+    block's pairs when the previous ones are used up (a list is never None: iter() never stops)."""
+    return itertools.chain.from_iterable(iter(block, None))
 
 
 def sinc(z: float) -> float:
@@ -426,8 +433,8 @@ class DiffDrivePlant:
         self.slip_right = Slip(vp.slip_noise_std, vp.slip_corr_time_s, h_s, slip_right)
         self._kl = self.scale_left * (1.0 + self.slip_left.value)
         self._kr = self.scale_right * (1.0 + self.slip_right.value)
-        self._slip_factors: Iterator[tuple[float, float]] = iter(())
-        """(left, right) ground/rim factors of the coming substeps of the current slip block."""
+        self._slip_factors = slip_factors(self._slip_factor_block)
+        """(left, right) ground/rim factors of the coming substeps."""
         self.s = PlantState(x_m=x_m, y_m=y_m, yaw_rad=wrap_angle(yaw_rad))
         self.s.press_m = dock.press_m(x_m, y_m, self.s.yaw_rad)
 
@@ -442,11 +449,7 @@ class DiffDrivePlant:
 
     def begin_substep(self) -> None:
         """Start a substep (once per firmware tick): its wheel slip factors (held over it)."""
-        k = next(self._slip_factors, None)
-        if k is None:
-            self._slip_factors = iter(self._slip_factor_block())
-            k = next(self._slip_factors)
-        self._kl, self._kr = k
+        self._kl, self._kr = next(self._slip_factors)
 
     def _slip_factor_block(self) -> list[tuple[float, float]]:
         """(left, right) ground/rim factors scale * (1 + slip) of the next slip block (numpy:
